@@ -1,0 +1,258 @@
+"""The simulated youBot: a compiled MuJoCo model with named, physically meaningful accessors.
+
+The plant knows the robot and nothing of any task: it takes wheel torques (N·m, FL, FR, RL, RR) and arm
+joint torques, steps the physics, and reports the base pose and twist, wheel speeds, arm state and
+end-effector pose. Names and addresses are looked up once, at construction.
+
+``wheel_model="rollers"``: the wheel torques drive the wheel hinges; the base moves only through the
+roller–floor contacts. ``wheel_model="ideal"``: the wheel torques become the body wrench F = J_b·τ
+(eq. 32) exactly, applied to planar base joints; the wheels' spin inertia is kept as the armature
+I_w·diag(J_b·J_bᵀ) of those joints, exact because the wheel speeds are ω = J_bᵀ·ν (power balance) and
+J_b·J_bᵀ is diagonal and isotropic in x, y for the youBot (checked at construction).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from omni_gym.mapping import ForceMapping, mecanum_wheels
+from omni_gym.robot.mjcf import WHEEL_MODELS, WHEEL_NAMES, build_mjcf
+from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
+
+__all__ = ["YoubotPlant", "youbot_force_mapping", "wheel_inertia_armature"]
+
+_SETTLE_TIME = 0.2  # s of zero-torque settling on the rollers, done once per plant
+
+
+def youbot_force_mapping(params: YoubotParams = DEFAULT_PARAMS) -> ForceMapping:
+    """The youBot's J_b and J_b⁺ (3×4, 4×3) from its wheel geometry."""
+    b = params.base
+    return ForceMapping.from_wheels(mecanum_wheels(b.wheel_positions, b.wheel_radius, b.roller_angles))
+
+
+def wheel_inertia_armature(mapping: ForceMapping, spin_inertia: float) -> np.ndarray:
+    """Armature (kg, kg, kg·m²) of planar joints x, y, yaw equal to the wheels' spin inertia.
+
+    Kinetic energy of the wheels ½·I_w·|ω|² with ω = J_bᵀ·ν is ½·νᵀ(I_w·J_b·J_bᵀ)ν. World-frame slide
+    joints can carry it only if that matrix is diagonal with equal x and y entries.
+    """
+    M_w = spin_inertia * mapping.J_b @ mapping.J_b.T
+    if not (np.allclose(M_w - np.diag(np.diag(M_w)), 0.0, atol=1e-9 * M_w.max())
+            and math.isclose(M_w[0, 0], M_w[1, 1], rel_tol=1e-9)):
+        raise ValueError(f"wheel spin inertia I_w·J_b·J_bᵀ is not diagonal and isotropic:\n{M_w}")
+    return np.diag(M_w).copy()
+
+
+class YoubotPlant:
+    """One youBot simulation.
+
+    Args:
+        params: robot parameters.
+        wheel_model: ``"rollers"`` (default) or ``"ideal"``.
+        arm: ``"joints"`` (torque-controlled arm) or ``"fixed"`` (welded at ``arm_q``).
+        arm_q: welded arm pose (zero-at-candle, rad) for ``arm="fixed"``.
+        reference_markers: mocap spheres to draw the reference with.
+    """
+
+    def __init__(
+        self,
+        params: YoubotParams = DEFAULT_PARAMS,
+        wheel_model: str = "rollers",
+        arm: str = "joints",
+        arm_q: Sequence[float] | None = None,
+        reference_markers: int = 0,
+    ) -> None:
+        if wheel_model not in WHEEL_MODELS:
+            raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
+        self.params = params
+        self.wheel_model = wheel_model
+        self.arm_mode = arm
+        self.mapping = youbot_force_mapping(params)
+        armature = (0.0, 0.0, 0.0)
+        if wheel_model == "ideal":
+            armature = tuple(wheel_inertia_armature(self.mapping, params.base.wheel_spin_inertia))
+        self.xml = build_mjcf(params, wheel_model, arm, arm_q, armature, reference_markers)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.ideal = wheel_model == "ideal"
+        self.n_arm = params.arm.n_joints if arm == "joints" else 0
+        self.wheel_torque_limit = params.base.wheel_torque_limit
+        self.arm_torque_limits = params.arm.torque_limits[: self.n_arm].copy()
+
+        if self.ideal:
+            self._base_qpos = m.joint("base_x").qposadr[0]
+            self._base_dof = m.joint("base_x").dofadr[0]
+            self._wrench_act = np.array([m.actuator(f"base_{n}").id for n in ("fx", "fy", "mz")])
+            self._wheel_act = None
+            self._wheel_dof = None
+            self._wheel_damping = params.base.wheel_damping
+        else:
+            self._base_qpos = m.joint("base").qposadr[0]
+            self._base_dof = m.joint("base").dofadr[0]
+            self._wheel_act = np.array([m.actuator(f"wheel_{n}").id for n in WHEEL_NAMES])
+            self._wheel_dof = np.array([m.joint(f"wheel_{n}").dofadr[0] for n in WHEEL_NAMES])
+            self._wheel_qpos = np.array([m.joint(f"wheel_{n}").qposadr[0] for n in WHEEL_NAMES])
+        if self.n_arm:
+            names = [j.name for j in params.arm.joints]
+            self._arm_qpos = np.array([m.joint(n).qposadr[0] for n in names])
+            self._arm_dof = np.array([m.joint(n).dofadr[0] for n in names])
+            self._arm_act = np.array([m.actuator(n).id for n in names])
+        self._ee_site = m.site("ee").id
+        self._base_body = m.body("base_link").id
+        self.wheel_angles = np.zeros(4)
+        self._wheel_cmd = np.zeros(4)
+        if not self.ideal:
+            self._settle()
+        self._qpos_home = self.data.qpos.copy()
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def _settle(self) -> None:
+        """Let the robot sink into the stiff roller contacts once, so each reset starts at rest."""
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        if self.n_arm:
+            d.qpos[self._arm_qpos] = self.params.arm.home_q
+        n = int(round(_SETTLE_TIME / self.model.opt.timestep))
+        for _ in range(n):
+            if self.n_arm:  # hold the arm still while the base settles
+                d.qpos[self._arm_qpos] = self.params.arm.home_q
+                d.qvel[self._arm_dof] = 0.0
+            mujoco.mj_step(self.model, d)
+        d.qvel[:] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        d.qpos[self._base_qpos: self._base_qpos + 2] = 0.0  # recentre the (µm) settling drift
+        d.time = 0.0
+
+    @property
+    def dt(self) -> float:
+        """Physics time step (s)."""
+        return float(self.model.opt.timestep)
+
+    def reset(self, base_pose: Sequence[float] = (0.0, 0.0, 0.0), arm_q: Sequence[float] | None = None) -> None:
+        """Put the robot at rest at ``base_pose`` = (x, y, yaw) with the arm at ``arm_q``."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = self._qpos_home
+        x, y, yaw = (float(v) for v in base_pose)
+        a = self._base_qpos
+        if self.ideal:
+            d.qpos[a: a + 3] = (x, y, yaw)
+        else:
+            d.qpos[a: a + 2] = (x, y)
+            d.qpos[a + 3: a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        if self.n_arm:
+            d.qpos[self._arm_qpos] = self.params.arm.home_q if arm_q is None else arm_q
+        self.wheel_angles[:] = 0.0
+        self._wheel_cmd[:] = 0.0
+        mujoco.mj_forward(m, d)
+
+    # ------------------------------------------------------------------ commands
+    def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None) -> None:
+        """Command wheel torques (4, N·m) and arm torques (n_arm, N·m); both clipped at their limits."""
+        d = self.data
+        tau = np.clip(wheel_torques, -self.wheel_torque_limit, self.wheel_torque_limit)
+        self._wheel_cmd[:] = tau
+        if self.ideal:
+            if self._wheel_damping:
+                tau = tau - self._wheel_damping * self.wheel_speeds()
+            d.ctrl[self._wrench_act] = self.mapping.J_b @ tau
+        else:
+            d.ctrl[self._wheel_act] = tau
+        if self.n_arm and arm_torques is not None:
+            d.ctrl[self._arm_act] = np.clip(arm_torques, -self.arm_torque_limits, self.arm_torque_limits)
+
+    def step(self, n: int = 1) -> bool:
+        """Advance ``n`` physics steps with the current command. Returns False if the state diverged."""
+        m, d = self.model, self.data
+        if self.ideal:
+            w0 = self.wheel_speeds()
+            mujoco.mj_step(m, d, nstep=n)
+            self.wheel_angles += 0.5 * (w0 + self.wheel_speeds()) * (n * m.opt.timestep)
+        else:
+            mujoco.mj_step(m, d, nstep=n)
+        return self.healthy()
+
+    def healthy(self) -> bool:
+        """False when MuJoCo reported a bad state or the state is no longer finite."""
+        d = self.data
+        w = d.warning
+        if (w[mujoco.mjtWarning.mjWARN_BADQACC].number or w[mujoco.mjtWarning.mjWARN_BADQPOS].number
+                or w[mujoco.mjtWarning.mjWARN_BADQVEL].number):
+            return False
+        return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+
+    # ------------------------------------------------------------------ state
+    def base_pose(self) -> np.ndarray:
+        """(x, y, yaw) of base_link in the world (m, m, rad), yaw in (−π, π]."""
+        q = self.data.qpos
+        a = self._base_qpos
+        if self.ideal:
+            yaw = math.remainder(q[a + 2], 2 * math.pi)
+            return np.array([q[a], q[a + 1], yaw])
+        w, x, y, z = q[a + 3: a + 7]
+        return np.array([q[a], q[a + 1], math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
+
+    def base_velocity(self) -> np.ndarray:
+        """(ẋ, ẏ, ψ̇): time derivative of the planar pose, world frame (m/s, m/s, rad/s)."""
+        v = self.data.qvel
+        b = self._base_dof
+        if self.ideal:
+            return v[b: b + 3].copy()
+        # free joint: linear velocity in the world frame, angular velocity in the body frame
+        R = self.data.xmat[self._base_body].reshape(3, 3)
+        wz = float(R[2] @ v[b + 3: b + 6])
+        return np.array([v[b], v[b + 1], wz])
+
+    def base_twist(self) -> np.ndarray:
+        """(vx, vy, ωz) of base_link in the body frame (m/s, m/s, rad/s)."""
+        vel = self.base_velocity()
+        yaw = self.base_pose()[2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1], vel[2]])
+
+    def wheel_speeds(self) -> np.ndarray:
+        """Wheel angular velocities (rad/s, FL, FR, RL, RR); ideal model: J_bᵀ·ν."""
+        if self.ideal:
+            return self.mapping.wheel_speeds(self.base_twist())
+        return self.data.qvel[self._wheel_dof].copy()
+
+    def wheel_positions(self) -> np.ndarray:
+        """Wheel angles (rad); ideal model: integrated from J_bᵀ·ν."""
+        if self.ideal:
+            return self.wheel_angles.copy()
+        return self.data.qpos[self._wheel_qpos].copy()
+
+    def arm_q(self) -> np.ndarray:
+        """Arm joint angles, zero-at-candle (rad)."""
+        return self.data.qpos[self._arm_qpos].copy() if self.n_arm else np.zeros(0)
+
+    def arm_qd(self) -> np.ndarray:
+        """Arm joint velocities (rad/s)."""
+        return self.data.qvel[self._arm_dof].copy() if self.n_arm else np.zeros(0)
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """End-effector position (m) and quaternion (w, x, y, z) in the world frame."""
+        d = self.data
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self._ee_site])
+        return d.site_xpos[self._ee_site].copy(), quat
+
+    def ee_velocity(self) -> np.ndarray:
+        """End-effector linear and angular velocity (world frame, 6)."""
+        jac = np.zeros((6, self.model.nv))
+        mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], self._ee_site)
+        return jac @ self.data.qvel
+
+    def applied_wheel_torques(self) -> np.ndarray:
+        """The wheel torques of the current command, after clipping (N·m)."""
+        return self._wheel_cmd.copy()
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
