@@ -1,0 +1,33 @@
+"""omni_gym: Gymnasium environments for the KUKA youBot omnidirectional mobile manipulator in MuJoCo.
+
+Importing the package registers the environments::
+
+    import gymnasium as gym
+    import omni_gym  # noqa: F401
+
+    env = gym.make("omni_gym/YoubotBaseTracking-v0", wheel_model="rollers")
+
+Layers, each importable on its own: :mod:`omni_gym.robot` (parameters, MJCF) →
+:mod:`omni_gym.mapping` (J_b, J_b⁺) → :mod:`omni_gym.plant` → :mod:`omni_gym.tasks` →
+:mod:`omni_gym.envs`.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+__version__ = "0.1.0"
+
+__all__ = ["__version__", "ENV_IDS"]
+
+ENV_IDS = ("omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0")
+
+_ENTRY_POINTS = {
+    "omni_gym/YoubotBaseTracking-v0": "omni_gym.envs.base_tracking_v0:YoubotBaseTrackingEnv",
+    "omni_gym/YoubotWholeBodyTracking-v0": "omni_gym.envs.whole_body_tracking_v0:YoubotWholeBodyTrackingEnv",
+}
+
+for _env_id, _entry in _ENTRY_POINTS.items():
+    if _env_id not in registry:
+        # Episodes end by simulated time inside the env (episode_duration), so no TimeLimit step count.
+        register(id=_env_id, entry_point=_entry, max_episode_steps=None)

@@ -104,7 +104,7 @@ class YoubotPlant:
             self._arm_act = np.array([m.actuator(n).id for n in names])
         self._ee_site = m.site("ee").id
         self._base_body = m.body("base_link").id
-        self.wheel_angles = np.zeros(4)
+        self._healthy = True
         self._wheel_cmd = np.zeros(4)
         if not self.ideal:
             self._settle()
@@ -148,7 +148,7 @@ class YoubotPlant:
             d.qpos[a + 3: a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         if self.n_arm:
             d.qpos[self._arm_qpos] = self.params.arm.home_q if arm_q is None else arm_q
-        self.wheel_angles[:] = 0.0
+        self._healthy = True
         self._wheel_cmd[:] = 0.0
         mujoco.mj_forward(m, d)
 
@@ -156,77 +156,80 @@ class YoubotPlant:
     def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None) -> None:
         """Command wheel torques (4, N·m) and arm torques (n_arm, N·m); both clipped at their limits."""
         d = self.data
-        tau = np.clip(wheel_torques, -self.wheel_torque_limit, self.wheel_torque_limit)
+        lim = self.wheel_torque_limit
+        tau = np.minimum(np.maximum(wheel_torques, -lim), lim)
         self._wheel_cmd[:] = tau
         if self.ideal:
             if self._wheel_damping:
-                tau = tau - self._wheel_damping * self.wheel_speeds()
-            d.ctrl[self._wrench_act] = self.mapping.J_b @ tau
+                d.ctrl[self._wrench_act] = self.mapping.J_b @ (tau - self._wheel_damping * self.wheel_speeds())
+            else:
+                d.ctrl[self._wrench_act] = self.mapping.J_b @ tau
         else:
             d.ctrl[self._wheel_act] = tau
         if self.n_arm and arm_torques is not None:
-            d.ctrl[self._arm_act] = np.clip(arm_torques, -self.arm_torque_limits, self.arm_torque_limits)
+            lim = self.arm_torque_limits
+            d.ctrl[self._arm_act] = np.minimum(np.maximum(arm_torques, -lim), lim)
 
     def step(self, n: int = 1) -> bool:
-        """Advance ``n`` physics steps with the current command. Returns False if the state diverged."""
+        """Advance ``n`` physics steps with the current command. Returns False if the state diverged.
+
+        MuJoCo resets the data (time back to 0) when the state goes bad (mjWARN_BADQACC etc.): the
+        step is unhealthy when simulated time did not advance by n·dt, or the state is not finite.
+        """
         m, d = self.model, self.data
-        if self.ideal:
-            w0 = self.wheel_speeds()
-            mujoco.mj_step(m, d, nstep=n)
-            self.wheel_angles += 0.5 * (w0 + self.wheel_speeds()) * (n * m.opt.timestep)
-        else:
-            mujoco.mj_step(m, d, nstep=n)
-        return self.healthy()
+        t_end = d.time + n * m.opt.timestep
+        mujoco.mj_step(m, d, nstep=n)
+        # mj_step leaves positions and Jacobians at the state before its last integration: refresh them
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        self._healthy = abs(d.time - t_end) < 1e-6 * m.opt.timestep + 1e-12
+        return self._healthy
 
     def healthy(self) -> bool:
-        """False when MuJoCo reported a bad state or the state is no longer finite."""
+        """False when the last step diverged or the state is no longer finite."""
         d = self.data
-        w = d.warning
-        if (w[mujoco.mjtWarning.mjWARN_BADQACC].number or w[mujoco.mjtWarning.mjWARN_BADQPOS].number
-                or w[mujoco.mjtWarning.mjWARN_BADQVEL].number):
-            return False
-        return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+        return self._healthy and bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
 
     # ------------------------------------------------------------------ state
+    def planar_state(self) -> tuple[float, float, float, float, float, float]:
+        """(x, y, ψ, ẋ, ẏ, ψ̇) of base_link: world frame, ψ in (−π, π], as Python floats."""
+        a, b = self._base_qpos, self._base_dof
+        if self.ideal:
+            x, y, yaw = self.data.qpos[a: a + 3].tolist()
+            vx, vy, wz = self.data.qvel[b: b + 3].tolist()
+            return x, y, math.remainder(yaw, 2 * math.pi), vx, vy, wz
+        x, y, _, qw, qx, qy, qz = self.data.qpos[a: a + 7].tolist()
+        vx, vy, _, wx, wy, wz = self.data.qvel[b: b + 6].tolist()
+        yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        # free joint: angular velocity in the body frame; world z component = third row of R
+        wz_world = 2 * (qx * qz - qw * qy) * wx + 2 * (qy * qz + qw * qx) * wy + (1 - 2 * (qx * qx + qy * qy)) * wz
+        return x, y, yaw, vx, vy, wz_world
+
     def base_pose(self) -> np.ndarray:
         """(x, y, yaw) of base_link in the world (m, m, rad), yaw in (−π, π]."""
-        q = self.data.qpos
-        a = self._base_qpos
-        if self.ideal:
-            yaw = math.remainder(q[a + 2], 2 * math.pi)
-            return np.array([q[a], q[a + 1], yaw])
-        w, x, y, z = q[a + 3: a + 7]
-        return np.array([q[a], q[a + 1], math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
+        return np.array(self.planar_state()[:3])
 
     def base_velocity(self) -> np.ndarray:
         """(ẋ, ẏ, ψ̇): time derivative of the planar pose, world frame (m/s, m/s, rad/s)."""
-        v = self.data.qvel
-        b = self._base_dof
-        if self.ideal:
-            return v[b: b + 3].copy()
-        # free joint: linear velocity in the world frame, angular velocity in the body frame
-        R = self.data.xmat[self._base_body].reshape(3, 3)
-        wz = float(R[2] @ v[b + 3: b + 6])
-        return np.array([v[b], v[b + 1], wz])
+        return np.array(self.planar_state()[3:])
 
     def base_twist(self) -> np.ndarray:
         """(vx, vy, ωz) of base_link in the body frame (m/s, m/s, rad/s)."""
-        vel = self.base_velocity()
-        yaw = self.base_pose()[2]
+        _, _, yaw, vx, vy, wz = self.planar_state()
         c, s = math.cos(yaw), math.sin(yaw)
-        return np.array([c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1], vel[2]])
+        return np.array([c * vx + s * vy, -s * vx + c * vy, wz])
 
     def wheel_speeds(self) -> np.ndarray:
         """Wheel angular velocities (rad/s, FL, FR, RL, RR); ideal model: J_bᵀ·ν."""
         if self.ideal:
             return self.mapping.wheel_speeds(self.base_twist())
-        return self.data.qvel[self._wheel_dof].copy()
+        return self.data.qvel[self._wheel_dof]
 
     def wheel_positions(self) -> np.ndarray:
-        """Wheel angles (rad); ideal model: integrated from J_bᵀ·ν."""
+        """Wheel angles (rad). Rollers model only: the ideal model has no wheel joints."""
         if self.ideal:
-            return self.wheel_angles.copy()
-        return self.data.qpos[self._wheel_qpos].copy()
+            raise AttributeError("the ideal wheel model has no wheel joints (its wheels are visuals)")
+        return self.data.qpos[self._wheel_qpos]
 
     def arm_q(self) -> np.ndarray:
         """Arm joint angles, zero-at-candle (rad)."""

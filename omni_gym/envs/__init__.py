@@ -1,0 +1,1 @@
+"""The omni_gym environments, one per file (imported lazily by ``gymnasium.make``)."""

@@ -1,0 +1,207 @@
+"""omni_gym/YoubotBaseTracking-v0: the youBot's omnidirectional vehicle tracking the paper's §6 path."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import EzPickle
+
+from omni_gym.envs.youbot_env import YoubotEnv
+from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
+from omni_gym.tasks import BaseTrackingTask
+
+__all__ = ["YoubotBaseTrackingEnv", "BASE_OBSERVATION_STRUCTURE"]
+
+BASE_OBSERVATION_STRUCTURE: dict[str, int] = {
+    "base_pose": 3,
+    "base_velocity": 3,
+    "base_twist": 3,
+    "wheel_velocities": 4,
+    "reference_position": 3,
+    "reference_velocity": 3,
+    "reference_acceleration": 3,
+    "pose_error": 3,
+    "velocity_error": 3,
+}
+
+
+class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
+    r"""The vehicle alone tracks a planar reference: the experiment of the paper's §6.
+
+    ## Description
+    The KUKA youBot's mecanum-wheeled base, arm welded in a fixed pose (the paper's experiment had the
+    arm mounted but not controlled), follows a reference pose x_d = (x, y, ψ) in three stages:
+
+    1. until t = 25 s the lemniscate x_d = [2 sin(t/2), sin t, 0];
+    2. then regulation to x_d = [0, 0, 0];
+    3. once the base is back within ``origin_tolerance`` of the origin, the circle x_d = [cos t, sin t, 0]
+       (t is the episode time, as in the paper, so the reference jumps 1 m at the switch).
+
+    The base starts at rest at the origin (plus ``reset_noise_scale`` uniform noise on x, y, ψ); the
+    reference starts moving at 1 m/s in x and y, so the first second is a catch-up transient.
+
+    ## Action space
+    ``Box(-1, 1, (3,), float32)`` in the default ``action_mode="wrench"``:
+
+    | index | action | unit at ±1 (default limits) |
+    |---|---|---|
+    | 0 | body force Fx (forward) | ±421 N (4·τ_max/r) |
+    | 1 | body force Fy (left) | ±421 N |
+    | 2 | body moment Mz | ±162 N·m (4·τ_max·(a+b)/r) |
+
+    The wrench goes through J_b⁺ to the four wheel torques; if one would exceed τ_max = 5 N·m, all four
+    are scaled down together (``info["action_clipped"]``, ``info["torque_scale"]``). With
+    ``action_mode="wheel_torque"`` the action is ``Box(-1, 1, (4,))``: wheel torques FL, FR, RL, RR, ±τ_max.
+
+    ## Observation space
+    ``Box(-1e4, 1e4, (28,), float64)``, structure in ``observation_structure``:
+
+    | slice | name | content | unit |
+    |---|---|---|---|
+    | 0:3 | base_pose | x, y, ψ (world) | m, m, rad |
+    | 3:6 | base_velocity | ẋ, ẏ, ψ̇ (world) | m/s, rad/s |
+    | 6:9 | base_twist | vx, vy, ωz (body frame) | m/s, rad/s |
+    | 9:13 | wheel_velocities | FL, FR, RL, RR | rad/s |
+    | 13:16 | reference_position | x_d, y_d, ψ_d | m, rad |
+    | 16:19 | reference_velocity | ẋ_d, ẏ_d, ψ̇_d | m/s, rad/s |
+    | 19:22 | reference_acceleration | ẍ_d, ÿ_d, ψ̈_d | m/s², rad/s² |
+    | 22:25 | pose_error | x − x_d, y − y_d, wrap(ψ − ψ_d) | m, rad |
+    | 25:28 | velocity_error | ẋ − ẋ_d, ẏ − ẏ_d, ψ̇ − ψ̇_d | m/s, rad/s |
+
+    ## Rewards
+    reward = reward_position + reward_orientation + reward_effort + reward_divergence, with
+    reward_position = −``position_weight``·‖(e_x, e_y)‖, reward_orientation = −``orientation_weight``·|e_ψ|,
+    reward_effort = −``effort_weight``·mean(a²) over the (clipped) normalised action, and
+    reward_divergence = −``divergence_penalty`` on the step where the simulation diverged, else 0.
+
+    ## Episode end
+    Truncated after ``episode_duration`` seconds of simulated time. Terminated only if the physics
+    diverges (``info["diverged"]``); the last finite observation is returned then.
+
+    ## Info
+    ``generalized_force`` (Fx, Fy, Mz applied), ``wheel_torques`` (4, N·m), ``base_pose``, ``base_twist``,
+    ``reference`` (x_d), ``stage``, ``position_error`` (m), ``orientation_error`` (rad),
+    ``action_clipped``, ``torque_scale``, ``diverged``, ``time`` and the ``reward_*`` terms.
+
+    ## Arguments
+    | argument | default | meaning |
+    |---|---|---|
+    | wheel_model | "rollers" | "rollers" (roller contacts) or "ideal" (F = J_b τ on planar joints) |
+    | action_mode | "wrench" | "wrench" or "wheel_torque" |
+    | frame_skip | 5 | physics steps per control step (control period = frame_skip·physics_dt = 10 ms) |
+    | physics_dt | 0.002 | physics step (s) |
+    | episode_duration | 45.0 | s of simulated time (4500 steps by default) |
+    | tracking_end | 25.0 | end of the lemniscate stage (s) |
+    | origin_tolerance | 0.01 | distance to the origin that starts the circle stage (m) |
+    | arm_q | candle | zero-at-candle angles of the welded arm (rad) |
+    | position_weight | 1.0 | per m of position error |
+    | orientation_weight | 0.5 | per rad of yaw error |
+    | effort_weight | 0.01 | per unit mean squared normalised action |
+    | divergence_penalty | 100.0 | one-off penalty when the physics diverges |
+    | reset_noise_scale | 0.01 | half-width of the uniform noise on the initial x, y (m) and ψ (rad) |
+    | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
+
+    ## Version history
+    - v0: initial release (omni_gym 0.1.0).
+    """
+
+    _reward_keys = ("reward_position", "reward_orientation", "reward_effort")
+
+    def __init__(
+        self,
+        wheel_model: str = "rollers",
+        action_mode: str = "wrench",
+        frame_skip: int = 5,
+        physics_dt: float = 0.002,
+        episode_duration: float = 45.0,
+        tracking_end: float = 25.0,
+        origin_tolerance: float = 0.01,
+        arm_q: tuple[float, ...] | None = None,
+        position_weight: float = 1.0,
+        orientation_weight: float = 0.5,
+        effort_weight: float = 0.01,
+        divergence_penalty: float = 100.0,
+        reset_noise_scale: float = 0.01,
+        params: YoubotParams = DEFAULT_PARAMS,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera_name: str | None = "track",
+    ) -> None:
+        EzPickle.__init__(
+            self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, tracking_end,
+            origin_tolerance, arm_q, position_weight, orientation_weight, effort_weight,
+            divergence_penalty, reset_noise_scale, params, render_mode, width, height, camera_name,
+        )
+        if arm_q is not None:
+            params = _with_home(params, arm_q)
+        super().__init__(
+            arm="fixed", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
+            physics_dt=physics_dt, episode_duration=episode_duration,
+            reset_noise_scale=reset_noise_scale, divergence_penalty=divergence_penalty, params=params,
+            reference_markers=1, render_mode=render_mode, width=width, height=height,
+            camera_name=camera_name,
+        )
+        self.task = BaseTrackingTask(tracking_end, origin_tolerance)
+        self.position_weight = float(position_weight)
+        self.orientation_weight = float(orientation_weight)
+        self.effort_weight = float(effort_weight)
+        self.observation_structure = dict(BASE_OBSERVATION_STRUCTURE)
+        n_obs = sum(self.observation_structure.values())
+        self.observation_space = self._observation_space(n_obs)
+        self._ref = None
+
+    # ------------------------------------------------------------------ task hooks
+    def _reset_task(self) -> None:
+        self.task.reset()
+
+    def _observe(self) -> np.ndarray:
+        p = self.plant
+        x, y, yaw, vx, vy, wz = p.planar_state()
+        ref = self.task.reference(p.data.time, (x, y))
+        e, de = self.task.errors((x, y, yaw), (vx, vy, wz), ref)
+        c, s = math.cos(yaw), math.sin(yaw)
+        bvx, bvy = c * vx + s * vy, -s * vx + c * vy
+        wheels = p.mapping.wheel_speeds((bvx, bvy, wz)).tolist() if p.ideal else p.data.qvel[p._wheel_dof].tolist()
+        self._ref, self._err = ref, e
+        return np.array([x, y, yaw, vx, vy, wz, bvx, bvy, wz, *wheels, *ref.position, *ref.velocity,
+                         *ref.acceleration, *e, *de])
+
+    def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
+        e = self._err
+        pos_err = math.hypot(e[0], e[1])
+        ori_err = abs(e[2])
+        a = applied["clipped_action"]
+        rewards = {
+            "reward_position": -self.position_weight * pos_err,
+            "reward_orientation": -self.orientation_weight * ori_err,
+            "reward_effort": -self.effort_weight * float(a @ a) / a.size,
+        }
+        info = {
+            "base_pose": obs[0:3],
+            "base_twist": obs[6:9],
+            "reference": np.array(self._ref.position),
+            "stage": self._ref.stage,
+            "position_error": pos_err,
+            "orientation_error": ori_err,
+            "time": self.plant.time,
+        }
+        return rewards, info
+
+    def _reset_info(self) -> dict[str, Any]:
+        return {"base_pose": self.plant.base_pose(), "reference": np.array(self._ref.position),
+                "stage": self._ref.stage, "time": self.plant.time}
+
+    def _marker_positions(self) -> list[np.ndarray]:
+        return [np.array([self._ref.position[0], self._ref.position[1], 0.01])]
+
+
+def _with_home(params: YoubotParams, arm_q: tuple[float, ...]) -> YoubotParams:
+    import dataclasses
+
+    q = tuple(float(v) for v in arm_q)
+    if len(q) != params.arm.n_joints:
+        raise ValueError(f"arm_q must have {params.arm.n_joints} entries, got {len(q)}")
+    return dataclasses.replace(params, arm=dataclasses.replace(params.arm, home_q=q))

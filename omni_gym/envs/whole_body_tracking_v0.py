@@ -1,0 +1,223 @@
+"""omni_gym/YoubotWholeBodyTracking-v0: the youBot's end effector driven by base and arm (paper §5)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import EzPickle
+
+from omni_gym.envs.youbot_env import YoubotEnv
+from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
+from omni_gym.tasks import WholeBodyTask, quat_error
+
+__all__ = ["YoubotWholeBodyTrackingEnv", "WHOLE_BODY_OBSERVATION_STRUCTURE"]
+
+WHOLE_BODY_OBSERVATION_STRUCTURE: dict[str, int] = {
+    "q": 8,
+    "qdot": 8,
+    "base_twist": 3,
+    "wheel_velocities": 4,
+    "ee_position": 3,
+    "ee_quat": 4,
+    "ee_velocity": 6,
+    "reference_position": 3,
+    "reference_quat": 4,
+    "reference_velocity": 6,
+    "reference_acceleration": 6,
+    "position_error": 3,
+    "orientation_error": 3,
+    "velocity_error": 6,
+}
+
+
+class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
+    r"""Base and arm together place the end effector: the simulation of the paper's §5.
+
+    ## Description
+    The generalized coordinates are q = (x, y, ψ, q1 … q5): the planar base pose and the five arm joints
+    (zero at the "candle" pose, arm straight up, where the end-effector frame is aligned with the
+    base frame). The end effector (tool tip, site ``ee``) follows
+
+    1. for t ≤ 15 s the setpoint p = [5, 3, 0.4] m, θ = [0.7065, 0, 0.7065, 0] (90° about y);
+    2. then the lemniscate p = [4 + 2 sin(t/2), 4 + sin t, 0.4] with θ = [1, 0, 0, 0].
+
+    The robot starts at rest at the origin in the candle pose (the paper's x0), with
+    ``reset_noise_scale`` uniform noise on the base pose and joint angles.
+
+    ## Action space
+    ``Box(-1, 1, (8,), float32)`` in ``action_mode="wrench"``: indices 0–2 the body wrench (Fx, Fy, Mz)
+    scaled as in YoubotBaseTracking-v0 (±421 N, ±421 N, ±162 N·m), mapped through J_b⁺ to the wheels;
+    indices 3–7 the arm joint torques, ±(9.5, 9.5, 6, 2, 1) N·m. ``action_mode="wheel_torque"``:
+    ``Box(-1, 1, (9,))``, four wheel torques (±5 N·m) then the five arm torques.
+
+    ## Observation space
+    ``Box(-1e4, 1e4, (67,), float64)``, in the order of ``observation_structure``:
+
+    | name | size | content | unit |
+    |---|---|---|---|
+    | q | 8 | x, y, ψ, q1…q5 | m, rad |
+    | qdot | 8 | ẋ, ẏ, ψ̇ (world), q̇1…q̇5 | m/s, rad/s |
+    | base_twist | 3 | vx, vy, ωz (body frame) | m/s, rad/s |
+    | wheel_velocities | 4 | FL, FR, RL, RR | rad/s |
+    | ee_position | 3 | tool tip, world | m |
+    | ee_quat | 4 | w, x, y, z (w ≥ 0), world | – |
+    | ee_velocity | 6 | linear, angular, world | m/s, rad/s |
+    | reference_position | 3 | p_d | m |
+    | reference_quat | 4 | θ_d | – |
+    | reference_velocity | 6 | ṗ_d, ω_d | m/s, rad/s |
+    | reference_acceleration | 6 | p̈_d, ω̇_d | m/s², rad/s² |
+    | position_error | 3 | p − p_d | m |
+    | orientation_error | 3 | log(θ ⊗ θ_d⁻¹), world | rad |
+    | velocity_error | 6 | ee_velocity − reference_velocity | m/s, rad/s |
+
+    ## Rewards
+    reward = reward_position + reward_orientation + reward_effort + reward_divergence:
+    −``position_weight``·‖p − p_d‖, −``orientation_weight``·angle(θ, θ_d), −``effort_weight``·mean(a²),
+    and −``divergence_penalty`` on the step where the simulation diverged.
+
+    ## Episode end
+    Truncated after ``episode_duration`` s (3000 steps by default: 15 s setpoint, 15 s tracking).
+    Terminated only if the physics diverges (``info["diverged"]``).
+
+    ## Info
+    As YoubotBaseTracking-v0, plus ``ee_position``, ``ee_quat``, ``arm_torques``; ``reference`` is
+    p_d and ``generalized_force`` has 8 entries (Fx, Fy, Mz, τ_q).
+
+    ## Arguments
+    | argument | default | meaning |
+    |---|---|---|
+    | wheel_model | "rollers" | "rollers" or "ideal" |
+    | action_mode | "wrench" | "wrench" or "wheel_torque" |
+    | frame_skip | 5 | physics steps per control step (10 ms) |
+    | physics_dt | 0.002 | physics step (s) |
+    | episode_duration | 30.0 | s of simulated time |
+    | regulation_end | 15.0 | end of the setpoint stage (s) |
+    | setpoint, setpoint_quat | (5, 3, 0.4), (0.7065, 0, 0.7065, 0) | stage-1 target |
+    | tracking_height, tracking_quat | 0.4, (1, 0, 0, 0) | stage-2 height and orientation |
+    | position_weight | 1.0 | per m |
+    | orientation_weight | 0.2 | per rad |
+    | effort_weight | 0.01 | per unit mean squared normalised action |
+    | divergence_penalty | 100.0 | one-off penalty |
+    | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad) |
+    | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
+
+    ## Version history
+    - v0: initial release (omni_gym 0.1.0).
+    """
+
+    _reward_keys = ("reward_position", "reward_orientation", "reward_effort")
+
+    def __init__(
+        self,
+        wheel_model: str = "rollers",
+        action_mode: str = "wrench",
+        frame_skip: int = 5,
+        physics_dt: float = 0.002,
+        episode_duration: float = 30.0,
+        regulation_end: float = 15.0,
+        setpoint: tuple[float, float, float] = (5.0, 3.0, 0.4),
+        setpoint_quat: tuple[float, float, float, float] = (0.7065, 0.0, 0.7065, 0.0),
+        tracking_height: float = 0.4,
+        tracking_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+        position_weight: float = 1.0,
+        orientation_weight: float = 0.2,
+        effort_weight: float = 0.01,
+        divergence_penalty: float = 100.0,
+        reset_noise_scale: float = 0.01,
+        params: YoubotParams = DEFAULT_PARAMS,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera_name: str | None = "track",
+    ) -> None:
+        EzPickle.__init__(
+            self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, regulation_end,
+            setpoint, setpoint_quat, tracking_height, tracking_quat, position_weight,
+            orientation_weight, effort_weight, divergence_penalty, reset_noise_scale, params,
+            render_mode, width, height, camera_name,
+        )
+        super().__init__(
+            arm="joints", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
+            physics_dt=physics_dt, episode_duration=episode_duration,
+            reset_noise_scale=reset_noise_scale, divergence_penalty=divergence_penalty, params=params,
+            reference_markers=1, render_mode=render_mode, width=width, height=height,
+            camera_name=camera_name,
+        )
+        self.task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
+        self.position_weight = float(position_weight)
+        self.orientation_weight = float(orientation_weight)
+        self.effort_weight = float(effort_weight)
+        self.observation_structure = dict(WHOLE_BODY_OBSERVATION_STRUCTURE)
+        n_obs = sum(self.observation_structure.values())
+        self.observation_space = self._observation_space(n_obs)
+        self._obs = np.zeros(n_obs)
+
+    # ------------------------------------------------------------------ task hooks
+    def _reset_task(self) -> None:
+        self.task.reset()
+
+    def _observe(self) -> np.ndarray:
+        p = self.plant
+        pose = p.base_pose()
+        vel = p.base_velocity()
+        ee_pos, ee_quat = p.ee_pose()
+        if ee_quat[0] < 0:
+            ee_quat = -ee_quat
+        ee_vel = p.ee_velocity()
+        ref = self.task.reference(p.time)
+        e_pos = ee_pos - ref.position
+        e_ori = quat_error(ee_quat, ref.quat)
+        o = self._obs
+        o[0:3] = pose
+        o[3:8] = p.data.qpos[p._arm_qpos]
+        o[8:11] = vel
+        o[11:16] = p.data.qvel[p._arm_dof]
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        o[16] = c * vel[0] + s * vel[1]
+        o[17] = -s * vel[0] + c * vel[1]
+        o[18] = vel[2]
+        o[19:23] = p.wheel_speeds() if p.ideal else p.data.qvel[p._wheel_dof]
+        o[23:26] = ee_pos
+        o[26:30] = ee_quat
+        o[30:36] = ee_vel
+        o[36:39] = ref.position
+        o[39:43] = ref.quat
+        o[43:49] = ref.velocity
+        o[49:55] = ref.acceleration
+        o[55:58] = e_pos
+        o[58:61] = e_ori
+        o[61:67] = ee_vel - ref.velocity
+        self._ref, self._pose = ref, pose
+        self._ee = (ee_pos, ee_quat)
+        self._e_pos, self._e_ori = e_pos, e_ori
+        return o.copy()
+
+    def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
+        pos_err = float(np.linalg.norm(self._e_pos))
+        ori_err = float(np.linalg.norm(self._e_ori))
+        a = applied["clipped_action"]
+        rewards = {
+            "reward_position": -self.position_weight * pos_err,
+            "reward_orientation": -self.orientation_weight * ori_err,
+            "reward_effort": -self.effort_weight * float(a @ a) / a.size,
+        }
+        info = {
+            "base_pose": self._pose,
+            "base_twist": obs[16:19].copy(),
+            "ee_position": self._ee[0],
+            "ee_quat": self._ee[1],
+            "reference": self._ref.position,
+            "stage": self._ref.stage,
+            "position_error": pos_err,
+            "orientation_error": ori_err,
+            "time": self.plant.time,
+        }
+        return rewards, info
+
+    def _reset_info(self) -> dict[str, Any]:
+        return {"base_pose": self._pose, "ee_position": self._ee[0], "reference": self._ref.position,
+                "stage": self._ref.stage, "time": self.plant.time}
+
+    def _marker_positions(self) -> list[np.ndarray]:
+        return [self._ref.position]

@@ -1,0 +1,256 @@
+"""Shared machinery of the youBot environments: action mapping, stepping, rendering, bad input.
+
+Each environment (one per file, as in Gymnasium's MuJoCo envs) subclasses :class:`YoubotEnv` and adds
+its task, observation and reward. The action goes through one path:
+
+``"wrench"`` mode (default)
+    normalised action → generalized base force F = a ⊙ F_max (Fx, Fy in N, Mz in N·m) and arm
+    torques τ_q = a ⊙ τ_q,max → wheel torques τ_m = J_b⁺ F (eq. 34) → if any |τ_m,i| exceeds the wheel
+    limit, τ_m is scaled down as a whole (keeping the wrench's direction; ``info["action_clipped"]``,
+    ``info["torque_scale"]``) → plant.
+``"wheel_torque"`` mode
+    normalised action → wheel torques τ_m = a ⊙ τ_max (and arm torques) → plant.
+
+F_max is what the wheels can deliver along each axis alone: 4·τ_max/r for Fx and Fy, and
+4·τ_max·(a+b)/r for Mz. ``info["generalized_force"]`` is what was actually applied: J_b τ_m and τ_q.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import os
+import sys
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from omni_gym.plant import YoubotPlant
+from omni_gym.robot.mjcf import WHEEL_MODELS
+from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
+
+__all__ = ["ACTION_MODES", "YoubotEnv"]
+
+ACTION_MODES = ("wrench", "wheel_torque")
+
+OBS_BOUND = 1.0e4
+"""Every observation entry lies in [−OBS_BOUND, OBS_BOUND] (SI units); beyond it the state counts as
+diverged. Finite bounds keep Gymnasium's and SB3's checkers quiet; real values are far inside."""
+
+DEFAULT_CAMERA_CONFIG = {"distance": 4.0, "elevation": -30.0, "azimuth": 135.0, "lookat": np.zeros(3)}
+
+
+class YoubotEnv(gym.Env, abc.ABC):
+    """Base class: a :class:`YoubotPlant`, the action path above, rendering and input checks.
+
+    Subclasses set ``self.observation_space`` and implement ``_reset_task``, ``_observe`` and
+    ``_task_step`` (reward terms and info of the new state).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 100}
+
+    def __init__(
+        self,
+        *,
+        arm: str,
+        wheel_model: str = "rollers",
+        action_mode: str = "wrench",
+        frame_skip: int = 5,
+        physics_dt: float = 0.002,
+        episode_duration: float = 30.0,
+        reset_noise_scale: float = 0.01,
+        divergence_penalty: float = 100.0,
+        params: YoubotParams = DEFAULT_PARAMS,
+        reference_markers: int = 1,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera_name: str | None = "track",
+    ) -> None:
+        if wheel_model not in WHEEL_MODELS:
+            raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r}; valid: {', '.join(ACTION_MODES)}")
+        if not (isinstance(frame_skip, (int, np.integer)) and frame_skip >= 1):
+            raise ValueError(f"frame_skip must be an integer ≥ 1, got {frame_skip!r}")
+        if not physics_dt > 0:
+            raise ValueError(f"physics_dt must be positive, got {physics_dt!r}")
+        if not episode_duration > 0:
+            raise ValueError(f"episode_duration must be positive, got {episode_duration!r}")
+        if not reset_noise_scale >= 0:
+            raise ValueError(f"reset_noise_scale must be ≥ 0, got {reset_noise_scale!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
+        self.wheel_model = wheel_model
+        self.action_mode = action_mode
+        self.frame_skip = int(frame_skip)
+        self.episode_duration = float(episode_duration)
+        self.reset_noise_scale = float(reset_noise_scale)
+        self.divergence_penalty = float(divergence_penalty)
+        self.params = dataclasses.replace(params, timestep=float(physics_dt))
+        self.plant = YoubotPlant(self.params, wheel_model, arm, reference_markers=reference_markers)
+        self.model, self.data = self.plant.model, self.plant.data
+        self.dt = self.frame_skip * self.plant.dt
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+
+        b = self.params.base
+        tau_max = b.wheel_torque_limit
+        self.n_arm = self.plant.n_arm
+        lever = abs(b.wheel_positions[0][0]) + abs(b.wheel_positions[0][1])
+        self.wrench_scale = np.array([4 * tau_max / b.wheel_radius, 4 * tau_max / b.wheel_radius,
+                                      4 * tau_max * lever / b.wheel_radius])
+        """F_max: (Fx, Fy, Mz) of action ±1 in wrench mode (N, N, N·m)."""
+        arm_scale = self.plant.arm_torque_limits
+        if action_mode == "wrench":
+            self.action_scale = np.concatenate([self.wrench_scale, arm_scale])
+        else:
+            self.action_scale = np.concatenate([np.full(4, tau_max), arm_scale])
+        self._jb_pinv = self.plant.mapping.J_b_pinv
+        self._jb = self.plant.mapping.J_b
+        self._tau_max = tau_max
+        n_act = self.action_scale.size
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+
+        self.render_mode = render_mode
+        self.width, self.height, self.camera_name = width, height, camera_name
+        self._renderer = None
+        self._mocap = [self.model.body(f"ref_{k}").mocapid[0] for k in range(reference_markers)]
+        self._last_obs: np.ndarray | None = None
+        self._elapsed = 0.0
+
+    # ------------------------------------------------------------------ action path
+    def _check_action(self, action: Any) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"action must be numeric with shape {self.action_space.shape}: {err}") from None
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"action has non-finite entries at indices {bad}: {a[bad].tolist()}")
+        return a
+
+    def _apply_action(self, action: np.ndarray) -> dict[str, Any]:
+        """Map a normalised action to wheel and arm torques and command the plant."""
+        a = np.minimum(np.maximum(action, -1.0), 1.0)
+        clipped = bool((a != action).any())
+        cmd = a * self.action_scale
+        scale = 1.0
+        if self.action_mode == "wrench":
+            tau = self._jb_pinv @ cmd[:3]
+            peak = float(np.abs(tau).max())
+            if peak > self._tau_max:
+                scale = self._tau_max / peak
+                tau *= scale
+                clipped = True
+            arm = cmd[3:]
+        else:
+            tau = cmd[:4]
+            arm = cmd[4:]
+        self.plant.set_torques(tau, arm if self.n_arm else None)
+        return {"wheel_torques": tau, "arm_torques": arm, "action_clipped": clipped, "torque_scale": scale,
+                "clipped_action": a}
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; this environment takes none")
+        noise = self.reset_noise_scale
+        rng = self.np_random
+        pose = rng.uniform(-noise, noise, size=3)
+        arm_q = None
+        if self.n_arm:
+            arm_q = np.asarray(self.params.arm.home_q) + rng.uniform(-noise, noise, size=self.n_arm)
+        self.plant.reset(pose, arm_q)
+        self._elapsed = 0.0
+        self._reset_task()
+        obs = self._observe()
+        self._last_obs = obs
+        return obs, self._reset_info()
+
+    def step(self, action: Any):
+        a = self._check_action(action)
+        applied = self._apply_action(a)
+        healthy = self.plant.step(self.frame_skip)
+        self._elapsed += self.dt
+        truncated = self._elapsed >= self.episode_duration - 1e-9
+        if healthy:
+            obs = self._observe()
+            healthy = bool(np.abs(obs).max() <= OBS_BOUND)
+        if not healthy:
+            # keep the last finite observation; the episode ends here
+            obs = self._last_obs
+            info = {"diverged": True, "reward_divergence": -self.divergence_penalty, **applied}
+            for k in self._reward_keys:
+                info[k] = 0.0
+            info["reward_divergence"] = -self.divergence_penalty
+            return obs, -self.divergence_penalty, True, False, info
+        rewards, info = self._task_step(obs, applied)
+        reward = float(sum(rewards.values()))
+        info.update(rewards)
+        info["reward_divergence"] = 0.0
+        info["diverged"] = False
+        info.update(applied)
+        info["generalized_force"] = np.concatenate([self._jb @ applied["wheel_torques"], applied["arm_torques"]])
+        self._last_obs = obs
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, False, truncated, info
+
+    # ------------------------------------------------------------------ subclass hooks
+    _reward_keys: tuple[str, ...] = ()
+    """Names of the ``reward_*`` terms the task reports (zeroed when the simulation diverges)."""
+
+    @abc.abstractmethod
+    def _reset_task(self) -> None:
+        """Reset the task's own state (reference stage) after the plant was reset."""
+
+    @abc.abstractmethod
+    def _observe(self) -> np.ndarray:
+        """The observation of the current state (also caches the reference of this instant)."""
+
+    @abc.abstractmethod
+    def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
+        """Reward terms ``{"reward_*": value}`` and task info for the state just observed (``obs``);
+        ``applied`` is the action path's output (``clipped_action``, ``wheel_torques``...)."""
+
+    def _reset_info(self) -> dict[str, Any]:
+        return {}
+
+    def _marker_positions(self) -> list[np.ndarray]:
+        return []
+
+    # ------------------------------------------------------------------ rendering
+    def _update_markers(self) -> None:
+        for mocap, pos in zip(self._mocap, self._marker_positions(), strict=False):
+            self.data.mocap_pos[mocap] = pos
+
+    def _observation_space(self, n: int) -> spaces.Box:
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n,), dtype=np.float64)
+
+    def render(self):
+        if self.render_mode == "human" and sys.platform.startswith("linux") and not os.environ.get("DISPLAY") \
+                and not os.environ.get("WAYLAND_DISPLAY"):
+            raise RuntimeError("render_mode='human' needs a display (DISPLAY is not set); on a headless "
+                               "machine use render_mode='rgb_array' with MUJOCO_GL=egl or osmesa")
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode to gymnasium.make")
+            return None
+        if self._renderer is None:
+            from gymnasium.envs.mujoco.mujoco_rendering import MujocoRenderer
+
+            self._renderer = MujocoRenderer(self.model, self.data, DEFAULT_CAMERA_CONFIG, self.width,
+                                            self.height, camera_name=self.camera_name)
+        self._update_markers()
+        mujoco.mj_kinematics(self.model, self.data)  # place the reference markers just moved
+        return self._renderer.render(self.render_mode)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

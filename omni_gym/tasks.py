@@ -1,0 +1,184 @@
+"""The paper's tasks: references, tracking errors and reward terms, separate from the physics.
+
+- :class:`BaseTrackingTask`: the vehicle experiment of §6 (three stages: lemniscate, regulation to the
+  origin, circle).
+- :class:`WholeBodyTask`: the mobile-manipulator simulation of §5 (end-effector setpoint, then a
+  lemniscate at constant height and orientation).
+
+A task turns time (and, for the stage switch of §6, the robot's position) into a reference, and a state
+into errors and reward terms. Quaternions are (w, x, y, z).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "BaseReference",
+    "BaseTrackingTask",
+    "EEReference",
+    "WholeBodyTask",
+    "quat_mul",
+    "quat_conj",
+    "quat_error",
+    "wrap_angle",
+]
+
+
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to [−π, π]."""
+    return math.remainder(a, 2.0 * math.pi)
+
+
+def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product p ⊗ q, (w, x, y, z)."""
+    w1, x1, y1, z1 = p
+    w2, x2, y2, z2 = q
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def quat_error(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
+    """Orientation error as a rotation vector in the world frame: log(q ⊗ q_d⁻¹) (rad).
+
+    Its norm is the angle between the two orientations (≤ π, sign of q irrelevant). This replaces the
+    paper's e = x − x_d on quaternion components (eq. 40), which is not an orientation error: it
+    depends on the quaternion's sign and its components are not angles.
+    """
+    e = quat_mul(q, quat_conj(q_d))
+    if e[0] < 0.0:
+        e = -e
+    s = math.sqrt(e[1] * e[1] + e[2] * e[2] + e[3] * e[3])
+    if s < 1e-12:
+        return 2.0 * e[1:]
+    return (2.0 * math.atan2(s, e[0]) / s) * e[1:]
+
+
+# ----------------------------------------------------------------------------- vehicle task (§6)
+@dataclass
+class BaseReference:
+    """Reference of the planar pose (x, y, yaw): position, velocity, acceleration (tuples of 3 floats)."""
+
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+    acceleration: tuple[float, float, float]
+    stage: int
+
+
+class BaseTrackingTask:
+    """The vehicle experiment of §6, three stages.
+
+    1. t < ``tracking_end`` (25 s): x_d = [2 sin(t/2), sin t, 0], ẋ_d = [cos(t/2), cos t, 0],
+       ẍ_d = [−sin(t/2)/2, −sin t, 0].
+    2. Regulation to x_d = [0, 0, 0] until the base is back at the origin (within
+       ``origin_tolerance`` m).
+    3. The circle x_d = [cos t, sin t, 0] (t the episode time, as in the paper: the reference jumps
+       1 m when this stage starts).
+    """
+
+    def __init__(self, tracking_end: float = 25.0, origin_tolerance: float = 0.01) -> None:
+        if tracking_end < 0 or origin_tolerance <= 0:
+            raise ValueError("tracking_end must be ≥ 0 and origin_tolerance > 0")
+        self.tracking_end = float(tracking_end)
+        self.origin_tolerance = float(origin_tolerance)
+        self.stage = 1
+
+    def reset(self) -> None:
+        self.stage = 1
+
+    def reference(self, t: float, position: Sequence[float] | None = None) -> BaseReference:
+        """Reference at time t; ``position`` (x, y) of the base drives the stage 2 → 3 switch."""
+        if self.stage == 1 and t >= self.tracking_end:
+            self.stage = 2
+        if self.stage == 2 and position is not None and math.hypot(position[0], position[1]) < self.origin_tolerance:
+            self.stage = 3
+        return self.reference_at(t, self.stage)
+
+    @staticmethod
+    def reference_at(t: float, stage: int) -> BaseReference:
+        """Reference at time t in a given stage (pure function)."""
+        if stage == 1:
+            s2, c2, s, c = math.sin(t / 2), math.cos(t / 2), math.sin(t), math.cos(t)
+            return BaseReference((2 * s2, s, 0.0), (c2, c, 0.0), (-s2 / 2, -s, 0.0), 1)
+        if stage == 2:
+            return BaseReference((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 2)
+        s, c = math.sin(t), math.cos(t)
+        return BaseReference((c, s, 0.0), (-s, c, 0.0), (-c, -s, 0.0), 3)
+
+    @staticmethod
+    def errors(pose: Sequence[float], velocity: Sequence[float], ref: BaseReference) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(e, ė): pose error (x − x_d, y − y_d, wrap(ψ − ψ_d)) and its rate, world frame."""
+        p, v = ref.position, ref.velocity
+        e = (pose[0] - p[0], pose[1] - p[1], wrap_angle(pose[2] - p[2]))
+        de = (velocity[0] - v[0], velocity[1] - v[1], velocity[2] - v[2])
+        return e, de
+
+
+# ----------------------------------------------------------------------------- whole-body task (§5)
+@dataclass
+class EEReference:
+    """End-effector reference: position, quaternion, linear and angular velocity and acceleration."""
+
+    position: np.ndarray
+    quat: np.ndarray
+    velocity: np.ndarray
+    """(6,): linear then angular velocity, world frame."""
+    acceleration: np.ndarray
+    """(6,): linear then angular acceleration, world frame."""
+    stage: int
+
+
+class WholeBodyTask:
+    """The simulation of §5.
+
+    1. t ≤ ``regulation_end`` (15 s): setpoint p = [5, 3, 0.4] m, θ = [0.7065, 0, 0.7065, 0]
+       (normalised: 90° about y, the tool pointing forward).
+    2. Then the lemniscate p = [4 + 2 sin(t/2), 4 + sin t, 0.4] with θ = [1, 0, 0, 0].
+    """
+
+    def __init__(
+        self,
+        setpoint: tuple[float, float, float] = (5.0, 3.0, 0.4),
+        setpoint_quat: tuple[float, float, float, float] = (0.7065, 0.0, 0.7065, 0.0),
+        regulation_end: float = 15.0,
+        tracking_height: float = 0.4,
+        tracking_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+    ) -> None:
+        self.setpoint = np.asarray(setpoint, dtype=float)
+        self.setpoint_quat = self._unit(setpoint_quat)
+        self.regulation_end = float(regulation_end)
+        self.tracking_height = float(tracking_height)
+        self.tracking_quat = self._unit(tracking_quat)
+        if self.setpoint.shape != (3,):
+            raise ValueError(f"setpoint must have 3 entries, got {setpoint}")
+
+    @staticmethod
+    def _unit(q: tuple[float, ...]) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (4,) or not np.linalg.norm(q) > 0:
+            raise ValueError(f"a quaternion needs 4 entries, not all zero; got {q}")
+        return q / np.linalg.norm(q)
+
+    def reset(self) -> None:
+        pass
+
+    def reference(self, t: float) -> EEReference:
+        if t <= self.regulation_end:
+            return EEReference(self.setpoint.copy(), self.setpoint_quat.copy(), np.zeros(6), np.zeros(6), 1)
+        s2, c2, s, c = math.sin(t / 2), math.cos(t / 2), math.sin(t), math.cos(t)
+        p = np.array([4 + 2 * s2, 4 + s, self.tracking_height])
+        v = np.array([c2, c, 0.0, 0.0, 0.0, 0.0])
+        a = np.array([-s2 / 2, -s, 0.0, 0.0, 0.0, 0.0])
+        return EEReference(p, self.tracking_quat.copy(), v, a, 2)
