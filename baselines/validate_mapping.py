@@ -1,8 +1,8 @@
 """Validate the force mapping J_b⁺ in simulation: push tests on the rollers and the ideal plant.
 
 Each push applies constant wheel torques τ = J_b⁺·F from rest and compares the mean body-frame
-acceleration over the first 0.25 s with M_eff⁻¹·F (M_eff: planar inertia including the wheels' spin),
-then reads the yaw after 1 s against the same push on the ideal plant. Also prints both M_eff
+acceleration over the first 0.25 s with M_eff⁻¹·F (M_eff: planar inertia including the wheels'
+spin), then reads the yaw after 1 s against the same push on the ideal plant. Also prints both M_eff
 computations and the energy balance of a push. Exits with status 1 if any criterion fails.
 
     python -m baselines.validate_mapping
@@ -33,7 +33,7 @@ from omni_gym.validation import (
 @dataclass
 class Args:
     arm: str = "fixed"
-    """arm model: "fixed" (welded at home, the pose the limits are meant for) or "joints" (unactuated)"""
+    """arm model: "fixed" (welded at home, what the limits are for) or "joints" (unactuated)"""
     duration: float = 0.25
     """acceleration averaging window (s)"""
     yaw_duration: float = 1.0
@@ -79,8 +79,9 @@ if __name__ == "__main__":
         unwanted = "-" if r.wheel_model == "ideal" else f"{r.unwanted_yaw_deg:.3f}"
         checks = criteria(r)
         marks = ", ".join(f"{c.name.split(' [')[0]} {verdict(c.passed)}" for c in checks)
-        print(f"{r.wheel_model:<8} {r.label:<7} {vec(r.predicted_acc):<28} {vec(r.measured_acc):<28} "
-              f"{ratio:>7} {r.direction_error_deg:>8.3f} {unwanted:>9}  {marks}")
+        print(f"{r.wheel_model:<8} {r.label:<7} {vec(r.predicted_acc):<28} "
+              f"{vec(r.measured_acc):<28} {ratio:>7} {r.direction_error_deg:>8.3f} "
+              f"{unwanted:>9}  {marks}")
         failures += [f"{r.wheel_model} {r.label}: {c.name} = {c.value:.4g} > {c.limit:g}"
                      for c in checks if not c.passed]
     print("limits: rollers |ratio−1| ≤ 4 % (Fx, Fy), 6 % (Mz), direction ≤ 1°, unwanted yaw ≤ 1° "
@@ -95,6 +96,9 @@ if __name__ == "__main__":
     print(M_ideal)
     print("M_eff from the rollers model, Gᵀ M G with rollers frozen:")
     print(M_rollers)
+    print("difference ideal − rollers:")
+    with np.printoptions(precision=3, suppress=False):
+        print(M_ideal - M_rollers)
     spin, armature = wheel_spin_inertia(arm=args.arm)
     print("wheel spin part of Gᵀ M G (diagonal) vs ideal armature: "
           f"{vec(np.diag(spin))} vs {vec(np.diag(armature))}")

@@ -18,7 +18,7 @@ from gymnasium.envs.registration import register, registry
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "ENV_IDS"]
+__all__ = ["__version__", "ENV_IDS", "make_baseline"]
 
 ENV_IDS = ("omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0")
 
@@ -31,3 +31,13 @@ for _env_id, _entry in _ENTRY_POINTS.items():
     if _env_id not in registry:
         # Episodes end by simulated time inside the env (episode_duration), so no TimeLimit step count.
         register(id=_env_id, entry_point=_entry, max_episode_steps=None)
+
+
+def make_baseline(env, **gains):
+    """The paper's computed-torque controller for an omni_gym env, as a policy (obs → action).
+
+    See :func:`omni_gym.control.make_baseline`.
+    """
+    from omni_gym.control import make_baseline as _make_baseline
+
+    return _make_baseline(env, **gains)

@@ -82,6 +82,7 @@ class YoubotPlant:
         self.ideal = wheel_model == "ideal"
         self.n_arm = params.arm.n_joints if arm == "joints" else 0
         self.wheel_torque_limit = params.base.wheel_torque_limit
+        self._inv_no_load = 1.0 / params.base.wheel_no_load_speed
         self.arm_torque_limits = params.arm.torque_limits[: self.n_arm].copy()
 
         if self.ideal:
@@ -154,10 +155,18 @@ class YoubotPlant:
 
     # ------------------------------------------------------------------ commands
     def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None) -> None:
-        """Command wheel torques (4, N·m) and arm torques (n_arm, N·m); both clipped at their limits."""
+        """Command wheel torques (4, N·m) and arm torques (n_arm, N·m); both clipped at their limits.
+
+        Wheel torques are clipped to ±τ_max and, in the driving direction, to τ_max·(1 − |ω|/ω₀) at
+        the current wheel speed ω (the motor's back-EMF), held until the next command.
+        """
         d = self.data
         lim = self.wheel_torque_limit
-        tau = np.minimum(np.maximum(wheel_torques, -lim), lim)
+        w = self.wheel_speeds()
+        # torque-speed envelope of a current-controlled motor: back-EMF caps the driving torque
+        hi = lim * np.minimum(1.0, np.maximum(0.0, 1.0 - w * self._inv_no_load))
+        lo = -lim * np.minimum(1.0, np.maximum(0.0, 1.0 + w * self._inv_no_load))
+        tau = np.minimum(np.maximum(wheel_torques, lo), hi)
         self._wheel_cmd[:] = tau
         if self.ideal:
             if self._wheel_damping:

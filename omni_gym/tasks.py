@@ -88,7 +88,7 @@ class BaseTrackingTask:
        1 m when this stage starts).
     """
 
-    def __init__(self, tracking_end: float = 25.0, origin_tolerance: float = 0.01) -> None:
+    def __init__(self, tracking_end: float = 25.0, origin_tolerance: float = 0.005) -> None:
         if tracking_end < 0 or origin_tolerance <= 0:
             raise ValueError("tracking_end must be ≥ 0 and origin_tolerance > 0")
         self.tracking_end = float(tracking_end)

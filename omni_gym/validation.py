@@ -1,7 +1,7 @@
-"""Physics validation of the force mapping: push the base with τ = J_b⁺·F and compare with M_eff⁻¹·F.
+"""Physics validation of the force mapping: push the base with τ = J_b⁺·F, compare with M_eff⁻¹·F.
 
-The paper's claim (eqs. 32–34) is that wheel torques τ = J_b⁺·F produce the generalized base force F.
-On a robot at rest every velocity-dependent term vanishes, so the base must start with the planar
+The paper's claim (eqs. 32–34) is that wheel torques τ = J_b⁺·F produce the generalized base force
+F. On a robot at rest every velocity-dependent term vanishes, so the base must start with the planar
 acceleration a = M_eff⁻¹·F, where M_eff (3×3, for the planar body twist ν = (vx, vy, ωz)) is the
 vehicle's inertia *including the wheels' spin inertia* (the motors also have to spin the wheels up).
 
@@ -11,8 +11,8 @@ anyone at a prompt share one implementation and one set of limits:
 - :func:`push_test`: constant τ = J_b⁺·F from rest; mean body-frame acceleration over the first
   ``duration`` s, yaw reached at ``yaw_duration`` s, both compared with the prediction and with the
   same push on the ideal plant.
-- :func:`effective_mass_ideal` and :func:`effective_mass_rollers`: M_eff two independent ways, from the
-  ideal plant's mass matrix (its base armature carries the wheel spin, :func:`omni_gym.plant.
+- :func:`effective_mass_ideal` and :func:`effective_mass_rollers`: M_eff two independent ways, from
+  the ideal plant's mass matrix (its base armature carries the wheel spin, :func:`omni_gym.plant.
   wheel_inertia_armature`) and from the rollers model as Gᵀ·M·G with the rollers frozen.
 - :func:`power_balance`: wheel work Σ∫τ_i·ω_i dt against the change of kinetic energy.
 - :func:`criteria` and :func:`validate_all`: the pass/fail limits of the validation issue.
@@ -73,7 +73,7 @@ RATIO_TOL_MOMENT = 0.06
 RATIO_TOL_IDEAL = 0.005
 """Ideal plant: every commanded axis."""
 DIRECTION_TOL_DEG = 1.0
-"""Angle between measured and predicted acceleration (deg), see :attr:`PushResult.direction_error_deg`."""
+"""Measured vs predicted acceleration (deg), see :attr:`PushResult.direction_error_deg`."""
 UNWANTED_YAW_TOL_DEG = 1.0
 """|yaw_rollers − yaw_ideal| after ``yaw_duration`` of a pure force push (deg)."""
 MEFF_RTOL = 1e-6
@@ -187,11 +187,11 @@ class PowerBalance:
 
 # ----------------------------------------------------------------------------- effective inertia
 def planar_twist_map(plant: YoubotPlant) -> np.ndarray:
-    """G (nv×3): planar body twist (vx, vy, ωz) at yaw 0 → qvel of the rollers model, rollers frozen.
+    """G (nv×3): planar body twist (vx, vy, ωz) at yaw 0 → qvel of the rollers model.
 
     Free joint: world linear velocity (vx, vy, 0) of base_link (= body frame at yaw 0), body angular
-    velocity (0, 0, ωz); wheel hinges ω = J_bᵀ·ν (:meth:`ForceMapping.wheel_speeds`); rollers and arm
-    joints 0.
+    velocity (0, 0, ωz); wheel hinges ω = J_bᵀ·ν (:meth:`ForceMapping.wheel_speeds`); rollers and
+    arm joints 0 (frozen).
     """
     if plant.ideal:
         raise ValueError("planar_twist_map needs the rollers model (a free-joint base)")
@@ -230,7 +230,8 @@ def effective_mass_ideal(plant: YoubotPlant) -> np.ndarray:
 def effective_mass_rollers(plant: YoubotPlant, wheel_spin: bool = True) -> np.ndarray:
     """M_eff = Gᵀ·M·G of the rollers model at its current pose (reset to yaw 0), rollers frozen.
 
-    ``wheel_spin=False`` zeroes the wheel rows of G: the inertia with the wheels locked to the chassis.
+    ``wheel_spin=False`` zeroes the wheel rows of G: the inertia with the wheels locked to the
+    chassis.
     """
     if abs(plant.base_pose()[2]) > 1e-12:
         raise ValueError("effective_mass_rollers is defined at yaw 0; reset the plant first")
@@ -262,7 +263,8 @@ def meff_mismatch(M_a: np.ndarray, M_b: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- push test
-def _push(plant: YoubotPlant, tau: np.ndarray, n_acc: int, n_total: int) -> tuple[np.ndarray, float]:
+def _push(plant: YoubotPlant, tau: np.ndarray, n_acc: int, n_total: int
+          ) -> tuple[np.ndarray, float]:
     """Constant wheel torques from rest: (body twist after n_acc steps, yaw after n_total steps)."""
     plant.reset()
     twist_acc = None
@@ -384,13 +386,14 @@ def criteria(result: PushResult) -> list[Criterion]:
     out.append(Criterion("direction [deg]", d, DIRECTION_TOL_DEG, bool(d <= DIRECTION_TOL_DEG)))
     if result.wheel_model == "rollers" and not result.is_moment_push:
         y = result.unwanted_yaw_deg
-        out.append(Criterion("unwanted yaw [deg]", y, UNWANTED_YAW_TOL_DEG, y <= UNWANTED_YAW_TOL_DEG))
+        out.append(Criterion("unwanted yaw [deg]", y, UNWANTED_YAW_TOL_DEG,
+                             y <= UNWANTED_YAW_TOL_DEG))
     return out
 
 
 def meff_criteria(M_ideal: np.ndarray, M_rollers: np.ndarray,
                   params: YoubotParams = DEFAULT_PARAMS, arm: str = "fixed") -> list[Criterion]:
-    """M_eff agreement (:data:`MEFF_RTOL`) and spin part against the armature (:data:`SPIN_RTOL`)."""
+    """M_eff agreement (:data:`MEFF_RTOL`); spin part against the armature (:data:`SPIN_RTOL`)."""
     mis = meff_mismatch(M_ideal, M_rollers)
     spin, armature = wheel_spin_inertia(params, arm)
     spin_err = float(np.max(np.abs(spin - armature)) / np.max(armature))
@@ -468,8 +471,9 @@ def power_balance(
 
 
 def power_criteria(balance: PowerBalance) -> list[Criterion]:
-    """0 ≤ lost fraction ≤ :data:`POWER_LOSS_TOL`, and no window in which the contacts give energy back."""
+    """0 ≤ lost fraction ≤ :data:`POWER_LOSS_TOL`; no window where the contacts give energy back."""
     lost = balance.lost_fraction
-    return [Criterion("energy lost (fraction)", lost, POWER_LOSS_TOL, 0.0 <= lost <= POWER_LOSS_TOL),
+    return [Criterion("energy lost (fraction)", lost, POWER_LOSS_TOL,
+                      0.0 <= lost <= POWER_LOSS_TOL),
             Criterion("energy returned in a window", -balance.min_window_loss, 0.0,
                       balance.min_window_loss >= 0.0)]

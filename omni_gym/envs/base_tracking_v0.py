@@ -94,7 +94,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | physics_dt | 0.002 | physics step (s) |
     | episode_duration | 45.0 | s of simulated time (4500 steps by default) |
     | tracking_end | 25.0 | end of the lemniscate stage (s) |
-    | origin_tolerance | 0.01 | distance to the origin that starts the circle stage (m) |
+    | origin_tolerance | 0.005 | distance to the origin that starts the circle stage (m) |
     | arm_q | candle | zero-at-candle angles of the welded arm (rad) |
     | position_weight | 1.0 | per m of position error |
     | orientation_weight | 0.5 | per rad of yaw error |
@@ -117,7 +117,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         physics_dt: float = 0.002,
         episode_duration: float = 45.0,
         tracking_end: float = 25.0,
-        origin_tolerance: float = 0.01,
+        origin_tolerance: float = 0.005,
         arm_q: tuple[float, ...] | None = None,
         position_weight: float = 1.0,
         orientation_weight: float = 0.5,

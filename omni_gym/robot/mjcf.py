@@ -108,18 +108,25 @@ def _roller_inertia(params: YoubotParams) -> tuple[float, float, float]:
     return (m * (b**2 + c**2) / 5, m * (a**2 + c**2) / 5, m * (a**2 + b**2) / 5)
 
 
-def hub_spin_inertia(params: YoubotParams, wheel: int) -> float:
-    """Hub inertia about the axle such that hub + rigidly attached rollers = ``wheel_spin_inertia``."""
+def wheel_inertia(params: YoubotParams) -> np.ndarray:
+    """Inertia tensor (3×3, wheel frame, about the axle centre) of one whole wheel: a disc of the wheel
+    mass, spin inertia ``wheel_spin_inertia`` about y and m(3r² + w²)/12 about x and z."""
+    b = params.base
+    itrans = b.wheel_mass * (3 * b.wheel_radius**2 + b.wheel_width**2) / 12
+    return np.diag([itrans, b.wheel_spin_inertia, itrans])
+
+
+def hub_inertia(params: YoubotParams, wheel: int) -> np.ndarray:
+    """Hub inertia (3×3, about the axle centre) such that hub + rigidly attached rollers have exactly
+    :func:`wheel_inertia`: both wheel models then carry the same wheel, whatever the roller layout."""
     c = params.contact
-    i1, i2, i3 = _roller_inertia(params)
-    y = np.array([0.0, 1.0, 0.0])
-    total = 0.0
+    rollers = np.zeros((3, 3))
+    i_roller = np.diag(_roller_inertia(params))
     for pos, rot in _roller_frames(params, wheel):
-        w = rot.T @ y
-        total += c.roller_mass * float(pos @ pos - (pos @ y) ** 2) + i1 * w[0] ** 2 + i2 * w[1] ** 2 + i3 * w[2] ** 2
-    hub = params.base.wheel_spin_inertia - total
-    if hub <= 0:
-        raise ValueError(f"rollers alone ({total:.3g} kg·m²) exceed the wheel spin inertia")
+        rollers += rot @ i_roller @ rot.T + c.roller_mass * (float(pos @ pos) * np.eye(3) - np.outer(pos, pos))
+    hub = wheel_inertia(params) - rollers
+    if np.min(np.linalg.eigvalsh(hub)) <= 0:
+        raise ValueError("the rollers alone exceed the wheel inertia; lower roller_mass")
     return hub
 
 
@@ -131,10 +138,10 @@ def _wheel_xml(params: YoubotParams, i: int, wheel_model: str) -> str:
     if wheel_model == "rollers":
         c = params.contact
         hub_mass = b.wheel_mass - c.n_rollers * c.roller_mass
-        ispin = hub_spin_inertia(params, i)
-        itrans = ispin / 2 + hub_mass * w**2 / 12  # a disc: I_transverse = I_spin/2 + m·w²/12
+        I = hub_inertia(params, i)
+        full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
         lines.append(f'  <joint name="wheel_{name}" type="hinge" axis="0 1 0" damping="{b.wheel_damping:.9g}"/>')
-        lines.append(f'  <inertial pos="0 0 0" mass="{hub_mass:.9g}" diaginertia="{_v((itrans, ispin, itrans))}"/>')
+        lines.append(f'  <inertial pos="0 0 0" mass="{hub_mass:.9g}" fullinertia="{_v(full)}"/>')
         lines.append(f'  <geom class="visual" type="cylinder" size="0.025 {w / 2:.6g}" '
                      f'quat="{_v(_quat_axis_angle((1, 0, 0), math.pi / 2))}" rgba="0.2 0.2 0.2 1"/>')
         ri = _roller_inertia(params)
@@ -145,9 +152,8 @@ def _wheel_xml(params: YoubotParams, i: int, wheel_model: str) -> str:
             lines.append(f'    <geom class="roller" size="{_v(c.roller_semi_axes)}"/>')
             lines.append("  </body>")
     else:
-        m = b.wheel_mass
-        lines.append(f'  <inertial pos="0 0 0" mass="{m:.9g}" diaginertia="'
-                     f'{_v((m * (3 * r**2 + w**2) / 12, b.wheel_spin_inertia, m * (3 * r**2 + w**2) / 12))}"/>')
+        lines.append(f'  <inertial pos="0 0 0" mass="{b.wheel_mass:.9g}" '
+                     f'diaginertia="{_v(np.diag(wheel_inertia(params)))}"/>')
         lines.append(f'  <geom class="visual" type="cylinder" size="{r:.6g} {w / 2:.6g}" '
                      f'quat="{_v(_quat_axis_angle((1, 0, 0), math.pi / 2))}" rgba="0.15 0.15 0.15 1"/>')
     lines.append("</body>")
@@ -290,7 +296,7 @@ def build_mjcf(
   <geom contype="0" conaffinity="0"/>
   <default class="visual"><geom contype="0" conaffinity="0" group="1"/></default>
   <default class="roller">
-    <geom type="ellipsoid" contype="2" conaffinity="1" condim="3" group="3" rgba="0.1 0.1 0.1 1"
+    <geom type="ellipsoid" contype="2" conaffinity="1" condim="3" group="2" rgba="0.1 0.1 0.1 1"
           friction="{c.friction:.9g} 0.005 0.0001" solref="{_v(c.solref)}" solimp="{_v(c.solimp)}"/>
     <joint type="hinge" axis="0 0 1" damping="0" armature="0" frictionloss="0"/>
   </default>

@@ -85,6 +85,11 @@ class BaseParams:
     """Visual only [A]."""
     wheel_torque_limit: float = 5.0
     """Peak wheel torque (N·m) [A]: not published. 5 N·m is ~5.8 A at the 0.866 N·m/A of [K]."""
+    wheel_no_load_speed: float = 60.0
+    """Wheel speed (rad/s) at which the motor's back-EMF leaves no driving torque [A] (2.85 m/s of
+    rim speed, ~3.5× the youBot's 0.8 m/s top speed [P]). The torque-controlled motor delivers its
+    command up to τ_max·(1 − |ω|/ω₀) in the driving direction; braking keeps the full τ_max. Without
+    this limit a slipping or airborne wheel (1.6e-3 kg·m²) spins up to thousands of rad/s."""
     wheel_damping: float = 0.0
     """Viscous friction on the wheel hinge (N·m·s/rad) [A]; mismatch scenarios change it."""
     encoder_counts_per_rev: int = 400

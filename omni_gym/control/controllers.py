@@ -1,0 +1,239 @@
+"""The paper's controllers as policies: observation in, normalised action out.
+
+- :class:`VehicleComputedTorque`: the vehicle's torque-mode PD of §6 (eq. 44 form) on the nominal base
+  dynamics, its generalized force mapped through J_b⁺ by the environment.
+- :class:`WholeBodyComputedTorque`: the task-space computed-torque law of eqs. (41)–(44) for the 8-DOF
+  mobile manipulator, with an orientation error on the quaternion group and a null-space posture
+  term in the two redundant degrees of freedom.
+
+Both work from the observation alone (no access to the simulator), so they run inside wrappers and
+vector environments; a batch of observations (N, n_obs) gives a batch of actions (N, n_act). They never
+raise in the middle of an episode: a non-finite observation gives the zero action, and every
+pseudo-inverse is damped.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from omni_gym.control.nominal import NominalModel
+from omni_gym.envs.base_tracking_v0 import BASE_OBSERVATION_STRUCTURE
+from omni_gym.envs.whole_body_tracking_v0 import WHOLE_BODY_OBSERVATION_STRUCTURE
+from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
+from omni_gym.tasks import quat_error
+
+__all__ = ["BaselinePolicy", "VehicleComputedTorque", "WholeBodyComputedTorque", "damped_pinv"]
+
+
+def _slices(structure: dict[str, int]) -> dict[str, slice]:
+    out, i = {}, 0
+    for name, n in structure.items():
+        out[name] = slice(i, i + n)
+        i += n
+    return out
+
+
+def damped_pinv(A: np.ndarray, damping: float) -> np.ndarray:
+    """Damped least-squares inverse Aᵀ(AAᵀ + λ²I)⁻¹: bounded near singularities."""
+    return A.T @ np.linalg.inv(A @ A.T + damping**2 * np.eye(A.shape[0]))
+
+
+class BaselinePolicy(abc.ABC):
+    """Common policy interface: ``policy(obs)`` and SB3-style ``policy.predict(obs)``.
+
+    Args:
+        action_scale: the env's ``action_scale`` (SI value of action ±1 per entry).
+        action_mode: the env's ``action_mode`` ("wrench" or "wheel_torque").
+        params: robot parameters of the nominal model.
+    """
+
+    n_obs: int
+
+    def __init__(self, action_scale: np.ndarray, action_mode: str, params: YoubotParams) -> None:
+        self.action_scale = np.asarray(action_scale, dtype=np.float64)
+        self.action_mode = action_mode
+        self.params = params
+        self.n_act = self.action_scale.size
+        self.last_info: dict[str, Any] = {}
+
+    @abc.abstractmethod
+    def _act_one(self, obs: np.ndarray) -> np.ndarray:
+        """One finite observation → one normalised action."""
+
+    def _to_action(self, wrench: np.ndarray, arm_torques: np.ndarray, mapping) -> np.ndarray:
+        """SI base wrench (body frame) and arm torques → normalised action of the env's action mode."""
+        if self.action_mode == "wrench":
+            cmd = np.concatenate([wrench, arm_torques])
+        else:
+            cmd = np.concatenate([mapping.wheel_torques(wrench), arm_torques])
+        return np.clip(cmd / self.action_scale, -1.0, 1.0)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim == 1:
+            return self._safe(obs).astype(np.float32)
+        if obs.ndim == 2:
+            return np.stack([self._safe(o) for o in obs]).astype(np.float32)
+        raise ValueError(f"observation must have shape ({self.n_obs},) or (N, {self.n_obs}); got {obs.shape}")
+
+    def _safe(self, obs: np.ndarray) -> np.ndarray:
+        if obs.shape != (self.n_obs,):
+            raise ValueError(f"observation has shape {obs.shape}; expected ({self.n_obs},)")
+        if not np.isfinite(obs).all():
+            self.last_info = {"invalid_observation": True}
+            return np.zeros(self.n_act)
+        act = self._act_one(obs)
+        if not np.isfinite(act).all():  # cannot happen with damped inverses; never pass NaN on
+            self.last_info["invalid_action"] = True
+            return np.zeros(self.n_act)
+        return act
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3's policy interface."""
+        return self(observation), None
+
+
+class VehicleComputedTorque(BaselinePolicy):
+    """Torque-mode PD of the paper's §6 on the nominal vehicle dynamics (eq. 44 form).
+
+    ë = ẍ_d − K_D ė − K_P e (eq. 44, on x = (x, y, ψ)), Q = H(q) ë + h(q, q̇) (eq. 36 with the base's
+    own dynamics), then F = (R(ψ)ᵀ Q_xy, Q_ψ), the body wrench that the environment maps through J_b⁺
+    (eq. 34). Defaults K_P = 200, K_D = 150 are the paper's (§6); they act on accelerations, so the error
+    dynamics are ë + 150 ė + 200 e = 0 (poles −1.36 and −148.6 s⁻¹).
+
+    Args:
+        kp, kd: gains (scalars or 3 values for x, y, ψ).
+        include_wheel_inertia: nominal model with the wheels' spin inertia (default True).
+        arm_q: pose of the welded arm in the nominal model (the env's).
+    """
+
+    n_obs = sum(BASE_OBSERVATION_STRUCTURE.values())
+
+    def __init__(
+        self,
+        action_scale: np.ndarray,
+        action_mode: str = "wrench",
+        params: YoubotParams = DEFAULT_PARAMS,
+        kp: float | Sequence[float] = 200.0,
+        kd: float | Sequence[float] = 150.0,
+        include_wheel_inertia: bool = True,
+        arm_q: Sequence[float] | None = None,
+    ) -> None:
+        super().__init__(action_scale, action_mode, params)
+        self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (3,)).copy()
+        self.kd = np.broadcast_to(np.asarray(kd, dtype=float), (3,)).copy()
+        self.model = NominalModel(params, arm="fixed", arm_q=arm_q, include_wheel_inertia=include_wheel_inertia)
+        self._s = _slices(BASE_OBSERVATION_STRUCTURE)
+
+    def _act_one(self, obs: np.ndarray) -> np.ndarray:
+        s = self._s
+        q, qd = obs[s["base_pose"]], obs[s["base_velocity"]]
+        e, de = obs[s["pose_error"]], obs[s["velocity_error"]]
+        acc = obs[s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
+        dyn = self.model.dynamics(q, qd)
+        Q = dyn.H @ acc + dyn.h + dyn.D * qd
+        wrench = NominalModel.base_force_to_body_wrench(Q, q[2])
+        self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc}
+        return self._to_action(wrench, np.zeros(0), self.model.mapping)
+
+
+class WholeBodyComputedTorque(BaselinePolicy):
+    r"""Task-space computed-torque control of the mobile manipulator, eqs. (41)–(44).
+
+    With the end-effector task x = (p, θ) and its geometric Jacobian J (6×8):
+
+    - error e = (p − p_d, log(θ ⊗ θ_d⁻¹)) and ė = J q̇ − ẋ_d. The paper's e = x − x_d (eq. 40) on the
+      quaternion's components is not an orientation error (it is not a rotation, depends on the sign of
+      θ, and has four components for three degrees of freedom); the rotation vector is used instead;
+    - the reference task acceleration ë_ref = ẍ_d − K_v ė − K_p e (eq. 44), with e clamped to
+      ``max_position_error`` / ``max_orientation_error`` so that a far target gives a bounded approach
+      speed instead of a saturating step;
+    - Q = J H⁻¹ and μ = Q (h + D q̇) − J̇ q̇ (eq. 42, D folded into h), and τ = Q^{#H}(ë_ref + μ) (eq. 43),
+      where Q^{#H} = H Qᵀ (Q H Qᵀ)⁻¹ = Jᵀ Λ, Λ = (J H⁻¹ Jᵀ)⁻¹ the task-space inertia — the H-weighted
+      (minimum τᵀH⁻¹τ) inverse of Q. Q is 6×8, so this is a right inverse; the paper calls it a left
+      one. Λ is damped: (J H⁻¹ Jᵀ + λ²I)⁻¹;
+    - the task part leaves h's null-space component uncompensated, so the null-space term is
+      τ_0 = H acc_0 + h + D q̇; in total τ = Jᵀ Λ (ë_ref − J̇q̇) + h + D q̇ + Nᵀ H acc_0;
+    - the two redundant degrees of freedom (8 joints, 6 task coordinates) carry a posture term
+      τ_0 = H (K_n (q_0 − q) − D_n q̇) on the arm joints (q_0 = ``posture``) plus a repulsion from joint
+      limits inside ``limit_margin``, and damping −D_n q̇ on the base; it is projected with the
+      dynamically consistent null space (I − Jᵀ J̄ᵀ), J̄ = H⁻¹ Jᵀ Λ, so it does not disturb the task;
+    - the base part of τ, world-frame (Q_x, Q_y, Q_ψ), becomes the body wrench the env maps through J_b⁺.
+    """
+
+    n_obs = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values())
+
+    def __init__(
+        self,
+        action_scale: np.ndarray,
+        action_mode: str = "wrench",
+        params: YoubotParams = DEFAULT_PARAMS,
+        kp_position: float = 25.0,
+        kd_position: float = 10.0,
+        kp_orientation: float = 25.0,
+        kd_orientation: float = 10.0,
+        max_position_error: float = 0.3,
+        max_orientation_error: float = 0.5,
+        posture: Sequence[float] | None = None,
+        kp_posture: float = 10.0,
+        kd_posture: float = 5.0,
+        limit_margin: float = 0.2,
+        kp_limit: float = 50.0,
+        damping: float = 0.05,
+        include_wheel_inertia: bool = True,
+    ) -> None:
+        super().__init__(action_scale, action_mode, params)
+        self.kp = np.array([kp_position] * 3 + [kp_orientation] * 3, dtype=float)
+        self.kd = np.array([kd_position] * 3 + [kd_orientation] * 3, dtype=float)
+        self.max_position_error = float(max_position_error)
+        self.max_orientation_error = float(max_orientation_error)
+        self.posture = np.asarray(posture if posture is not None else params.arm.home_q, dtype=float)
+        self.kp_posture, self.kd_posture = float(kp_posture), float(kd_posture)
+        self.limit_margin, self.kp_limit = float(limit_margin), float(kp_limit)
+        self.damping = float(damping)
+        self.ranges = params.arm.ranges
+        self.model = NominalModel(params, arm="joints", include_wheel_inertia=include_wheel_inertia)
+        self._s = _slices(WHOLE_BODY_OBSERVATION_STRUCTURE)
+
+    @staticmethod
+    def _clamp(v: np.ndarray, limit: float) -> np.ndarray:
+        n = float(np.linalg.norm(v))
+        return v if n <= limit else v * (limit / n)
+
+    def _act_one(self, obs: np.ndarray) -> np.ndarray:
+        s = self._s
+        q, qd = obs[s["q"]], obs[s["qdot"]]
+        dyn = self.model.dynamics(q, qd)
+        H, J = dyn.H, dyn.J
+        # task error: position, and orientation on the quaternion group
+        e = np.concatenate([
+            self._clamp(dyn.ee_position - obs[s["reference_position"]], self.max_position_error),
+            self._clamp(quat_error(dyn.ee_quat, obs[s["reference_quat"]]), self.max_orientation_error),
+        ])
+        de = J @ qd - obs[s["reference_velocity"]]
+        acc_ref = obs[s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
+        Hinv = np.linalg.inv(H)
+        Lam = np.linalg.inv(J @ Hinv @ J.T + self.damping**2 * np.eye(6))
+        Q = J @ Hinv                                                             # eq. (42)
+        mu = Q @ (dyn.h + dyn.D * qd) - dyn.Jdot_qdot
+        tau_task = J.T @ (Lam @ (acc_ref + mu))                                  # eq. (43)
+        # null-space posture and joint-limit term (2 redundant DOF)
+        qa, qda = q[3:], qd[3:]
+        acc0 = np.zeros(8)
+        acc0[:3] = -self.kd_posture * qd[:3]
+        acc0[3:] = self.kp_posture * (self.posture - qa) - self.kd_posture * qda
+        lo, hi = self.ranges[:, 0] + self.limit_margin, self.ranges[:, 1] - self.limit_margin
+        acc0[3:] += self.kp_limit * (np.maximum(lo - qa, 0.0) - np.maximum(qa - hi, 0.0))
+        Jbar = Hinv @ J.T @ Lam
+        # τ_0 = H·acc0 + h + D q̇ realises acc0 in the null space; with the task part this is
+        # τ = Jᵀ Λ (ë_ref − J̇q̇) + h + D q̇ + Nᵀ H acc0, the operational-space form of eq. (43)
+        tau_null = (np.eye(8) - J.T @ Jbar.T) @ (H @ acc0 + dyn.h + dyn.D * qd)
+        tau = tau_task + tau_null
+        wrench = NominalModel.base_force_to_body_wrench(tau[:3], q[2])
+        self.last_info = {"generalized_force": tau, "wrench": wrench, "task_error": e}
+        return self._to_action(wrench, tau[3:], self.model.mapping)

@@ -1,0 +1,171 @@
+"""The nominal (analytic) model the controllers plan on: eqs. (36)–(39) from MuJoCo's own functions.
+
+The nominal model is the paper's: the base on planar joints q_b = (x, y, ψ) (world frame) plus the arm
+q_a (zero-at-candle), built from the same :class:`~omni_gym.robot.params.YoubotParams` as the plant
+by :func:`~omni_gym.robot.mjcf.build_mjcf` with ``wheel_model="ideal"``. It has no contacts and no
+rollers: whatever the plant does beyond that (roller contact, slip, mismatched masses) is model error
+the controller does not know about.
+
+Wheel spin inertia: ``include_wheel_inertia=True`` (the default, and what the baseline uses) adds the
+wheels' spin inertia I_w·diag(J_b J_bᵀ) to H's base block. The paper leaves it out, but it is +11 % of
+the translational and +34 % of the rotational inertia of the bare base (facts file); a computed-torque
+law that ignores it under-commands every acceleration by that much, which the PD gains then have to
+absorb as tracking error.
+
+For q = (x, y, ψ, q_a) and q̇ = (ẋ, ẏ, ψ̇, q̇_a):
+
+- H(q): ``mujoco.mj_fullM`` (armature included) — eq. (36);
+- h(q, q̇): Coriolis, centrifugal and gravity forces, ``mujoco.mj_rne`` with q̈ = 0 — eq. (36);
+- D: the diagonal viscous friction ``model.dof_damping`` — eq. (36);
+- x = f(q): end-effector position and quaternion of site ``ee`` — eq. (38);
+- J (geometric, 6×n: linear then angular velocity, world frame), ``mujoco.mj_jacSite``;
+- J_a (analytic, 7×n, eq. 39): ṗ = J_p q̇ and θ̇ = ½ ω ⊗ θ, i.e. J_a = [J_p; ½ E(θ) J_ω];
+- J̇q̇: ``mujoco.mj_jacDot`` times q̇.
+
+Generalized forces are world-frame for the base slides (Q_x, Q_y) and about z for ψ; the plant's body
+wrench is F = (R(ψ)ᵀ (Q_x, Q_y), Q_ψ) (:meth:`NominalModel.base_force_to_body_wrench`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from omni_gym.plant import wheel_inertia_armature, youbot_force_mapping
+from omni_gym.robot.mjcf import build_mjcf
+from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
+
+__all__ = ["NominalModel", "Dynamics", "quat_rate_matrix"]
+
+
+def quat_rate_matrix(quat: np.ndarray) -> np.ndarray:
+    """E(θ) (4×3) with θ̇ = ½ E(θ) ω for a world-frame angular velocity ω: θ̇ = ½ (0, ω) ⊗ θ."""
+    w, x, y, z = quat
+    return np.array([[-x, -y, -z], [w, z, -y], [-z, w, x], [y, -x, w]])
+
+
+@dataclass
+class Dynamics:
+    """The nominal model evaluated at one state (arrays owned by the caller after return)."""
+
+    H: np.ndarray
+    """Inertia matrix (n×n), eq. (36)."""
+    h: np.ndarray
+    """Coriolis, centrifugal and gravity forces (n), eq. (36)."""
+    D: np.ndarray
+    """Viscous friction coefficients (n), the diagonal of eq. (36)'s D."""
+    J: np.ndarray
+    """Geometric end-effector Jacobian (6×n), linear then angular, world frame; empty (0×n) without arm."""
+    Jdot_qdot: np.ndarray
+    """J̇ q̇ (6)."""
+    ee_position: np.ndarray
+    ee_quat: np.ndarray
+
+
+class NominalModel:
+    """Planar base + arm nominal model (see the module docstring).
+
+    Args:
+        params: robot parameters (the same as the plant's, or deliberately different for mismatch).
+        arm: ``"joints"`` (n = 8) or ``"fixed"`` (n = 3, arm welded at ``arm_q``).
+        arm_q: welded arm pose for ``arm="fixed"``.
+        include_wheel_inertia: add the wheels' spin inertia to the base (default True).
+    """
+
+    def __init__(
+        self,
+        params: YoubotParams = DEFAULT_PARAMS,
+        arm: str = "joints",
+        arm_q: Sequence[float] | None = None,
+        include_wheel_inertia: bool = True,
+    ) -> None:
+        self.params = params
+        self.mapping = youbot_force_mapping(params)
+        armature = (0.0, 0.0, 0.0)
+        if include_wheel_inertia:
+            armature = tuple(wheel_inertia_armature(self.mapping, params.base.wheel_spin_inertia))
+        self.include_wheel_inertia = include_wheel_inertia
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, "ideal", arm, arm_q, armature))
+        self.model.opt.gravity[:] = (0.0, 0.0, -9.81)
+        self.data = mujoco.MjData(self.model)
+        self.nv = self.model.nv
+        self.has_arm = arm == "joints"
+        self._site = self.model.site("ee").id
+        self._body = self.model.site_bodyid[self._site]
+        self._H = np.zeros((self.nv, self.nv))
+        self._h = np.zeros(self.nv)
+        self._jac = np.zeros((6, self.nv))
+        self._jacdot = np.zeros((6, self.nv))
+
+    def set_state(self, q: np.ndarray, qdot: np.ndarray) -> None:
+        """Load q, q̇ and run MuJoCo's position and velocity stages."""
+        m, d = self.model, self.data
+        d.qpos[:] = q
+        d.qvel[:] = qdot
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+
+    def dynamics(self, q: np.ndarray, qdot: np.ndarray) -> Dynamics:
+        """H, h, D, J, J̇q̇ and the end-effector pose at (q, q̇)."""
+        m, d = self.model, self.data
+        self.set_state(q, qdot)
+        mujoco.mj_fullM(m, d, self._H)
+        mujoco.mj_rne(m, d, 0, self._h)
+        pos = d.site_xpos[self._site].copy()
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self._site])
+        if quat[0] < 0:
+            quat = -quat
+        if self.has_arm:
+            mujoco.mj_jacSite(m, d, self._jac[:3], self._jac[3:], self._site)
+            mujoco.mj_jacDot(m, d, self._jacdot[:3], self._jacdot[3:], pos, self._body)
+            J, Jdq = self._jac.copy(), self._jacdot @ qdot
+        else:
+            J, Jdq = np.zeros((0, self.nv)), np.zeros(0)
+        return Dynamics(self._H.copy(), self._h.copy(), m.dof_damping.copy(), J, Jdq, pos, quat)
+
+    def inertia(self, q: np.ndarray) -> np.ndarray:
+        """H(q), eq. (36)."""
+        self.set_state(q, np.zeros(self.nv))
+        H = np.zeros((self.nv, self.nv))
+        mujoco.mj_fullM(self.model, self.data, H)
+        return H
+
+    def bias(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """h(q, q̇) = C(q, q̇) q̇ + g(q), eq. (36)."""
+        self.set_state(q, qdot)
+        h = np.zeros(self.nv)
+        mujoco.mj_rne(self.model, self.data, 0, h)
+        return h
+
+    def ee_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """x = f(q): end-effector position (m) and unit quaternion (w ≥ 0), eq. (38)."""
+        d = self.data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(self.model, d)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self._site])
+        return d.site_xpos[self._site].copy(), (quat if quat[0] >= 0 else -quat)
+
+    def geometric_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J (6×n): end-effector linear and angular velocity = J q̇ (world frame)."""
+        self.set_state(q, np.zeros(self.nv))
+        J = np.zeros((6, self.nv))
+        mujoco.mj_jacSite(self.model, self.data, J[:3], J[3:], self._site)
+        return J
+
+    def analytic_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J_a (7×n), eq. (39): (ṗ, θ̇) = J_a q̇ with θ̇ = ½ E(θ) ω."""
+        J = self.geometric_jacobian(q)
+        _, quat = self.ee_pose(q)
+        return np.vstack([J[:3], 0.5 * quat_rate_matrix(quat) @ J[3:]])
+
+    @staticmethod
+    def base_force_to_body_wrench(Q: np.ndarray, yaw: float) -> np.ndarray:
+        """(Q_x, Q_y, Q_ψ) world-frame generalized base force → body wrench (Fx, Fy, Mz)."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([c * Q[0] + s * Q[1], -s * Q[0] + c * Q[1], Q[2]])
