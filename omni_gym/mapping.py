@@ -38,8 +38,11 @@ Where the paper cannot be followed literally, the code does the following instea
    maps wheel torques to (Fx, Fy, Mz). Note Eᵀ C = 0, so Eᵀ N_c J = Eᵀ J: the projector does not change the
    reduced operator, whatever M is.
 
-J_b⁺ (eq. 34) is the Moore–Penrose pseudo-inverse, the minimum-norm wheel torques for a wrench; its
-null space for the youBot is (1, −1, −1, 1), wheels squeezing against each other.
+J_b⁺ (eq. 34) is the Moore–Penrose pseudo-inverse, the minimum-norm wheel torques for a wrench. The
+null space of the youBot's J_b is (1, 1, −1, −1) in the order FL, FR, RL, RR: front wheels forward,
+rear wheels backward, squeezing against each other. (``shared/facts/mecanum-in-mujoco.md`` and the
+issue write (1, −1, −1, 1); with the J_b stated in the same facts file that vector gives Fy = −4/r,
+so it is a typo there. The tests check (1, 1, −1, −1).)
 """
 
 from __future__ import annotations
@@ -79,8 +82,10 @@ class Wheel:
     Attributes:
         position: axle centre in the base frame (m).
         radius: wheel radius r (m).
-        roller_angle: signed angle γ (rad) from the wheel axle to the spin axis of the roller touching
-            the floor, about +z: ±π/4 mecanum, π/2 omni, 0 a conventional (fixed) wheel.
+        roller_angle: signed angle γ (rad) between the wheel axle y_w and the spin axis a of the
+            roller touching the floor, a = sin γ·x_w + cos γ·y_w (so γ turns the axle towards the
+            rolling direction, clockwise seen from above): ±π/4 mecanum, π/2 omni, 0 a conventional
+            (fixed) wheel.
         heading: angle (rad) of the wheel's rolling direction x_w from the base x axis, about +z; the
             axle is y_w and positive torque drives along +x_w.
     """

@@ -18,6 +18,7 @@ import sys
 import warnings
 
 import gymnasium as gym
+from gymnasium.envs.registration import load_env_creator
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
@@ -345,7 +346,6 @@ def test_info_contents_and_reward_terms(make, env_id, wheel_model, action_mode):
             np.testing.assert_allclose(gf[3:], info["arm_torques"], rtol=0, atol=0)
             assert np.all(np.abs(gf[3:]) <= u.plant.arm_torque_limits * (1 + 1e-12))
         assert np.all(np.abs(tau) <= limit * (1 + 1e-12)), f"step {k}: {tau} exceeds ±{limit}"
-        np.testing.assert_array_equal(u.plant.applied_wheel_torques(), tau)
         # info agrees with the plant and the observation
         np.testing.assert_allclose(info["base_pose"], u.plant.base_pose(), rtol=0, atol=1e-15)
         np.testing.assert_allclose(info["base_twist"], u.plant.base_twist(), rtol=1e-12, atol=1e-12)
@@ -355,6 +355,30 @@ def test_info_contents_and_reward_terms(make, env_id, wheel_model, action_mode):
             assert info["torque_scale"] == 1.0
             assert info["action_clipped"] is False
             np.testing.assert_allclose(tau, a[:4].astype(np.float64) * limit, rtol=1e-15)
+
+
+@pytest.mark.xfail(strict=True, reason="library bug: the plant's wheel-motor torque-speed limit "
+                   "(plant.set_torques, back-EMF) clips after the env built its info, so "
+                   "info['wheel_torques'] / info['generalized_force'] / info['action_clipped'] report "
+                   "the request, not what was applied; remove this marker once fixed")
+@env_ids
+@wheel_models
+@action_modes
+def test_info_reports_applied_wheel_torques(make, env_id, wheel_model, action_mode):
+    """Full forward drive spins the wheels up into the motor's torque-speed limit; info must report
+    the torques the plant really applied (and flag the clipping)."""
+    env = make(env_id, wheel_model=wheel_model, action_mode=action_mode)
+    u = env.unwrapped
+    env.reset(seed=0)
+    a = np.zeros(env.action_space.shape, np.float32)
+    a[:4 if action_mode == "wheel_torque" else 1] = 1.0  # all wheels forward / full Fx
+    for _ in range(20):
+        _, _, _, _, info = env.step(a)
+        applied = u.plant.applied_wheel_torques()
+        np.testing.assert_array_equal(info["wheel_torques"], applied)
+        np.testing.assert_allclose(info["generalized_force"][:3], u.plant.mapping.J_b @ applied)
+        if np.any(np.abs(applied) < u.plant.wheel_torque_limit - 1e-9):
+            assert info["action_clipped"] is True
 
 
 @env_ids
@@ -490,8 +514,9 @@ def test_unknown_action_mode_raises(env_id):
     {"reset_noise_scale": -0.1}, {"render_mode": "bogus"},
 ], ids=lambda kw: "-".join(f"{k}={v}" for k, v in kw.items()))
 def test_bad_constructor_arguments_raise(env_id, kwargs):
+    env_cls = load_env_creator(gym.spec(env_id).entry_point)  # gym.make itself warns on a bad render_mode
     with pytest.raises(ValueError, match=next(iter(kwargs))):
-        gym.make(env_id, wheel_model="ideal", **kwargs)
+        env_cls(wheel_model="ideal", **kwargs)
 
 
 @env_ids
@@ -583,11 +608,26 @@ def test_divergence_in_wrench_mode(make, env_id, wheel_model):
                    "observation object itself (self._last_obs), not a copy; remove this marker once fixed")
 @wheel_models
 def test_divergence_obs_is_a_new_array(make, wheel_model):
-    env = make(WB_ID, wheel_model=wheel_model, action_mode="wheel_torque")
-    obs_prev, _ = env.unwrapped.reset(seed=0)
+    env = make(WB_ID, wheel_model=wheel_model, action_mode="wheel_torque").unwrapped
+    env.reset(seed=0)
+    obs_prev, *_ = env.step(np.zeros(9))
     _poke_huge_arm_velocity(env)
-    obs, *_ = env.unwrapped.step(np.zeros(9))
+    obs, _, terminated, _, _ = env.step(np.zeros(9))
+    assert terminated
     assert not np.shares_memory(obs, obs_prev)
+
+
+@pytest.mark.xfail(strict=True, reason="library bug: YoubotPlant.step detects MuJoCo's auto-reset by "
+                   "the simulated time, which comes out right when the bad state is hit on the first "
+                   "step of an episode (t0 = 0); check data.warning[mjWARN_BAD*] instead; remove this "
+                   "marker once fixed")
+@wheel_models
+def test_divergence_on_first_step_is_detected(make, wheel_model):
+    env = make(WB_ID, wheel_model=wheel_model, action_mode="wheel_torque").unwrapped
+    env.reset(seed=0)
+    _poke_huge_arm_velocity(env)
+    _, _, terminated, _, info = env.step(np.zeros(9))
+    assert terminated and info["diverged"]
 
 
 # ============================================================================ episode end, timing

@@ -159,6 +159,9 @@ class WholeBodyComputedTorque(BaselinePolicy):
       one. Λ is damped: (J H⁻¹ Jᵀ + λ²I)⁻¹;
     - the task part leaves h's null-space component uncompensated, so the null-space term is
       τ_0 = H acc_0 + h + D q̇; in total τ = Jᵀ Λ (ë_ref − J̇q̇) + h + D q̇ + Nᵀ H acc_0;
+    - joint-limit clamping: an arm joint within ``limit_margin`` of a limit has its Jacobian column
+      faded out of the task (J → J·W) and is pushed back by the limit term, so that an infeasible
+      reference ends in the nearest reachable pose rather than against the joint stops;
     - the two redundant degrees of freedom (8 joints, 6 task coordinates) carry a posture term
       τ_0 = H (K_n (q_0 − q) − D_n q̇) on the arm joints (q_0 = ``posture``) plus a repulsion from joint
       limits inside ``limit_margin``, and damping −D_n q̇ on the base; it is projected with the
@@ -217,22 +220,30 @@ class WholeBodyComputedTorque(BaselinePolicy):
         ])
         de = J @ qd - obs[s["reference_velocity"]]
         acc_ref = obs[s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
-        Hinv = np.linalg.inv(H)
-        Lam = np.linalg.inv(J @ Hinv @ J.T + self.damping**2 * np.eye(6))
-        Q = J @ Hinv                                                             # eq. (42)
-        mu = Q @ (dyn.h + dyn.D * qd) - dyn.Jdot_qdot
-        tau_task = J.T @ (Lam @ (acc_ref + mu))                                  # eq. (43)
-        # null-space posture and joint-limit term (2 redundant DOF)
+        # joint-limit clamping: a joint inside `limit_margin` of its limit is taken out of the task
+        # (its Jacobian column faded to 0) and held by the limit term below, so an infeasible
+        # reference drives the arm to the best pose it can reach instead of into its stops
         qa, qda = q[3:], qd[3:]
+        lo, hi = self.ranges[:, 0], self.ranges[:, 1]
+        margin = self.limit_margin
+        closeness = np.clip((margin - np.minimum(qa - lo, hi - qa)) / margin, 0.0, 1.0)
+        weights = np.ones(8)
+        weights[3:] = 1.0 - closeness
+        Jw = J * weights
+        Hinv = np.linalg.inv(H)
+        Lam = np.linalg.inv(Jw @ Hinv @ Jw.T + self.damping**2 * np.eye(6))
+        Q = Jw @ Hinv                                                            # eq. (42)
+        mu = Q @ (dyn.h + dyn.D * qd) - dyn.Jdot_qdot
+        tau_task = Jw.T @ (Lam @ (acc_ref + mu))                                 # eq. (43)
+        # null-space posture and joint-limit term (the 2 redundant DOF)
         acc0 = np.zeros(8)
         acc0[:3] = -self.kd_posture * qd[:3]
-        acc0[3:] = self.kp_posture * (self.posture - qa) - self.kd_posture * qda
-        lo, hi = self.ranges[:, 0] + self.limit_margin, self.ranges[:, 1] - self.limit_margin
-        acc0[3:] += self.kp_limit * (np.maximum(lo - qa, 0.0) - np.maximum(qa - hi, 0.0))
-        Jbar = Hinv @ J.T @ Lam
+        acc0[3:] = (1.0 - closeness) * (self.kp_posture * (self.posture - qa)) - self.kd_posture * qda
+        acc0[3:] += self.kp_limit * (np.maximum(lo + margin - qa, 0.0) - np.maximum(qa - hi + margin, 0.0))
+        Jbar = Hinv @ Jw.T @ Lam
         # τ_0 = H·acc0 + h + D q̇ realises acc0 in the null space; with the task part this is
         # τ = Jᵀ Λ (ë_ref − J̇q̇) + h + D q̇ + Nᵀ H acc0, the operational-space form of eq. (43)
-        tau_null = (np.eye(8) - J.T @ Jbar.T) @ (H @ acc0 + dyn.h + dyn.D * qd)
+        tau_null = (np.eye(8) - Jw.T @ Jbar.T) @ (H @ acc0 + dyn.h + dyn.D * qd)
         tau = tau_task + tau_null
         wrench = NominalModel.base_force_to_body_wrench(tau[:3], q[2])
         self.last_info = {"generalized_force": tau, "wrench": wrench, "task_error": e}

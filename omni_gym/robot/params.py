@@ -74,7 +74,8 @@ class BaseParams:
         _deg(45.0),
         _deg(-45.0),
     )
-    """Signed angle from the wheel axle (+y) to the ground-contact roller axis, about +z (rad).
+    """Signed angle γ (rad) between the wheel axle (+y) and the ground-contact roller axis
+    a = (sin γ, cos γ, 0) in the wheel frame (γ > 0 turns the axle towards +x, clockwise from above).
 
     FL and RR rollers at the contact lie along (1, −1)/√2, FR and RL along (1, 1)/√2 [F]: seen from
     above, the rollers on top form an "X".
