@@ -23,8 +23,12 @@ from omni_gym.mapping import ForceMapping, mecanum_wheels
 from omni_gym.robot.mjcf import WHEEL_MODELS, WHEEL_NAMES, build_mjcf
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["YoubotPlant", "youbot_force_mapping", "wheel_inertia_armature"]
+__all__ = ["PAYLOAD_LOCATIONS", "YoubotPlant", "youbot_force_mapping", "wheel_inertia_armature"]
 
+PAYLOAD_LOCATIONS = ("base", "ee")
+
+_BADQPOS, _BADQVEL, _BADQACC = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                mujoco.mjtWarning.mjWARN_BADQACC)
 _SETTLE_TIME = 0.2  # s of zero-torque settling on the rollers, done once per plant
 
 
@@ -92,12 +96,16 @@ class YoubotPlant:
             self._wheel_act = None
             self._wheel_dof = None
             self._wheel_damping = params.base.wheel_damping
+            self._wheel_coulomb = 0.0
+            self._roller_geoms = np.zeros(0, dtype=int)
         else:
             self._base_qpos = m.joint("base").qposadr[0]
             self._base_dof = m.joint("base").dofadr[0]
             self._wheel_act = np.array([m.actuator(f"wheel_{n}").id for n in WHEEL_NAMES])
             self._wheel_dof = np.array([m.joint(f"wheel_{n}").dofadr[0] for n in WHEEL_NAMES])
             self._wheel_qpos = np.array([m.joint(f"wheel_{n}").qposadr[0] for n in WHEEL_NAMES])
+            self._roller_geoms = np.array([m.body(f"roller_{n}_{k}").geomadr[0] for n in WHEEL_NAMES
+                                           for k in range(params.contact.n_rollers)])
         if self.n_arm:
             names = [j.name for j in params.arm.joints]
             self._arm_qpos = np.array([m.joint(n).qposadr[0] for n in names])
@@ -107,6 +115,8 @@ class YoubotPlant:
         self._base_body = m.body("base_link").id
         self._healthy = True
         self._wheel_cmd = np.zeros(4)
+        self._wheel_strength = np.ones(4)
+        self._arm_strength = np.ones(self.n_arm)
         if not self.ideal:
             self._settle()
         self._qpos_home = self.data.qpos.copy()
@@ -153,7 +163,66 @@ class YoubotPlant:
         self._wheel_cmd[:] = 0.0
         mujoco.mj_forward(m, d)
 
+    # ------------------------------------------------------------------ model mismatch
+    def set_payload(self, mass: float, location: str = "base", offset: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """Put a point-like payload (kg) on the chassis top (``"base"``) or the tool tip (``"ee"``).
+
+        ``offset`` (m) moves its centre of mass in that body's frame. Replaces any payload there.
+        Recomputes the model's constants (``mj_setConst``), which resets the state: call before
+        :meth:`reset`.
+        """
+        if location not in PAYLOAD_LOCATIONS:
+            raise ValueError(f"unknown payload location {location!r}; valid: {', '.join(PAYLOAD_LOCATIONS)}")
+        if not (math.isfinite(mass) and mass >= 0):
+            raise ValueError(f"payload mass must be finite and ≥ 0, got {mass}")
+        if location == "ee" and not self.n_arm and self.arm_mode != "fixed":
+            raise ValueError("this plant has no arm")
+        m = self.model
+        body = m.body(f"payload_{location}").id
+        mass = max(float(mass), 1e-9)
+        if m.body_mass[body] == mass and np.array_equal(m.body_ipos[body], offset):
+            return
+        m.body_mass[body] = mass
+        m.body_ipos[body] = offset
+        m.body_inertia[body] = 0.4 * mass * 0.05**2  # a 5 cm solid sphere
+        mujoco.mj_setConst(m, self.data)
+
+    def set_contact_friction(self, mu: float) -> None:
+        """Sliding friction of the roller–floor contact (rollers model; the ideal model has none)."""
+        if not (math.isfinite(mu) and mu >= 0):
+            raise ValueError(f"friction must be finite and ≥ 0, got {mu}")
+        m = self.model
+        m.geom_friction[m.geom("floor").id, 0] = mu
+        m.geom_friction[self._roller_geoms, 0] = mu
+
+    def set_wheel_friction(self, coulomb: float = 0.0, viscous: float = 0.0) -> None:
+        """Gearbox friction at each wheel: Coulomb (N·m) and viscous (N·m·s/rad)."""
+        if not (coulomb >= 0 and viscous >= 0):
+            raise ValueError(f"wheel friction must be ≥ 0, got coulomb={coulomb}, viscous={viscous}")
+        if self.ideal:
+            self._wheel_coulomb, self._wheel_damping = float(coulomb), float(viscous)
+        else:
+            self.model.dof_frictionloss[self._wheel_dof] = coulomb
+            self.model.dof_damping[self._wheel_dof] = viscous
+
+    def set_motor_strength(self, wheels: Sequence[float] | float = 1.0, arm: Sequence[float] | float = 1.0) -> None:
+        """Scale the torque each motor actually delivers (1 = nominal): weak or strong motors."""
+        w = np.broadcast_to(np.asarray(wheels, dtype=float), (4,)).copy()
+        a = np.broadcast_to(np.asarray(arm, dtype=float), (self.n_arm,)).copy()
+        if not (np.isfinite(w).all() and np.isfinite(a).all() and (w >= 0).all() and (a >= 0).all()):
+            raise ValueError("motor strengths must be finite and ≥ 0")
+        self._wheel_strength, self._arm_strength = w, a
+
     # ------------------------------------------------------------------ commands
+    def wheel_torque_bounds(self, wheel_speeds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) wheel torque available now (N·m): ±τ_max, and in the driving direction
+        τ_max·(1 − |ω|/ω₀), the torque-speed envelope of a current-controlled motor (back-EMF)."""
+        w = self.wheel_speeds() if wheel_speeds is None else wheel_speeds
+        lim = self.wheel_torque_limit
+        hi = lim * np.minimum(1.0, np.maximum(0.0, 1.0 - w * self._inv_no_load))
+        lo = -lim * np.minimum(1.0, np.maximum(0.0, 1.0 + w * self._inv_no_load))
+        return lo, hi
+
     def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None) -> None:
         """Command wheel torques (4, N·m) and arm torques (n_arm, N·m); both clipped at their limits.
 
@@ -161,37 +230,40 @@ class YoubotPlant:
         the current wheel speed ω (the motor's back-EMF), held until the next command.
         """
         d = self.data
-        lim = self.wheel_torque_limit
         w = self.wheel_speeds()
-        # torque-speed envelope of a current-controlled motor: back-EMF caps the driving torque
-        hi = lim * np.minimum(1.0, np.maximum(0.0, 1.0 - w * self._inv_no_load))
-        lo = -lim * np.minimum(1.0, np.maximum(0.0, 1.0 + w * self._inv_no_load))
+        lo, hi = self.wheel_torque_bounds(w)
         tau = np.minimum(np.maximum(wheel_torques, lo), hi)
         self._wheel_cmd[:] = tau
+        tau = tau * self._wheel_strength
         if self.ideal:
-            if self._wheel_damping:
-                d.ctrl[self._wrench_act] = self.mapping.J_b @ (tau - self._wheel_damping * self.wheel_speeds())
-            else:
-                d.ctrl[self._wrench_act] = self.mapping.J_b @ tau
+            if self._wheel_damping or self._wheel_coulomb:
+                # gearbox friction on the ideal wheels (the rollers model has it on the hinges);
+                # Coulomb smoothed over ±0.01 rad/s so that it does not chatter at rest
+                tau = tau - self._wheel_damping * w - self._wheel_coulomb * np.tanh(w / 0.01)
+            d.ctrl[self._wrench_act] = self.mapping.J_b @ tau
         else:
             d.ctrl[self._wheel_act] = tau
         if self.n_arm and arm_torques is not None:
             lim = self.arm_torque_limits
-            d.ctrl[self._arm_act] = np.minimum(np.maximum(arm_torques, -lim), lim)
+            d.ctrl[self._arm_act] = np.minimum(np.maximum(arm_torques, -lim), lim) * self._arm_strength
 
     def step(self, n: int = 1) -> bool:
         """Advance ``n`` physics steps with the current command. Returns False if the state diverged.
 
-        MuJoCo resets the data (time back to 0) when the state goes bad (mjWARN_BADQACC etc.): the
-        step is unhealthy when simulated time did not advance by n·dt, or the state is not finite.
+        MuJoCo resets the data (time back to 0) when the state goes bad (mjWARN_BADQACC etc.) and
+        counts a warning: the step is unhealthy when such a warning was counted or simulated time did
+        not advance by n·dt.
         """
         m, d = self.model, self.data
         t_end = d.time + n * m.opt.timestep
+        w = d.warning
+        bad0 = w[_BADQPOS].number + w[_BADQVEL].number + w[_BADQACC].number
         mujoco.mj_step(m, d, nstep=n)
         # mj_step leaves positions and Jacobians at the state before its last integration: refresh them
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        self._healthy = abs(d.time - t_end) < 1e-6 * m.opt.timestep + 1e-12
+        bad = w[_BADQPOS].number + w[_BADQVEL].number + w[_BADQACC].number
+        self._healthy = bad == bad0 and abs(d.time - t_end) < 1e-6 * m.opt.timestep + 1e-12
         return self._healthy
 
     def healthy(self) -> bool:

@@ -1,9 +1,12 @@
 """Gymnasium-grade tests of the registered omni_gym environments.
 
-Every test runs over every id in ``omni_gym.ENV_IDS`` × wheel model ("rollers", "ideal"), and over the
-action modes ("wrench", "wheel_torque") where the action path matters. Warnings are errors throughout
-(``pytestmark``): a Gymnasium or SB3 checker warning, or one from the passive env checker that
-``gymnasium.make`` adds, fails the test.
+Every test runs over every id in ``omni_gym.ENV_IDS`` × wheel model ("rollers", "ideal"), and
+over the action modes ("wrench", "wheel_torque") where the action path matters. Warnings are errors
+throughout (``pytestmark``): a Gymnasium or SB3 checker warning, or one from the passive env checker
+that ``gymnasium.make`` adds, fails the test.
+
+Known library problems are strict xfails whose reason names the bug: when one is fixed its test
+XPASSes and fails the run, so the marker gets removed.
 
 Episodes are short (tens of steps, ``episode_duration=`` where the end of an episode is tested); the
 whole file runs in well under a minute on two cores.
@@ -18,9 +21,10 @@ import sys
 import warnings
 
 import gymnasium as gym
-from gymnasium.envs.registration import load_env_creator
+import mujoco
 import numpy as np
 import pytest
+from gymnasium.envs.registration import load_env_creator
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -28,13 +32,19 @@ import omni_gym
 
 pytestmark = pytest.mark.filterwarnings("error")
 
+
+def known_bug(reason: str) -> pytest.MarkDecorator:
+    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
+    return pytest.mark.xfail(strict=True, raises=AssertionError, reason=reason)
+
+
 BASE_ID = "omni_gym/YoubotBaseTracking-v0"
 WB_ID = "omni_gym/YoubotWholeBodyTracking-v0"
 ENV_IDS = tuple(omni_gym.ENV_IDS)
 WHEEL_MODELS = ("rollers", "ideal")
 ACTION_MODES = ("wrench", "wheel_torque")
 
-# What each env's documentation promises: action sizes per mode, generalized force, observation size.
+# What each env's documentation promises: action sizes per mode, generalized force, obs size.
 EXPECTED = {
     BASE_ID: {"wrench": 3, "wheel_torque": 4, "n_arm": 0, "n_gf": 3, "n_obs": 28},
     WB_ID: {"wrench": 8, "wheel_torque": 9, "n_arm": 5, "n_gf": 8, "n_obs": 67},
@@ -89,7 +99,8 @@ def numeric_items(info: dict) -> dict[str, np.ndarray]:
 
 def assert_bitwise_equal(a, b, what: str = "") -> None:
     a, b = np.asarray(a), np.asarray(b)
-    assert a.dtype == b.dtype and a.shape == b.shape, f"{what}: {a.dtype}{a.shape} vs {b.dtype}{b.shape}"
+    assert a.dtype == b.dtype and a.shape == b.shape, \
+        f"{what}: {a.dtype}{a.shape} vs {b.dtype}{b.shape}"
     assert a.tobytes() == b.tobytes(), f"{what} differs:\n{a}\n{b}"
 
 
@@ -102,7 +113,7 @@ def assert_info_bitwise_equal(i1: dict, i2: dict) -> None:
 
 
 def rollout(env, actions, seed: int):
-    """reset(seed) then step through ``actions``; returns the list of (obs, reward, term, trunc, info)."""
+    """reset(seed), then step through ``actions``: the list of (obs, reward, term, trunc, info)."""
     obs, info = env.reset(seed=seed)
     out = [(obs, 0.0, False, False, info)]
     for a in actions:
@@ -121,8 +132,8 @@ def assert_rollouts_equal(r1, r2) -> None:
 
 def mujoco_state(env) -> dict[str, np.ndarray]:
     d = env.unwrapped.data
-    return {"time": np.array(d.time), "qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "act": d.act.copy(),
-            "ctrl": d.ctrl.copy(), "qacc_warmstart": d.qacc_warmstart.copy(),
+    return {"time": np.array(d.time), "qpos": d.qpos.copy(), "qvel": d.qvel.copy(),
+            "act": d.act.copy(), "ctrl": d.ctrl.copy(), "qacc_warmstart": d.qacc_warmstart.copy(),
             "qfrc_applied": d.qfrc_applied.copy(), "xfrc_applied": d.xfrc_applied.copy()}
 
 
@@ -186,7 +197,7 @@ def test_sb3_check_env(env_id, wheel_model, action_mode):
             env.close()
 
 
-# ============================================================================ seeding, reset, pickling
+# ======================================================================== seeding, reset, pickling
 @env_ids
 @wheel_models
 def test_seeded_determinism(make, env_id, wheel_model):
@@ -259,8 +270,10 @@ def test_pickle_roundtrip(make, env_id, wheel_model):
     clone = pickle.loads(pickle.dumps(env))
     try:
         u = clone.unwrapped
-        assert (u.wheel_model, u.action_mode, u.reset_noise_scale) == (wheel_model, "wheel_torque", 0.02)
-        assert clone.action_space == env.action_space and clone.observation_space == env.observation_space
+        assert (u.wheel_model, u.action_mode) == (wheel_model, "wheel_torque")
+        assert u.reset_noise_scale == 0.02
+        assert clone.action_space == env.action_space
+        assert clone.observation_space == env.observation_space
         actions = random_actions(env, 20, seed=4)
         assert_rollouts_equal(rollout(env, actions, seed=9), rollout(clone, actions, seed=9))
     finally:
@@ -318,6 +331,7 @@ def test_info_contents_and_reward_terms(make, env_id, wheel_model, action_mode):
     obs, info = env.reset(seed=0)
     t_prev = info["time"]
     for k, a in enumerate(random_actions(env, 30, seed=5)):
+        lo, hi = u.plant.wheel_torque_bounds()  # the motors' envelope at this step's wheel speeds
         obs, reward, terminated, truncated, info = env.step(a)
         assert not terminated and not truncated
         assert isinstance(reward, float) and math.isfinite(reward)
@@ -353,14 +367,14 @@ def test_info_contents_and_reward_terms(make, env_id, wheel_model, action_mode):
         np.testing.assert_array_equal(info["reference"], obs[sl["reference_position"]])
         if action_mode == "wheel_torque":
             assert info["torque_scale"] == 1.0
-            assert info["action_clipped"] is False
-            np.testing.assert_allclose(tau, a[:4].astype(np.float64) * limit, rtol=1e-15)
+            requested = a[:4].astype(np.float64) * limit
+            expected = np.clip(requested, lo, hi)
+            np.testing.assert_allclose(tau, expected, rtol=1e-15)
+            assert info["action_clipped"] is bool(np.any(expected != requested))
+        else:
+            assert np.all(tau >= lo - 1e-12) and np.all(tau <= hi + 1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: the plant's wheel-motor torque-speed limit "
-                   "(plant.set_torques, back-EMF) clips after the env built its info, so "
-                   "info['wheel_torques'] / info['generalized_force'] / info['action_clipped'] report "
-                   "the request, not what was applied; remove this marker once fixed")
 @env_ids
 @wheel_models
 @action_modes
@@ -421,7 +435,7 @@ def test_wrench_saturation(make, env_id, wheel_model):
 @wheel_models
 @action_modes
 def test_out_of_box_action_is_clipped(make, env_id, wheel_model, action_mode):
-    """An action outside [−1, 1] is clipped to the box (reported), never passed beyond the limits."""
+    """An action outside [−1, 1] is clipped to the box (and reported), never beyond the limits."""
     env = make(env_id, wheel_model=wheel_model, action_mode=action_mode)
     u = env.unwrapped
     u.reset(seed=0)
@@ -445,9 +459,11 @@ def test_wheel_torque_mode(make, env_id, wheel_model):
     _, _, _, _, info = env.step(a)
     limit = u.plant.wheel_torque_limit
     np.testing.assert_allclose(info["wheel_torques"], a[:4].astype(np.float64) * limit, rtol=1e-15)
-    np.testing.assert_allclose(info["generalized_force"][:3], u.plant.mapping.J_b @ info["wheel_torques"])
+    np.testing.assert_allclose(info["generalized_force"][:3],
+                               u.plant.mapping.J_b @ info["wheel_torques"])
     if EXPECTED[env_id]["n_arm"]:
-        np.testing.assert_allclose(info["arm_torques"], a[4:] * u.plant.arm_torque_limits, rtol=1e-15)
+        np.testing.assert_allclose(info["arm_torques"], a[4:] * u.plant.arm_torque_limits,
+                                   rtol=1e-15)
 
 
 # ============================================================================ bad input
@@ -514,7 +530,8 @@ def test_unknown_action_mode_raises(env_id):
     {"reset_noise_scale": -0.1}, {"render_mode": "bogus"},
 ], ids=lambda kw: "-".join(f"{k}={v}" for k, v in kw.items()))
 def test_bad_constructor_arguments_raise(env_id, kwargs):
-    env_cls = load_env_creator(gym.spec(env_id).entry_point)  # gym.make itself warns on a bad render_mode
+    # the class itself: gym.make warns (an error here) before the env sees a bad render_mode
+    env_cls = load_env_creator(gym.spec(env_id).entry_point)
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         env_cls(wheel_model="ideal", **kwargs)
 
@@ -531,7 +548,8 @@ def test_reset_options_rejected(make, env_id, wheel_model):
 
 # ============================================================================ divergence
 def _poke_huge_arm_velocity(env):
-    env.unwrapped.data.qvel[dof(env, env.unwrapped.params.arm.joints[0].name)] = 1e12  # MuJoCo resets
+    u = env.unwrapped
+    u.data.qvel[dof(env, u.params.arm.joints[0].name)] = 1e12  # MuJoCo auto-resets
 
 
 def _poke_nan_arm_position(env):
@@ -573,6 +591,11 @@ def test_divergence_terminates_and_reset_recovers(make, wheel_model, poke):
     assert set(terms) == REWARD_KEYS
     assert np.isclose(sum(terms.values()), reward)
     assert terms["reward_divergence"] == -u.divergence_penalty
+    # each poke takes the path it is meant to: MuJoCo's auto-reset, or the env's observation bound
+    n_bad = sum(u.data.warning[w].number for w in (mujoco.mjtWarning.mjWARN_BADQPOS,
+                                                    mujoco.mjtWarning.mjWARN_BADQVEL,
+                                                    mujoco.mjtWarning.mjWARN_BADQACC))
+    assert (n_bad == 0) is (poke == "obs_bound"), n_bad
 
     # the next reset starts a clean episode, identical to a fresh env's
     fresh = make(WB_ID, **kw)
@@ -586,7 +609,8 @@ def test_divergence_terminates_and_reset_recovers(make, wheel_model, poke):
     r_env, r_fresh = rollout(env, actions, seed=3), rollout(fresh, actions, seed=3)
     assert_rollouts_equal(r_env, r_fresh)
     for obs, _, terminated, truncated, info in r_env[1:]:
-        assert np.isfinite(obs).all() and not terminated and not truncated and info["diverged"] is False
+        assert np.isfinite(obs).all() and not terminated and not truncated
+        assert info["diverged"] is False
 
 
 @env_ids
@@ -604,8 +628,6 @@ def test_divergence_in_wrench_mode(make, env_id, wheel_model):
     assert np.isfinite(obs).all() and not terminated and not info["diverged"]
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: on divergence step() returns the previous "
-                   "observation object itself (self._last_obs), not a copy; remove this marker once fixed")
 @wheel_models
 def test_divergence_obs_is_a_new_array(make, wheel_model):
     env = make(WB_ID, wheel_model=wheel_model, action_mode="wheel_torque").unwrapped
@@ -617,10 +639,6 @@ def test_divergence_obs_is_a_new_array(make, wheel_model):
     assert not np.shares_memory(obs, obs_prev)
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: YoubotPlant.step detects MuJoCo's auto-reset by "
-                   "the simulated time, which comes out right when the bad state is hit on the first "
-                   "step of an episode (t0 = 0); check data.warning[mjWARN_BAD*] instead; remove this "
-                   "marker once fixed")
 @wheel_models
 def test_divergence_on_first_step_is_detected(make, wheel_model):
     env = make(WB_ID, wheel_model=wheel_model, action_mode="wheel_torque").unwrapped
@@ -634,7 +652,8 @@ def test_divergence_on_first_step_is_detected(make, wheel_model):
 @env_ids
 @wheel_models
 def test_truncation(make, env_id, wheel_model):
-    env = make(env_id, wheel_model=wheel_model, episode_duration=0.05, frame_skip=5, physics_dt=0.002)
+    env = make(env_id, wheel_model=wheel_model, episode_duration=0.05, frame_skip=5,
+               physics_dt=0.002)
     n = env.action_space.shape[0]
     for episode in range(2):  # reset restarts the episode clock
         env.reset(seed=episode)
@@ -728,9 +747,6 @@ def test_observations(make, env_id, wheel_model, action_mode):
     np.testing.assert_array_equal(pose, info["base_pose"])
 
 
-@pytest.mark.xfail(strict=True, reason="library issue: YoubotBaseTracking-v0 puts views of the "
-                   "observation (obs[0:3], obs[6:9]) into info['base_pose'] / info['base_twist']; "
-                   "remove this marker once fixed")
 @wheel_models
 def test_base_info_does_not_alias_observation(make, wheel_model):
     env = make(BASE_ID, wheel_model=wheel_model)
@@ -751,7 +767,7 @@ def test_whole_body_info_does_not_alias_observation(make, wheel_model):
             assert not np.shares_memory(v, obs), k
 
 
-# ============================================================================ physics through the env
+# ========================================================================= physics through the env
 PUSH_TOL = {  # wheel model -> (|y|/x, |yaw| rad) after 0.2 s of a pure Fx push
     "ideal": (0.01, 2e-3),
     "rollers": (0.02, 4e-3),

@@ -27,10 +27,10 @@ COMBO_IDS = [f"{w}-{a}" for w, a in COMBOS]
 #   rollers: free joint (7/6) + 4 wheels + 48 rollers; ideal: slide x, slide y, hinge yaw.
 #   bodies: world, base_link, 4 wheels, (48 rollers), arm_link_0…5, gripper.
 PINNED_SIZES = {
-    ("rollers", "joints"): (64, 63, 9, 61),
-    ("rollers", "fixed"): (59, 58, 4, 61),
-    ("ideal", "joints"): (8, 8, 8, 13),
-    ("ideal", "fixed"): (3, 3, 3, 13),
+    ("rollers", "joints"): (64, 63, 9, 63),
+    ("rollers", "fixed"): (59, 58, 4, 63),
+    ("ideal", "joints"): (8, 8, 8, 15),
+    ("ideal", "fixed"): (3, 3, 3, 15),
 }
 
 
@@ -123,7 +123,9 @@ def test_total_mass(models, combo):
     expected = (P.base.chassis_mass + 4 * P.base.wheel_mass + P.arm.link0_mass
                 + sum(j.mass for j in P.arm.joints) + P.arm.gripper_mass)
     assert math.isclose(expected, 31.765, rel_tol=1e-12)
-    assert abs(m.body_subtreemass[0] - expected) < 1e-9
+    payload_slots = m.body_mass[m.body("payload_base").id] + m.body_mass[m.body("payload_ee").id]
+    assert payload_slots < 1e-8  # empty payload slots (see omni_gym.robot.mjcf)
+    assert abs(m.body_subtreemass[0] - payload_slots - expected) < 1e-9
     for n in WHEEL_NAMES:  # hub plus rollers
         assert abs(m.body_subtreemass[m.body(f"wheel_{n}").id] - P.base.wheel_mass) < 1e-9
 

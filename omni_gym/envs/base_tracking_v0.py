@@ -14,6 +14,8 @@ from omni_gym.tasks import BaseTrackingTask
 
 __all__ = ["YoubotBaseTrackingEnv", "BASE_OBSERVATION_STRUCTURE"]
 
+_EMPTY = np.zeros(0)
+
 BASE_OBSERVATION_STRUCTURE: dict[str, int] = {
     "base_pose": 3,
     "base_velocity": 3,
@@ -102,6 +104,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | divergence_penalty | 100.0 | one-off penalty when the physics diverges |
     | reset_noise_scale | 0.01 | half-width of the uniform noise on the initial x, y (m) and ψ (rad) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
+    | payload_mass, floor_friction, wheel_friction, motor_strength, obs_noise_std, encoder_counts, action_delay, ... | nominal | model mismatch, see :mod:`omni_gym.envs.mismatch` |
 
     ## Version history
     - v0: initial release (omni_gym 0.1.0).
@@ -129,11 +132,13 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         width: int = 640,
         height: int = 480,
         camera_name: str | None = "track",
+        **mismatch: Any,
     ) -> None:
         EzPickle.__init__(
             self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, tracking_end,
             origin_tolerance, arm_q, position_weight, orientation_weight, effort_weight,
             divergence_penalty, reset_noise_scale, params, render_mode, width, height, camera_name,
+            **mismatch,
         )
         if arm_q is not None:
             params = _with_home(params, arm_q)
@@ -142,8 +147,9 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
             physics_dt=physics_dt, episode_duration=episode_duration,
             reset_noise_scale=reset_noise_scale, divergence_penalty=divergence_penalty, params=params,
             reference_markers=1, render_mode=render_mode, width=width, height=height,
-            camera_name=camera_name,
+            camera_name=camera_name, **mismatch,
         )
+        self._sensing = self.mismatch.obs_noise_std > 0 or self.mismatch.encoder_counts is not None
         self.task = BaseTrackingTask(tracking_end, origin_tolerance)
         self.position_weight = float(position_weight)
         self.orientation_weight = float(orientation_weight)
@@ -159,12 +165,16 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
 
     def _observe(self) -> np.ndarray:
         p = self.plant
-        x, y, yaw, vx, vy, wz = p.planar_state()
+        planar = p.planar_state()
+        wheel_rates = p.wheel_speeds()
+        if self._sensing:
+            planar, _, _, wheel_rates = self._measure(planar, _EMPTY, _EMPTY, wheel_rates)
+        x, y, yaw, vx, vy, wz = planar
         ref = self.task.reference(p.data.time, (x, y))
         e, de = self.task.errors((x, y, yaw), (vx, vy, wz), ref)
         c, s = math.cos(yaw), math.sin(yaw)
         bvx, bvy = c * vx + s * vy, -s * vx + c * vy
-        wheels = p.mapping.wheel_speeds((bvx, bvy, wz)).tolist() if p.ideal else p.data.qvel[p._wheel_dof].tolist()
+        wheels = wheel_rates.tolist()
         self._ref, self._err = ref, e
         return np.array([x, y, yaw, vx, vy, wz, bvx, bvy, wz, *wheels, *ref.position, *ref.velocity,
                          *ref.acceleration, *e, *de])
@@ -180,8 +190,8 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
             "reward_effort": -self.effort_weight * float(a @ a) / a.size,
         }
         info = {
-            "base_pose": obs[0:3],
-            "base_twist": obs[6:9],
+            "base_pose": obs[0:3].copy(),
+            "base_twist": obs[6:9].copy(),
             "reference": np.array(self._ref.position),
             "stage": self._ref.stage,
             "position_error": pos_err,

@@ -101,6 +101,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | divergence_penalty | 100.0 | one-off penalty |
     | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
+    | payload_mass, payload_location, floor_friction, wheel_friction, motor_strength, obs_noise_std, encoder_counts, action_delay, ... | nominal | model mismatch, see :mod:`omni_gym.envs.mismatch` |
 
     ## Version history
     - v0: initial release (omni_gym 0.1.0).
@@ -130,20 +131,22 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         width: int = 640,
         height: int = 480,
         camera_name: str | None = "track",
+        **mismatch: Any,
     ) -> None:
         EzPickle.__init__(
             self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, regulation_end,
             setpoint, setpoint_quat, tracking_height, tracking_quat, position_weight,
             orientation_weight, effort_weight, divergence_penalty, reset_noise_scale, params,
-            render_mode, width, height, camera_name,
+            render_mode, width, height, camera_name, **mismatch,
         )
         super().__init__(
             arm="joints", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
             physics_dt=physics_dt, episode_duration=episode_duration,
             reset_noise_scale=reset_noise_scale, divergence_penalty=divergence_penalty, params=params,
             reference_markers=1, render_mode=render_mode, width=width, height=height,
-            camera_name=camera_name,
+            camera_name=camera_name, **mismatch,
         )
+        self._sensing = self.mismatch.obs_noise_std > 0 or self.mismatch.encoder_counts is not None
         self.task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
         self.position_weight = float(position_weight)
         self.orientation_weight = float(orientation_weight)
@@ -159,8 +162,12 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
 
     def _observe(self) -> np.ndarray:
         p = self.plant
-        pose = p.base_pose()
-        vel = p.base_velocity()
+        planar = p.planar_state()
+        joints, joint_rates = p.data.qpos[p._arm_qpos], p.data.qvel[p._arm_dof]
+        wheel_rates = p.wheel_speeds()
+        if self._sensing:
+            planar, joints, joint_rates, wheel_rates = self._measure(planar, joints, joint_rates, wheel_rates)
+        pose, vel = np.array(planar[:3]), np.array(planar[3:])
         ee_pos, ee_quat = p.ee_pose()
         if ee_quat[0] < 0:
             ee_quat = -ee_quat
@@ -170,14 +177,14 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         e_ori = quat_error(ee_quat, ref.quat)
         o = self._obs
         o[0:3] = pose
-        o[3:8] = p.data.qpos[p._arm_qpos]
+        o[3:8] = joints
         o[8:11] = vel
-        o[11:16] = p.data.qvel[p._arm_dof]
+        o[11:16] = joint_rates
         c, s = np.cos(pose[2]), np.sin(pose[2])
         o[16] = c * vel[0] + s * vel[1]
         o[17] = -s * vel[0] + c * vel[1]
         o[18] = vel[2]
-        o[19:23] = p.wheel_speeds() if p.ideal else p.data.qvel[p._wheel_dof]
+        o[19:23] = wheel_rates
         o[23:26] = ee_pos
         o[26:30] = ee_quat
         o[30:36] = ee_vel

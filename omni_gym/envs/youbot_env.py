@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from omni_gym.envs.mismatch import Mismatch
 from omni_gym.plant import YoubotPlant
 from omni_gym.robot.mjcf import WHEEL_MODELS
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
@@ -69,6 +70,7 @@ class YoubotEnv(gym.Env, abc.ABC):
         width: int = 640,
         height: int = 480,
         camera_name: str | None = "track",
+        **mismatch: Any,
     ) -> None:
         if wheel_model not in WHEEL_MODELS:
             raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
@@ -108,6 +110,14 @@ class YoubotEnv(gym.Env, abc.ABC):
             self.action_scale = np.concatenate([self.wrench_scale, arm_scale])
         else:
             self.action_scale = np.concatenate([np.full(4, tau_max), arm_scale])
+        self.mismatch = Mismatch.from_kwargs(mismatch, has_arm=self.n_arm > 0)
+        self.scenario: dict[str, Any] = {}
+        self._delay_buffer: list[np.ndarray] = []
+        self._encoder_prev: np.ndarray | None = None
+        self._encoder_res = None
+        if self.mismatch.encoder_counts:
+            gears = [b.wheel_gear_ratio] * 4 + [j.gear for j in self.params.arm.joints[: self.n_arm]]
+            self._encoder_res = 2 * np.pi / (self.mismatch.encoder_counts * np.asarray(gears))
         self._jb_pinv = self.plant.mapping.J_b_pinv
         self._jb = self.plant.mapping.J_b
         self._tau_max = tau_max
@@ -142,16 +152,24 @@ class YoubotEnv(gym.Env, abc.ABC):
         scale = 1.0
         if self.action_mode == "wrench":
             tau = self._jb_pinv @ cmd[:3]
-            peak = float(np.abs(tau).max())
-            if peak > self._tau_max:
-                scale = self._tau_max / peak
-                tau *= scale
+            # scale the four torques together into what the motors can give now (±τ_max and the
+            # back-EMF envelope), which keeps the direction of the wrench
+            lo, hi = self.plant.wheel_torque_bounds()
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratios = np.where(tau > hi, hi / tau, np.where(tau < lo, lo / tau, 1.0))
+            scale = float(ratios.min())
+            if scale < 1.0:
+                tau = tau * scale
                 clipped = True
             arm = cmd[3:]
         else:
             tau = cmd[:4]
             arm = cmd[4:]
         self.plant.set_torques(tau, arm if self.n_arm else None)
+        applied = self.plant.applied_wheel_torques()
+        if not clipped and not np.array_equal(applied, tau):
+            clipped = True  # per-wheel clipping by the motor envelope (wheel_torque mode)
+        tau = applied
         return {"wheel_torques": tau, "arm_torques": arm, "action_clipped": clipped, "torque_scale": scale,
                 "clipped_action": a}
 
@@ -166,15 +184,38 @@ class YoubotEnv(gym.Env, abc.ABC):
         arm_q = None
         if self.n_arm:
             arm_q = np.asarray(self.params.arm.home_q) + rng.uniform(-noise, noise, size=self.n_arm)
+        self.scenario = self.mismatch.draw(rng, self.n_arm)
+        # before the reset: changing a mass recomputes the model's constants (mj_setConst), which
+        # overwrites the state
+        self.mismatch.apply(self.plant, self.scenario, self.params.contact.friction)
         self.plant.reset(pose, arm_q)
+        self._delay_buffer = [np.zeros(self.action_space.shape) for _ in range(self.scenario["action_delay"])]
         self._elapsed = 0.0
+        self._encoder_prev = None
         self._reset_task()
         obs = self._observe()
         self._last_obs = obs
-        return obs, self._reset_info()
+        idle = {"wheel_torques": np.zeros(4), "arm_torques": np.zeros(self.n_arm), "action_clipped": False,
+                "torque_scale": 1.0, "clipped_action": np.zeros(self.action_space.shape)}
+        self._last_info = self._step_info(obs, idle)[1]
+        info = self._reset_info()
+        info["scenario"] = dict(self.scenario)
+        return obs, info
+
+    def _step_info(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+        rewards, info = self._task_step(obs, applied)
+        info.update(rewards)
+        info["reward_divergence"] = 0.0
+        info["diverged"] = False
+        info.update(applied)
+        info["generalized_force"] = np.concatenate([self._jb @ applied["wheel_torques"], applied["arm_torques"]])
+        return float(sum(rewards.values())), info
 
     def step(self, action: Any):
         a = self._check_action(action)
+        if self._delay_buffer:
+            self._delay_buffer.append(a)
+            a = self._delay_buffer.pop(0)
         applied = self._apply_action(a)
         healthy = self.plant.step(self.frame_skip)
         self._elapsed += self.dt
@@ -183,24 +224,53 @@ class YoubotEnv(gym.Env, abc.ABC):
             obs = self._observe()
             healthy = bool(np.abs(obs).max() <= OBS_BOUND)
         if not healthy:
-            # keep the last finite observation; the episode ends here
-            obs = self._last_obs
-            info = {"diverged": True, "reward_divergence": -self.divergence_penalty, **applied}
-            for k in self._reward_keys:
-                info[k] = 0.0
-            info["reward_divergence"] = -self.divergence_penalty
-            return obs, -self.divergence_penalty, True, False, info
-        rewards, info = self._task_step(obs, applied)
-        reward = float(sum(rewards.values()))
-        info.update(rewards)
-        info["reward_divergence"] = 0.0
-        info["diverged"] = False
-        info.update(applied)
-        info["generalized_force"] = np.concatenate([self._jb @ applied["wheel_torques"], applied["arm_torques"]])
+            # keep the last finite observation and info; the episode ends here
+            info = dict(self._last_info)
+            info.update({k: 0.0 for k in self._reward_keys})
+            info.update(diverged=True, reward_divergence=-self.divergence_penalty)
+            return self._last_obs.copy(), -self.divergence_penalty, True, False, info
+        reward, info = self._step_info(obs, applied)
         self._last_obs = obs
+        self._last_info = info
         if self.render_mode == "human":
             self.render()
         return obs, reward, False, truncated, info
+
+    # ------------------------------------------------------------------ sensing
+    def _measure(self, planar: tuple[float, ...], joints: np.ndarray, joint_rates: np.ndarray,
+                 wheel_rates: np.ndarray) -> tuple[tuple[float, ...], np.ndarray, np.ndarray, np.ndarray]:
+        """What the robot's sensors report: the true state, or with ``encoder_counts`` the wheel and
+        joint angles quantised at the motor (rates by differencing over the control period), and
+        with ``obs_noise_std`` Gaussian noise on every entry."""
+        mm = self.mismatch
+        if self._encoder_res is not None:
+            res = self._encoder_res
+            angles = np.concatenate([self._wheel_angle_estimate(wheel_rates), joints])
+            counts = np.floor(angles / res) * res
+            prev = self._encoder_prev if self._encoder_prev is not None else counts
+            rates = (counts - prev) / self.dt
+            self._encoder_prev = counts
+            wheel_rates, joints = rates[:4], counts[4:]
+            joint_rates = rates[4:] if self._elapsed > 0 else joint_rates * 0.0
+            if self._elapsed == 0:
+                wheel_rates = wheel_rates * 0.0
+        if mm.obs_noise_std > 0:
+            rng, std = self.np_random, mm.obs_noise_std
+            planar = tuple((np.asarray(planar) + rng.normal(0.0, std, 6)).tolist())
+            joints = joints + rng.normal(0.0, std, joints.shape)
+            joint_rates = joint_rates + rng.normal(0.0, std, joint_rates.shape)
+            wheel_rates = wheel_rates + rng.normal(0.0, std, 4)
+        return planar, joints, joint_rates, wheel_rates
+
+    def _wheel_angle_estimate(self, wheel_rates: np.ndarray) -> np.ndarray:
+        if not self.plant.ideal:
+            return self.plant.wheel_positions()
+        # the ideal model has no wheel joints: integrate J_bᵀ ν
+        if self._elapsed == 0 or not hasattr(self, "_ideal_wheel_angles"):
+            self._ideal_wheel_angles = np.zeros(4)
+        else:
+            self._ideal_wheel_angles = self._ideal_wheel_angles + wheel_rates * self.dt
+        return self._ideal_wheel_angles
 
     # ------------------------------------------------------------------ subclass hooks
     _reward_keys: tuple[str, ...] = ()

@@ -31,6 +31,9 @@ from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 __all__ = ["WHEEL_NAMES", "WHEEL_MODELS", "ARM_MODES", "build_mjcf"]
 
 WHEEL_NAMES = ("fl", "fr", "rl", "rr")
+_PAYLOAD_INERTIAL = '<inertial pos="0 0 0" mass="1e-9" diaginertia="1e-12 1e-12 1e-12"/>'
+"""Payload slots (``payload_base`` on top of the chassis, ``payload_ee`` at the tool tip) are welded,
+effectively massless bodies; :meth:`omni_gym.plant.YoubotPlant.set_payload` gives them a mass."""
 WHEEL_MODELS = ("rollers", "ideal")
 ARM_MODES = ("joints", "fixed")
 
@@ -229,6 +232,8 @@ def _arm_xml(params: YoubotParams, arm: str, arm_q: Sequence[float]) -> str:
     # x0 = [p, 1 0 0 0] holds there (§5): its quaternion is the inverse of link 5's at q = 0.
     ee_quat = _quat_from_matrix(_link5_rotation_at_candle(params).T)
     lines.append(f'  <site name="ee" pos="{_v(d * a.tool_length)}" quat="{_v(ee_quat)}" size="0.01" rgba="0 1 0 1"/>')
+    # an empty payload slot at the tool tip (mass set at run time by mismatch scenarios)
+    lines.append(f'  <body name="payload_ee" pos="{_v(d * a.tool_length)}">{_PAYLOAD_INERTIAL}</body>')
     lines.append("</body>")
     lines.extend(["</body>"] * depth)
     return "\n".join(lines)
@@ -315,6 +320,7 @@ def build_mjcf(
     <inertial pos="0 0 0" mass="{b.chassis_mass:.9g}" diaginertia="{_v(chassis_inertia)}"/>
     <geom name="chassis" class="visual" type="box" size="{sx:.6g} {sy:.6g} {sz:.6g}" rgba="0.95 0.6 0.1 1"/>
     <site name="base" pos="0 0 0" size="0.01"/>
+    <body name="payload_base" pos="0 0 {b.chassis_size[2] / 2:.9g}">{_PAYLOAD_INERTIAL}</body>
     <camera name="track" mode="track" pos="-2.2 -2.2 1.8" xyaxes="0.7071 -0.7071 0 0.35 0.35 0.87"/>
 {wheels}
 {arm_xml}

@@ -93,6 +93,8 @@ class BaseParams:
     this limit a slipping or airborne wheel (1.6e-3 kg·m²) spins up to thousands of rad/s."""
     wheel_damping: float = 0.0
     """Viscous friction on the wheel hinge (N·m·s/rad) [A]; mismatch scenarios change it."""
+    wheel_gear_ratio: float = 9405 / 364
+    """Wheel gearbox, 25.84:1 [K]."""
     encoder_counts_per_rev: int = 400
     """[P] (the driver config [K] has 4000 ticks per motor revolution)."""
 

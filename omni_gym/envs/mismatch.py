@@ -1,0 +1,159 @@
+"""Model mismatch and sensing: where the nominal model (and so the baseline) is wrong.
+
+Every environment takes these keyword arguments; their defaults change nothing. A numeric argument
+takes a value or a ``[low, high]`` range, drawn uniformly per episode from the env's seeded generator
+(``motor_strength`` draws one value per motor).
+
+| argument | default | unit | effect |
+|---|---|---|---|
+| payload_mass | 0 | kg | point mass on the chassis top or the tool tip |
+| payload_location | "base" | – | "base" or "ee" |
+| payload_offset | (0, 0, 0) | m | payload centre of mass in that body's frame |
+| floor_friction | params (1.0) | – | roller–floor sliding friction (rollers model: lets the wheels slip) |
+| wheel_friction | 0 | N·m | gearbox Coulomb friction at each wheel |
+| wheel_viscous_friction | 0 | N·m·s/rad | gearbox viscous friction at each wheel |
+| motor_strength | 1 | – | torque delivered / torque commanded, each wheel and arm motor |
+| obs_noise_std | 0 | SI | Gaussian noise on every measured state entry (pose, velocities, joints) |
+| encoder_counts | None | counts/rev | quantise wheel and joint angles at the motor (the paper: 400), velocities by differencing |
+| action_delay | 0 | control steps | actions act this many control steps late |
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from omni_gym.plant import PAYLOAD_LOCATIONS, YoubotPlant
+
+__all__ = ["MISMATCH_KEYS", "Mismatch", "Range"]
+
+MISMATCH_KEYS = (
+    "payload_mass", "payload_location", "payload_offset", "floor_friction", "wheel_friction",
+    "wheel_viscous_friction", "motor_strength", "obs_noise_std", "encoder_counts", "action_delay",
+)
+
+
+@dataclass(frozen=True)
+class Range:
+    """A value or a [low, high] range to draw from."""
+
+    low: float
+    high: float
+
+    @classmethod
+    def parse(cls, name: str, value: Any, minimum: float = 0.0) -> Range:
+        if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+            low = high = float(value)
+        elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2:
+            try:
+                low, high = float(value[0]), float(value[1])
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a number or [low, high]; got {value!r}") from None
+        else:
+            raise ValueError(f"{name} must be a number or [low, high]; got {value!r}")
+        if not (math.isfinite(low) and math.isfinite(high)):
+            raise ValueError(f"{name} must be finite; got {value!r}")
+        if low > high:
+            raise ValueError(f"{name}: low {low} > high {high}")
+        if low < minimum:
+            raise ValueError(f"{name} must be ≥ {minimum}; got {value!r}")
+        return cls(low, high)
+
+    def draw(self, rng: np.random.Generator, size: int | None = None) -> Any:
+        if self.low == self.high:
+            return self.low if size is None else np.full(size, self.low)
+        return rng.uniform(self.low, self.high, size)
+
+    @property
+    def constant(self) -> bool:
+        return self.low == self.high
+
+
+@dataclass
+class Mismatch:
+    """Parsed mismatch settings of one environment; :meth:`draw` and :meth:`apply` per episode."""
+
+    payload_mass: Range = field(default_factory=lambda: Range(0.0, 0.0))
+    payload_location: str = "base"
+    payload_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    floor_friction: Range | None = None
+    wheel_friction: Range = field(default_factory=lambda: Range(0.0, 0.0))
+    wheel_viscous_friction: Range = field(default_factory=lambda: Range(0.0, 0.0))
+    motor_strength: Range = field(default_factory=lambda: Range(1.0, 1.0))
+    obs_noise_std: float = 0.0
+    encoder_counts: int | None = None
+    action_delay: tuple[int, int] = (0, 0)
+
+    @classmethod
+    def from_kwargs(cls, kwargs: dict[str, Any], has_arm: bool) -> Mismatch:
+        unknown = sorted(set(kwargs) - set(MISMATCH_KEYS))
+        if unknown:
+            raise TypeError(f"unknown environment argument(s) {unknown}; mismatch arguments are "
+                            f"{', '.join(MISMATCH_KEYS)}")
+        out = cls()
+        if "payload_mass" in kwargs:
+            out.payload_mass = Range.parse("payload_mass", kwargs["payload_mass"])
+        if "payload_location" in kwargs:
+            loc = kwargs["payload_location"]
+            if loc not in PAYLOAD_LOCATIONS:
+                raise ValueError(f"unknown payload_location {loc!r}; valid: {', '.join(PAYLOAD_LOCATIONS)}")
+            if loc == "ee" and not has_arm:
+                raise ValueError("payload_location='ee' needs the arm on joints (the whole-body env)")
+            out.payload_location = loc
+        if "payload_offset" in kwargs:
+            off = np.asarray(kwargs["payload_offset"], dtype=float)
+            if off.shape != (3,) or not np.isfinite(off).all():
+                raise ValueError(f"payload_offset must be 3 finite numbers; got {kwargs['payload_offset']!r}")
+            out.payload_offset = tuple(off.tolist())
+        if kwargs.get("floor_friction") is not None:
+            out.floor_friction = Range.parse("floor_friction", kwargs["floor_friction"])
+        for key in ("wheel_friction", "wheel_viscous_friction", "motor_strength"):
+            if key in kwargs:
+                setattr(out, key, Range.parse(key, kwargs[key]))
+        if "obs_noise_std" in kwargs:
+            std = kwargs["obs_noise_std"]
+            if isinstance(std, bool) or not isinstance(std, (int, float)) or not (math.isfinite(std) and std >= 0):
+                raise ValueError(f"obs_noise_std must be a finite number ≥ 0; got {std!r}")
+            out.obs_noise_std = float(std)
+        if kwargs.get("encoder_counts") is not None:
+            n = kwargs["encoder_counts"]
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+                raise ValueError(f"encoder_counts must be a positive integer or None; got {n!r}")
+            out.encoder_counts = int(n)
+        if "action_delay" in kwargs:
+            r = Range.parse("action_delay", kwargs["action_delay"])
+            if r.low != int(r.low) or r.high != int(r.high):
+                raise ValueError(f"action_delay must be whole control steps; got {kwargs['action_delay']!r}")
+            out.action_delay = (int(r.low), int(r.high))
+        return out
+
+    @property
+    def active(self) -> bool:
+        """True if anything differs from the nominal robot."""
+        return self != Mismatch(payload_location=self.payload_location, payload_offset=self.payload_offset)
+
+    def draw(self, rng: np.random.Generator, n_arm: int) -> dict[str, Any]:
+        """The values of one episode."""
+        lo, hi = self.action_delay
+        return {
+            "payload_mass": float(self.payload_mass.draw(rng)),
+            "floor_friction": None if self.floor_friction is None else float(self.floor_friction.draw(rng)),
+            "wheel_friction": float(self.wheel_friction.draw(rng)),
+            "wheel_viscous_friction": float(self.wheel_viscous_friction.draw(rng)),
+            "motor_strength": np.asarray(self.motor_strength.draw(rng, 4 + n_arm), dtype=float),
+            "action_delay": int(rng.integers(lo, hi + 1)) if hi > lo else lo,
+        }
+
+    def apply(self, plant: YoubotPlant, values: dict[str, Any], nominal_friction: float) -> None:
+        """Set the drawn values on the plant (every episode, so earlier draws never linger)."""
+        plant.set_payload(values["payload_mass"], self.payload_location, self.payload_offset)
+        if not plant.ideal:
+            mu = values["floor_friction"]
+            plant.set_contact_friction(nominal_friction if mu is None else mu)
+        plant.set_wheel_friction(values["wheel_friction"], values["wheel_viscous_friction"])
+        s = values["motor_strength"]
+        plant.set_motor_strength(s[:4], s[4:])
