@@ -1,7 +1,7 @@
-"""Reproduce the paper's simulation (§5, figs. 3-5) and experiment (§6, figs. 7-8) with the baseline.
+"""Reproduce the paper's simulation (§5, figs. 3-5) and experiment (§6, figs. 7-8) by the baseline.
 
-Runs the paper's computed-torque controller (``omni_gym.make_baseline``) on both tasks, under nominal
-conditions (no reset noise, seed 0, full paper durations), on each wheel model:
+Runs the paper's computed-torque controller (``omni_gym.make_baseline``) on both tasks under nominal
+conditions (no reset noise, seed 0, the paper's durations), on each wheel model:
 
 - whole body, ``omni_gym/YoubotWholeBodyTracking-v0`` (30 s): end-effector setpoint until 15 s, then
   a lemniscate at constant height and orientation;
@@ -11,19 +11,20 @@ conditions (no reset noise, seed 0, full paper durations), on each wheel model:
 Writes to ``--out``:
 
 - the paper's figures, rollers vs ideal on the same axes, stage switches as vertical dotted lines:
-  ``fig3a_wholebody_path.png`` (end-effector xy path), ``fig3b_wholebody_error.png`` (position and
-  orientation error), ``fig4_wholebody_base_forces.png`` (Fx, Fy, Mz), ``fig5_wholebody_wheel_torques.png``,
-  ``fig7a_vehicle_path.png`` (base xy path), ``fig7b_vehicle_error.png`` (x, y, ψ errors),
-  ``fig8_vehicle_wheel_torques.png`` (panel a: FL, FR; panel b: RL, RR);
-- ``metrics.md`` and ``metrics.json``: per task × wheel model × stage (and the whole episode), RMS and
-  max position/orientation error over all steps and excluding the first ``--transient`` s after each
-  stage switch (and after t = 0), settling times, the error at the stage's end, peak and RMS wheel
+  ``fig3a_wholebody_path.png`` (end-effector xy path), ``fig3b_wholebody_error.png`` (position
+  and orientation error), ``fig4_wholebody_base_forces.png`` (Fx, Fy, Mz),
+  ``fig5_wholebody_wheel_torques.png``, ``fig7a_vehicle_path.png`` (base xy path),
+  ``fig7b_vehicle_error.png`` (x, y, ψ errors), ``fig8_vehicle_wheel_torques.png`` (panel a: FL,
+  FR; panel b: RL, RR);
+- ``metrics.md`` and ``metrics.json``: per task × wheel model × stage (and the whole episode), RMS
+  and max position/orientation error over all steps and without the first ``--transient`` s after
+  t = 0 and each stage switch, settling times, the error at the stage's end, peak and RMS wheel
   torque, fractions of saturated steps; for the vehicle also the final regulation error and the
   stage-2 duration; and the issue's targets, checked;
 - ``trajectory_<task>_<wheel model>.npz``: the per-step records the figures and metrics come from.
 
-Each record is taken after an env step: ``time`` is the simulated time of the new state, errors are of
-that state, and torques are those applied during the step that led to it.
+Each record is taken after an env step: ``time`` is the simulated time of the new state, errors
+are of that state, and torques are those applied during the step that led to it.
 
     python -m baselines.reproduce_paper --out runs/paper          # full durations, ~10 s
     python -m baselines.reproduce_paper --quick --out /tmp/paper   # 1/10 durations, smoke test
@@ -50,7 +51,12 @@ import omni_gym  # noqa: E402
 WHEEL_MODELS = ("rollers", "ideal")
 WHEEL_NAMES = ("FL", "FR", "RL", "RR")
 COLORS = {"rollers": "tab:blue", "ideal": "tab:orange"}
-REF_STYLE = {"color": "k", "linestyle": "--", "linewidth": 1.0}
+# rollers drawn first and wider, so that the ideal model's curve on top does not hide it
+STYLE = {"rollers": {"color": COLORS["rollers"], "linewidth": 1.6},
+         "ideal": {"color": COLORS["ideal"], "linewidth": 0.9}}
+# fig. 8: two wheels per panel; rollers light (their contact ripple), ideal dark on top
+WHEEL_COLORS = {"rollers": ("tab:green", "tab:red"), "ideal": ("darkgreen", "darkred")}
+REF_STYLE = {"color": "k", "linestyle": "--", "linewidth": 0.9, "zorder": 4}  # on top
 TASKS = {
     "wholebody": {
         "env_id": "omni_gym/YoubotWholeBodyTracking-v0",
@@ -77,7 +83,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--tasks", nargs="+", choices=tuple(TASKS), default=list(TASKS),
                    help="tasks to run")
     p.add_argument("--duration-scale", type=float, default=None,
-                   help="scale episode durations and stage-switch times (default 1; 0.1 with --quick)")
+                   help="scale episode durations and stage-switch times (1; 0.1 with --quick)")
     p.add_argument("--quick", action="store_true",
                    help="smoke run: --duration-scale 0.1 unless given")
     p.add_argument("--seed", type=int, default=0, help="reset seed (no reset noise either way)")
@@ -106,19 +112,19 @@ def make_env(task: str, wheel_model: str, scale: float) -> gym.Env:
 
 def rollout(env: gym.Env, policy, seed: int) -> dict[str, np.ndarray]:
     """One episode; per-step records (after each step) as arrays."""
-    plant = env.unwrapped.plant
     scale = env.unwrapped.action_scale
     rows: dict[str, list] = {k: [] for k in (
         "time", "stage", "base_pose", "reference", "position_error", "orientation_error",
-        "generalized_force", "wheel_torques", "applied_wheel_torques", "action_clipped",
-        "command_saturated", "ee_position")}
+        "generalized_force", "wheel_torques", "action_clipped", "command_saturated", "ee_position")}
     obs, _ = env.reset(seed=seed)
     while True:
         action = policy(obs)
         # the policy clips its own command to ±1 before the env sees it: record that separately
-        li = policy.last_info
-        tau = li["generalized_force"]
-        unclipped = np.concatenate([li["wrench"], tau[3:] if tau.size > 3 else []]) / scale
+        li = policy.last_info  # without "wrench" when the observation was not finite
+        saturated = False
+        if "wrench" in li:
+            tau = li["generalized_force"]
+            saturated = bool(np.any(np.abs(np.concatenate([li["wrench"], tau[3:]]) / scale) > 1.0))
         obs, _, terminated, truncated, info = env.step(action)
         rows["time"].append(info["time"])
         rows["stage"].append(info["stage"])
@@ -128,9 +134,8 @@ def rollout(env: gym.Env, policy, seed: int) -> dict[str, np.ndarray]:
         rows["orientation_error"].append(info["orientation_error"])
         rows["generalized_force"].append(info["generalized_force"])
         rows["wheel_torques"].append(info["wheel_torques"])
-        rows["applied_wheel_torques"].append(plant.applied_wheel_torques())
         rows["action_clipped"].append(info["action_clipped"])
-        rows["command_saturated"].append(bool(np.any(np.abs(unclipped) > 1.0)))
+        rows["command_saturated"].append(saturated)
         rows["ee_position"].append(info.get("ee_position", np.full(3, np.nan)))
         if terminated or truncated:
             if info.get("diverged"):
@@ -139,7 +144,7 @@ def rollout(env: gym.Env, policy, seed: int) -> dict[str, np.ndarray]:
     rec = {k: np.asarray(v, dtype=float if k != "stage" else int) for k, v in rows.items()}
     rec["action_clipped"] = rec["action_clipped"].astype(bool)
     rec["command_saturated"] = rec["command_saturated"].astype(bool)
-    # signed pose errors (x − x_d, y − y_d, wrap(ψ − ψ_d)); for the vehicle the reference is (x, y, ψ)
+    # signed pose errors (x − x_d, y − y_d, wrap(ψ − ψ_d)); the vehicle's reference is (x, y, ψ)
     e = rec["base_pose"] - rec["reference"]
     e[:, 2] = np.remainder(e[:, 2] + np.pi, 2 * np.pi) - np.pi
     rec["pose_error"] = e
@@ -191,9 +196,9 @@ def span_metrics(rec, i0, i1, t0, t1, stage, args, after_mask) -> dict:
     pos, ori = rec["position_error"][i0:i1], rec["orientation_error"][i0:i1]
     keep = after_mask[i0:i1]
     tau = rec["wheel_torques"][i0:i1]
-    applied = rec["applied_wheel_torques"][i0:i1]
     return {
-        "stage": stage, "t_start_s": t0, "t_end_s": t1, "duration_s": t1 - t0, "steps": int(i1 - i0),
+        "stage": stage, "t_start_s": t0, "t_end_s": t1, "duration_s": t1 - t0,
+        "steps": int(i1 - i0),
         "all": error_set(pos, ori),
         "after_transient": error_set(pos[keep], ori[keep]),
         "settling_time_position_s": settling_time(t, pos, args.settle_position, t0),
@@ -202,7 +207,6 @@ def span_metrics(rec, i0, i1, t0, t1, stage, args, after_mask) -> dict:
         "peak_wheel_torque_Nm": peak(tau), "rms_wheel_torque_Nm": rms(tau),
         "action_clipped_fraction": float(np.mean(rec["action_clipped"][i0:i1])),
         "command_saturated_fraction": float(np.mean(rec["command_saturated"][i0:i1])),
-        "back_emf_limited_fraction": float(np.mean(np.any(np.abs(applied - tau) > 1e-9, axis=1))),
     }
 
 
@@ -261,46 +265,55 @@ def fmt(x, factor=1.0, digits=1) -> str:
     return "—" if x is None else f"{x * factor:.{digits}f}"
 
 
+# columns of the Markdown table: (header, key in a span's metrics, factor, digits)
+ERROR_COLUMNS = [("RMS pos", "rms_position_error_m", 1e3), ("max pos", "max_position_error_m", 1e3),
+                 ("RMS ori", "rms_orientation_error_rad", 1e3),
+                 ("max ori", "max_orientation_error_rad", 1e3)]
+OTHER_COLUMNS = [("settle pos (s)", "settling_time_position_s", 1.0),
+                 ("settle ori (s)", "settling_time_orientation_s", 1.0),
+                 ("end pos", "end_position_error_m", 1e3),
+                 ("end ori", "end_orientation_error_rad", 1e3),
+                 ("peak τ", "peak_wheel_torque_Nm", 1.0), ("RMS τ", "rms_wheel_torque_Nm", 1.0),
+                 ("clip %", "action_clipped_fraction", 100.0),
+                 ("cmd sat %", "command_saturated_fraction", 100.0)]
+
+
 def metrics_markdown(results: dict, checks: list[dict], args) -> str:
+    headers = ["task", "wheels", "stage", "t (s)", *(h for h, _, _ in ERROR_COLUMNS),
+               *(f"{h} after" for h, _, _ in ERROR_COLUMNS), *(h for h, _, _ in OTHER_COLUMNS)]
     lines = [
-        f"Baseline controller, nominal conditions (reset noise 0, seed {args.seed}), duration scale "
-        f"{args.duration_scale:g}. Errors in mm and mrad; 'after' columns leave out the first "
-        f"{args.transient:g} s of the episode and after each stage switch. Settling: time after the "
-        f"stage start from which the error stays below {1e3 * args.settle_position:g} mm / "
-        f"{1e3 * args.settle_orientation:g} mrad to the stage's end (— never). 'end': error at the "
-        "stage's last step. τ: commanded wheel torques (N·m). clip: env's action_clipped; cmd sat: "
-        "the policy's command hit ±1 before the env; bEMF: the motor's back-EMF cut a wheel torque "
-        "(% of steps).",
+        f"Baseline controller, nominal conditions (reset noise 0, seed {args.seed}), duration "
+        f"scale {args.duration_scale:g}. Errors in mm and mrad; 'after' columns leave out the "
+        f"first {args.transient:g} s of the episode and after each stage switch. Settling: time "
+        f"after the stage start from which the error stays below {1e3 * args.settle_position:g} "
+        f"mm / {1e3 * args.settle_orientation:g} mrad to the stage's end (— never). 'end': error "
+        "at the stage's last step. τ: wheel torques applied (N·m, info['wheel_torques']). clip: "
+        "the env's action_clipped (wheel torques scaled into ±τ_max and the back-EMF envelope); "
+        "cmd sat: the policy clipped its own command to ±1 before the env saw it (% of steps).",
         "",
-        "| task | wheels | stage | t (s) | RMS pos | max pos | RMS ori | max ori | RMS pos after "
-        "| max pos after | RMS ori after | max ori after | settle pos (s) | settle ori (s) "
-        "| end pos | end ori | peak τ | RMS τ | clip % | cmd sat % | bEMF % |",
-        "|---|---|---|---|" + "---:|" * 17,
+        "| " + " | ".join(headers) + " |",
+        "|---|---|---|---|" + "---:|" * (len(headers) - 4),
     ]
     for task, per_wheel in results.items():
         for wm, m in per_wheel.items():
-            rows = [(f"{s} {TASKS[task]['stages'].get(int(s), '')}", v) for s, v in m["stages"].items()]
+            rows = [(f"{s} {TASKS[task]['stages'].get(int(s), '')}", v)
+                    for s, v in m["stages"].items()]
             rows.append(("all", m["episode"]))
             for label, v in rows:
-                a, b = v["all"], v["after_transient"]
                 cells = [task, wm, label, f"{v['t_start_s']:.2f}–{v['t_end_s']:.2f}"]
-                for d in (a, b):
-                    cells += [fmt(d["rms_position_error_m"], 1e3, 2), fmt(d["max_position_error_m"], 1e3, 2),
-                              fmt(d["rms_orientation_error_rad"], 1e3, 2),
-                              fmt(d["max_orientation_error_rad"], 1e3, 2)]
-                cells += [fmt(v["settling_time_position_s"], 1, 2), fmt(v["settling_time_orientation_s"], 1, 2),
-                          fmt(v["end_position_error_m"], 1e3, 2), fmt(v["end_orientation_error_rad"], 1e3, 2),
-                          fmt(v["peak_wheel_torque_Nm"], 1, 2), fmt(v["rms_wheel_torque_Nm"], 1, 2),
-                          fmt(v["action_clipped_fraction"], 100), fmt(v["command_saturated_fraction"], 100),
-                          fmt(v["back_emf_limited_fraction"], 100)]
+                for part in ("all", "after_transient"):
+                    cells += [fmt(v[part][key], f, 2) for _, key, f in ERROR_COLUMNS]
+                cells += [fmt(v[key], f, 2 if f != 100.0 else 1) for _, key, f in OTHER_COLUMNS]
                 lines.append("| " + " | ".join(cells) + " |")
     vehicle = results.get("vehicle", {})
     if vehicle:
-        lines += ["", "| vehicle | final regulation error (mm) | stage-2 duration (s) | stage 3 reached |",
-                  "|---|---:|---:|---|"]
+        lines += ["", "| vehicle | final regulation error (mm) | stage-2 duration (s) "
+                  "| stage 3 reached |", "|---|---:|---:|---|"]
         for wm, m in vehicle.items():
+            at_least = "" if m["stage3_reached"] else "≥ "  # stage 2 lasted to the episode's end
             lines.append(f"| {wm} | {fmt(m['final_regulation_error_m'], 1e3, 2)} "
-                         f"| {fmt(m['stage2_duration_s'], 1, 2)} | {'yes' if m['stage3_reached'] else 'no'} |")
+                         f"| {at_least}{fmt(m['stage2_duration_s'], 1, 2)} "
+                         f"| {'yes' if m['stage3_reached'] else 'no'} |")
     lines += ["", "| issue target | value | limit | pass |", "|---|---:|---:|---|"]
     for c in checks:
         verdict = "—" if c["pass"] is None else ("yes" if c["pass"] else "**no**")
@@ -325,7 +338,8 @@ def plot_reference_path(ax, rec, label="reference") -> None:
 
 
 def time_axes(nrows: int, ncols: int = 1, height: float = 2.2, width: float = 9.0):
-    fig, axes = plt.subplots(nrows, ncols, figsize=(width, height * nrows), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width, height * nrows), sharex=True,
+                             squeeze=False)
     return fig, axes
 
 
@@ -336,14 +350,17 @@ def finish(fig, path: Path, dpi: int) -> None:
 
 
 def plot_torques(axes, recs, wheels, per_wheel_color: bool) -> None:
+    """Wheel torques, one panel per entry of ``wheels`` (a tuple of wheel indices)."""
     for ax, idx in zip(axes, wheels, strict=True):
         for wm, rec in recs.items():
             for j, w in enumerate(idx):
-                kw = {"color": f"C{j + 2}" if per_wheel_color else COLORS[wm],
-                      "linestyle": "-" if wm == "rollers" else "--"} if per_wheel_color else \
-                     {"color": COLORS[wm]}
-                label = f"{WHEEL_NAMES[w]} {wm}" if per_wheel_color else wm
-                ax.plot(rec["time"], rec["wheel_torques"][:, w], linewidth=0.9, label=label, **kw)
+                if per_wheel_color:
+                    kw = {"color": WHEEL_COLORS[wm][j], "linewidth": 0.8,
+                          "alpha": 0.55 if wm == "rollers" else 1.0}
+                    label = f"{WHEEL_NAMES[w]} {wm}"
+                else:
+                    kw, label = STYLE[wm], wm
+                ax.plot(rec["time"], rec["wheel_torques"][:, w], label=label, **kw)
         tau_max = 5.0
         for s in (-1, 1):
             ax.axhline(s * tau_max, color="gray", linewidth=0.8, linestyle="-.")
@@ -360,7 +377,7 @@ def wholebody_figures(recs: dict, out: Path, dpi: int) -> list[Path]:
     plot_reference_path(ax, any_rec)
     for wm, rec in recs.items():
         ee = rec["ee_position"]
-        ax.plot(ee[:, 0], ee[:, 1], color=COLORS[wm], linewidth=1.2, label=f"end effector, {wm}")
+        ax.plot(ee[:, 0], ee[:, 1], **STYLE[wm], label=f"end effector, {wm}")
         ax.plot(ee[0, 0], ee[0, 1], "o", color=COLORS[wm], markersize=4)
         for ts in switch_times(rec):
             i = np.searchsorted(rec["time"], ts)
@@ -376,8 +393,8 @@ def wholebody_figures(recs: dict, out: Path, dpi: int) -> list[Path]:
     # fig. 3b: position and orientation error
     fig, axes = time_axes(2, height=2.8)
     for wm, rec in recs.items():
-        axes[0, 0].semilogy(rec["time"], rec["position_error"], color=COLORS[wm], linewidth=1.0, label=wm)
-        axes[1, 0].semilogy(rec["time"], rec["orientation_error"], color=COLORS[wm], linewidth=1.0, label=wm)
+        axes[0, 0].semilogy(rec["time"], rec["position_error"], **STYLE[wm], label=wm)
+        axes[1, 0].semilogy(rec["time"], rec["orientation_error"], **STYLE[wm], label=wm)
     axes[0, 0].axhline(0.01, color="gray", linestyle="-.", linewidth=0.8, label="1 cm")
     axes[1, 0].axhline(0.05, color="gray", linestyle="-.", linewidth=0.8, label="0.05 rad")
     axes[0, 0].set_ylabel("‖p − p_d‖ (m)")
@@ -395,7 +412,7 @@ def wholebody_figures(recs: dict, out: Path, dpi: int) -> list[Path]:
     for k, (name, unit) in enumerate((("Fx", "N"), ("Fy", "N"), ("Mz", "N·m"))):
         ax = axes[k, 0]
         for wm, rec in recs.items():
-            ax.plot(rec["time"], rec["generalized_force"][:, k], color=COLORS[wm], linewidth=0.9, label=wm)
+            ax.plot(rec["time"], rec["generalized_force"][:, k], **STYLE[wm], label=wm)
         mark_switches(ax, recs)
         ax.set_ylabel(f"{name} ({unit})")
         ax.grid(alpha=0.3)
@@ -412,7 +429,7 @@ def wholebody_figures(recs: dict, out: Path, dpi: int) -> list[Path]:
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     axes[0, 0].legend(loc="upper right", fontsize=8)
-    fig.suptitle("Fig. 5: wheel torques (commanded, limit ±5 N·m)")
+    fig.suptitle("Fig. 5: wheel torques (applied; dash-dot: ±τ_max = ±5 N·m)")
     paths.append(out / "fig5_wholebody_wheel_torques.png")
     finish(fig, paths[-1], dpi)
     return paths
@@ -426,7 +443,7 @@ def vehicle_figures(recs: dict, out: Path, dpi: int) -> list[Path]:
     plot_reference_path(ax, any_rec)
     for wm, rec in recs.items():
         p = rec["base_pose"]
-        ax.plot(p[:, 0], p[:, 1], color=COLORS[wm], linewidth=1.2, label=f"base, {wm}")
+        ax.plot(p[:, 0], p[:, 1], **STYLE[wm], label=f"base, {wm}")
         for ts in switch_times(rec):
             i = np.searchsorted(rec["time"], ts)
             ax.plot(p[i, 0], p[i, 1], "s", color=COLORS[wm], markersize=6, mfc="none")
@@ -444,7 +461,7 @@ def vehicle_figures(recs: dict, out: Path, dpi: int) -> list[Path]:
                                            ("ψ − ψ_d", "rad", 1e-4))):
         ax = axes[k, 0]
         for wm, rec in recs.items():
-            ax.plot(rec["time"], rec["pose_error"][:, k], color=COLORS[wm], linewidth=0.9, label=wm)
+            ax.plot(rec["time"], rec["pose_error"][:, k], **STYLE[wm], label=wm)
         ax.set_yscale("symlog", linthresh=lin)
         mark_switches(ax, recs)
         ax.set_ylabel(f"{name} ({unit})")
@@ -458,7 +475,7 @@ def vehicle_figures(recs: dict, out: Path, dpi: int) -> list[Path]:
     # fig. 8: wheel torques, (a) wheels 1-2, (b) wheels 3-4, as the paper splits them
     fig, axes = time_axes(2, height=3.2, width=10)
     plot_torques(axes[:, 0], recs, [(0, 1), (2, 3)], per_wheel_color=True)
-    axes[0, 0].set_title("Fig. 8a: wheel torques, wheels 1-2 (FL, FR); solid rollers, dashed ideal",
+    axes[0, 0].set_title("Fig. 8a: wheel torques, wheels 1-2 (FL, FR); light rollers, dark ideal",
                          fontsize=10)
     axes[1, 0].set_title("Fig. 8b: wheel torques, wheels 3-4 (RL, RR)", fontsize=10)
     for ax in axes[:, 0]:
@@ -477,21 +494,22 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     t_start = time.perf_counter()
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"python {platform.python_version()}, mujoco {mujoco.__version__}, gymnasium {gym.__version__}, "
-          f"omni_gym {omni_gym.__version__}; duration scale {args.duration_scale:g}, seed {args.seed}")
+    print(f"python {platform.python_version()}, mujoco {mujoco.__version__}, "
+          f"gymnasium {gym.__version__}, omni_gym {omni_gym.__version__}; "
+          f"duration scale {args.duration_scale:g}, seed {args.seed}")
 
     results: dict[str, dict] = {}
     figures: list[Path] = []
     for task in args.tasks:
         recs = {}
-        for wm in args.wheel_models:
+        for wm in [w for w in WHEEL_MODELS if w in args.wheel_models]:
             env = make_env(task, wm, args.duration_scale)
             policy = omni_gym.make_baseline(env)
             t0 = time.perf_counter()
             rec = rollout(env, policy, args.seed)
             env.close()
-            print(f"{task:9s} {wm:7s}: {len(rec['time'])} steps, {rec['time'][-1]:.2f} s simulated, "
-                  f"{time.perf_counter() - t0:.1f} s wall")
+            print(f"{task:9s} {wm:7s}: {len(rec['time'])} steps, "
+                  f"{rec['time'][-1]:.2f} s simulated, {time.perf_counter() - t0:.1f} s wall")
             np.savez_compressed(args.out / f"trajectory_{task}_{wm}.npz", **rec)
             recs[wm] = rec
         results[task] = {wm: task_metrics(task, rec, args) for wm, rec in recs.items()}

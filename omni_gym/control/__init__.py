@@ -12,10 +12,14 @@ from omni_gym.control.nominal import NominalModel
 __all__ = ["BaselinePolicy", "NominalModel", "VehicleComputedTorque", "WholeBodyComputedTorque", "make_baseline"]
 
 
-def _env_attr(env: Any, name: str) -> Any:
+def _unwrapped(env: Any) -> Any:
+    """The omni_gym env under any wrappers; for a vector env, its first sub-env's."""
     if isinstance(env, gym.vector.VectorEnv):
-        return env.get_attr(name)[0]
-    return getattr(env.unwrapped, name)
+        envs = getattr(env, "envs", None)
+        if envs is not None:  # SyncVectorEnv (and vector wrappers forwarding .envs)
+            return envs[0].unwrapped
+        return env.get_attr("unwrapped")[0]  # AsyncVectorEnv: a pickled copy of the sub-env
+    return getattr(env, "unwrapped", env)
 
 
 def make_baseline(env: Any, **gains: Any) -> BaselinePolicy:
@@ -28,10 +32,11 @@ def make_baseline(env: Any, **gains: Any) -> BaselinePolicy:
     from omni_gym.envs.base_tracking_v0 import YoubotBaseTrackingEnv
     from omni_gym.envs.whole_body_tracking_v0 import YoubotWholeBodyTrackingEnv
 
-    kind = _env_attr(env, "__class__")
-    scale = _env_attr(env, "action_scale")
-    mode = _env_attr(env, "action_mode")
-    params = _env_attr(env, "params")
+    base = _unwrapped(env)
+    kind = type(base)
+    if not issubclass(kind, (YoubotBaseTrackingEnv, YoubotWholeBodyTrackingEnv)):
+        raise TypeError(f"no baseline for {kind.__name__}; expected an omni_gym youBot environment")
+    scale, mode, params = base.action_scale, base.action_mode, base.params
     if issubclass(kind, YoubotBaseTrackingEnv):
         return VehicleComputedTorque(scale, mode, params, arm_q=params.arm.home_q, **gains)
     if issubclass(kind, YoubotWholeBodyTrackingEnv):

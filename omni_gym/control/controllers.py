@@ -70,13 +70,17 @@ class BaselinePolicy(abc.ABC):
             cmd = np.concatenate([wrench, arm_torques])
         else:
             cmd = np.concatenate([mapping.wheel_torques(wrench), arm_torques])
-        return np.clip(cmd / self.action_scale, -1.0, 1.0)
+        a = cmd / self.action_scale
+        self.last_info["saturated"] = bool(np.any(np.abs(a) > 1.0))
+        return np.clip(a, -1.0, 1.0)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         if obs.ndim == 1:
             return self._safe(obs).astype(np.float32)
         if obs.ndim == 2:
+            if obs.shape[0] == 0 and obs.shape[1] == self.n_obs:
+                return np.zeros((0, self.n_act), dtype=np.float32)
             return np.stack([self._safe(o) for o in obs]).astype(np.float32)
         raise ValueError(f"observation must have shape ({self.n_obs},) or (N, {self.n_obs}); got {obs.shape}")
 

@@ -42,8 +42,11 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     1. for t ≤ 15 s the setpoint p = [5, 3, 0.4] m, θ = [0.7065, 0, 0.7065, 0] (90° about y);
     2. then the lemniscate p = [4 + 2 sin(t/2), 4 + sin t, 0.4] with θ = [1, 0, 0, 0].
 
-    The robot starts at rest at the origin in the candle pose (the paper's x0), with
-    ``reset_noise_scale`` uniform noise on the base pose and joint angles.
+    The robot starts at rest at the origin in the candle pose, with ``reset_noise_scale`` uniform
+    noise on the base pose and joint angles. The paper's x0 = [0.143, 0, 0.648, 1, 0, 0, 0] is the
+    candle pose too, but measured from other origins: here the tool tip starts at
+    (0.198, 0.001, 0.750) m in the world (0.143 + 0.024 + 0.033 − 0.002 forward of base_link, and
+    base_link 0.0815 m above the floor), with the paper's orientation [1, 0, 0, 0].
 
     ## Action space
     ``Box(-1, 1, (8,), float32)`` in ``action_mode="wrench"``: indices 0–2 the body wrench (Fx, Fy, Mz)

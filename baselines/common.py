@@ -1,0 +1,113 @@
+"""Pieces the training and evaluation scripts share: env construction, seeds, loading a trained run."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import omni_gym
+from omni_gym.config import ConfigError, TrainConfig, load_scenario, load_train_config
+from omni_gym.wrappers import ResidualWrapper
+
+TRAIN_SEED_LIMIT = 1_000_000
+"""Training env seeds are below this; evaluation seeds start at EVAL_SEED_BASE, so they never meet."""
+EVAL_SEED_BASE = 1_000_000
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, residual: bool,
+             wrapper_kwargs: dict[str, Any], monitor: bool = True) -> gym.Env:
+    """The whole wrapper stack: omni_gym env (+ scenario) → Monitor → ResidualWrapper."""
+    env = gym.make(env_id, **env_kwargs, **load_scenario(scenario, env_id))
+    if monitor:
+        from stable_baselines3.common.monitor import Monitor
+
+        env = Monitor(env)
+    return ResidualWrapper(env, baseline=None if residual else "none", **wrapper_kwargs)
+
+
+@dataclass
+class TrainedRun:
+    """A trained policy as saved by ``baselines.train``: the SB3 model, its config, its normaliser."""
+
+    path: Path
+    config: TrainConfig
+    model: Any
+    obs_rms: Any | None
+    clip_obs: float
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.obs_rms is None:
+            return obs
+        eps = 1e-8
+        return np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + eps), -self.clip_obs, self.clip_obs)
+
+    def predict(self, obs: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(self.normalize(obs), deterministic=True)
+        return action
+
+
+def load_run(path: str | Path, device: str = "cpu") -> TrainedRun:
+    """Load ``model.zip``, ``config.yaml`` and ``vecnormalize.pkl`` from a run folder.
+
+    Raises ConfigError naming the problem for a missing, corrupt or mismatched file.
+    """
+    import pickle
+
+    from stable_baselines3 import PPO, SAC, TD3
+
+    path = Path(path)
+    folder = path if path.is_dir() else path.parent
+    model_file = folder / "model.zip" if path.is_dir() else path
+    if not model_file.is_file():
+        raise ConfigError(f"no trained model at {model_file}")
+    cfg = load_train_config(folder / "config.yaml")
+    algo = {"sac": SAC, "td3": TD3, "ppo": PPO}[cfg.algo]
+    if not zipfile.is_zipfile(model_file):
+        raise ConfigError(f"{model_file} is not an SB3 model (not a zip archive: corrupt or truncated?)")
+    try:
+        model = algo.load(model_file, device=device)
+    except Exception as err:  # SB3 raises many types for a bad archive
+        raise ConfigError(f"{model_file}: cannot load as a {cfg.algo.upper()} model: {err}") from None
+    env = make_env(cfg.env_id, cfg.env_kwargs, "nominal", cfg.residual, cfg.wrapper_kwargs, monitor=False)
+    n_obs = env.observation_space.shape[0]
+    env.close()
+    if model.observation_space.shape != (n_obs,):
+        raise ConfigError(f"{model_file}: model expects observations of shape {model.observation_space.shape}, "
+                          f"but {cfg.env_id} with this run's wrapper gives ({n_obs},)")
+    obs_rms, clip = None, 10.0
+    norm_file = folder / "vecnormalize.pkl"
+    if cfg.normalize:
+        if not norm_file.is_file():
+            raise ConfigError(f"{folder}: config says normalize: true but vecnormalize.pkl is missing")
+        try:
+            with open(norm_file, "rb") as f:
+                vn = pickle.load(f)
+        except Exception as err:
+            raise ConfigError(f"{norm_file}: cannot read the observation normaliser: {err}") from None
+        obs_rms, clip = vn.obs_rms, float(vn.clip_obs)
+        if obs_rms.mean.shape != (n_obs,):
+            raise ConfigError(f"{norm_file}: normaliser is for {obs_rms.mean.shape} observations, expected ({n_obs},)")
+    return TrainedRun(folder, cfg, model, obs_rms, clip)
+
+
+def write_json(path: Path, data: Any) -> None:
+    path.write_text(json.dumps(data, indent=2, default=_jsonable))
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+__all__ = ["EVAL_SEED_BASE", "TRAIN_SEED_LIMIT", "TrainedRun", "load_run", "make_env", "omni_gym", "write_json"]

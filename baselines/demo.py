@@ -1,0 +1,126 @@
+"""The main job: the computed-torque baseline against the shipped residual policies, measured.
+
+    python -m baselines.demo --out runs/demo [--episodes 3] [--scenarios nominal payload ...]
+
+1. A short rollout of each environment under the baseline, printed step by step, and one picture
+   (``rollout.png``: a rendered frame of each env beside its path against the reference).
+2. For each environment with a shipped policy in ``baselines/pretrained/``, ``baselines.evaluate``
+   over the default scenarios: ``<out>/<env>/results.md`` (table), ``results.json``, plots.
+3. ``summary.md``: both tables together.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+import omni_gym
+from baselines import evaluate
+
+PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+SHIPPED = {
+    "omni_gym/YoubotBaseTracking-v0": "base_residual_sac",
+    "omni_gym/YoubotWholeBodyTracking-v0": "wholebody_residual_sac",
+}
+DEFAULT_SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/demo", help="output folder")
+    p.add_argument("--episodes", type=int, default=3, help="evaluation episodes per policy and scenario")
+    p.add_argument("--scenarios", nargs="+", default=DEFAULT_SCENARIOS, help="scenarios to evaluate")
+    p.add_argument("--rollout-seconds", type=float, default=3.0, help="length of the printed rollouts")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    return p.parse_args(argv)
+
+
+def rollout(env_id: str, seconds: float) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """Run the baseline for ``seconds``, print a line every 0.5 s, return a frame and the paths."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, wheel_model="rollers", render_mode="rgb_array", width=480, height=360,
+                   episode_duration=seconds)
+    policy = omni_gym.make_baseline(env)
+    obs, info = env.reset(seed=0)
+    path, ref = [], []
+    print(f"\n{env_id} (rollers plant, baseline), every 0.5 s:")
+    print(f"{'t (s)':>6} {'stage':>5} {'pos. err (m)':>12} {'orient. err':>11} {'Fx (N)':>8} {'Fy (N)':>8} "
+          f"{'Mz (N·m)':>8} {'max |τ_w| (N·m)':>15} clipped")
+    every = int(round(0.5 / env.unwrapped.dt))
+    k = 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        k += 1
+        path.append(info.get("ee_position", info["base_pose"])[:2].copy())
+        ref.append(np.asarray(info["reference"])[:2].copy())
+        if k % every == 0:
+            f = info["generalized_force"]
+            print(f"{info['time']:6.2f} {info['stage']:5d} {info['position_error']:12.4f} "
+                  f"{info['orientation_error']:11.4f} {f[0]:8.1f} {f[1]:8.1f} {f[2]:8.2f} "
+                  f"{np.abs(info['wheel_torques']).max():15.3f} {info['action_clipped']}")
+        if terminated or truncated:
+            break
+    frame = env.render()
+    env.close()
+    return frame, path, ref
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+
+    # --- 1. rollouts and the picture ---------------------------------------------------------
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(omni_gym.ENV_IDS), 2, figsize=(10, 4.2 * len(omni_gym.ENV_IDS)))
+    for row, env_id in zip(axes, omni_gym.ENV_IDS, strict=True):
+        frame, path, ref = rollout(env_id, args.rollout_seconds)
+        row[0].imshow(frame)
+        row[0].set_axis_off()
+        row[0].set_title(env_id.split("/")[1])
+        path, ref = np.array(path), np.array(ref)
+        row[1].plot(ref[:, 0], ref[:, 1], "k--", label="reference")
+        row[1].plot(path[:, 0], path[:, 1], label="baseline (rollers)")
+        row[1].set_xlabel("x (m)")
+        row[1].set_ylabel("y (m)")
+        row[1].set_aspect("equal", adjustable="datalim")
+        row[1].legend()
+    fig.tight_layout()
+    fig.savefig(out / "rollout.png", dpi=100)
+    plt.close(fig)
+    print(f"\npicture: {out / 'rollout.png'}")
+
+    # --- 2. baseline against the shipped residual policies -------------------------------------
+    summary = ["# omni_gym: baseline against learned residual policies\n"]
+    for env_id, name in SHIPPED.items():
+        policies = ["baseline"]
+        run = PRETRAINED / name
+        if (run / "model.zip").is_file():
+            policies.append(f"residual:{run}")
+        else:
+            print(f"\nno shipped policy at {run}: evaluating the baseline alone")
+        sub = out / env_id.split("/")[1]
+        print(f"\nevaluating {env_id}: {' '.join(p.split(':')[0] for p in policies)} "
+              f"on {' '.join(args.scenarios)}, {args.episodes} episodes each")
+        rc = evaluate.main(["--env", env_id, "--policies", *policies, "--scenarios", *args.scenarios,
+                            "--episodes", str(args.episodes), "--out", str(sub), "--workers", str(args.workers)])
+        if rc != 0:
+            return rc
+        summary += [f"## {env_id}\n", (sub / "results.md").read_text(), ""]
+    (out / "summary.md").write_text("\n".join(summary))
+    print(f"\nsummary: {out / 'summary.md'} (total {time.time() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

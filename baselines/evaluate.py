@@ -1,0 +1,246 @@
+"""Evaluate the baseline against learned policies: policies × scenarios × seeds.
+
+    python -m baselines.evaluate --env omni_gym/YoubotBaseTracking-v0 \\
+        --policies baseline residual:baselines/pretrained/base_residual_sac scratch:runs/base_scratch_sac \\
+        --scenarios nominal payload friction delay_noise all --episodes 20 --seed 0 --out runs/eval
+
+The RMS and max errors leave out the first ``--skip`` seconds (2 s: the start transient, where the
+reference leaves at 1 m/s from a robot at rest and every policy saturates the wheels);
+``rms_position_error_full`` keeps them.
+
+Writes to ``--out``: ``results.json`` (one record per episode), ``results.md`` (means with 95 %
+confidence intervals per policy and scenario, and the change against the baseline), ``error_<scenario>.png``
+(position error over time, mean over episodes, per policy) and ``bars.png`` (RMS position error per
+scenario). Evaluation seeds are ``EVAL_SEED_BASE + seed + i`` and never used for training.
+
+A policy is ``baseline`` (the paper's controller) or ``NAME:PATH`` with PATH a folder written by
+``baselines.train`` (model.zip, config.yaml, vecnormalize.pkl). Learned policies run in the env and
+wrapper settings of their own config; the baseline runs in those of the first learned policy (or the
+env's defaults, with ``--env-kwargs``), so every policy meets the same task.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.common import EVAL_SEED_BASE, load_run, make_env, write_json
+from omni_gym.config import ConfigError, load_scenario
+
+_T975 = (float("nan"), 12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+         2.052, 2.048, 2.045, 2.042)
+"""Student-t 97.5 % quantiles by degrees of freedom (index), for 95 % confidence intervals."""
+SUBSAMPLE = 10  # keep every 10th step of the error traces (10 Hz at the default 10 ms control period)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", required=True, help="environment id")
+    p.add_argument("--policies", nargs="+", default=["baseline"], help="baseline and/or NAME:RUN_FOLDER")
+    p.add_argument("--scenarios", nargs="+", default=["nominal"], help="scenario names (configs/scenarios)")
+    p.add_argument("--episodes", type=int, default=5, help="episodes per policy and scenario")
+    p.add_argument("--seed", type=int, default=0, help="first evaluation seed offset")
+    p.add_argument("--out", default="runs/eval", help="output folder")
+    p.add_argument("--env-kwargs", default="{}", help="JSON env kwargs when no learned policy sets them")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--skip", type=float, default=2.0,
+                   help="seconds at the episode start left out of the RMS/max metrics (the start transient)")
+    return p.parse_args(argv)
+
+
+def run_episode(job: dict[str, Any]) -> dict[str, Any]:
+    """One episode of one policy in one scenario (runs in a worker process)."""
+    import torch
+
+    torch.set_num_threads(1)
+    name, path, scenario, seed = job["policy"], job["path"], job["scenario"], job["seed"]
+    if path is None:
+        # the residual wrapper with α = 0 is the baseline alone, in the same env stack
+        env = make_env(job["env_id"], job["env_kwargs"], scenario, True,
+                       {"alpha": 0.0, "append_baseline_action": False}, monitor=False)
+
+        def act(obs):
+            return np.zeros(env.action_space.shape, np.float32)
+    else:
+        run = load_run(path)
+        env = make_env(job["env_id"], run.config.env_kwargs, scenario, run.config.residual,
+                       run.config.wrapper_kwargs, monitor=False)
+
+        def act(obs):
+            return run.predict(obs)
+    obs, info = env.reset(seed=seed)
+    pos, ori, effort, clipped, t = [], [], [], 0, []
+    steps = 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(act(obs))
+        steps += 1
+        pos.append(info["position_error"])
+        ori.append(info["orientation_error"])
+        a = np.asarray(info["clipped_action"], dtype=float)
+        effort.append(float(a @ a) / a.size)
+        clipped += bool(info["action_clipped"])
+        t.append(info["time"])
+        if terminated or truncated:
+            break
+    env.close()
+    pos, ori = np.asarray(pos), np.asarray(ori)
+    after = np.asarray(t) > job["skip"]
+    if not after.any():
+        after[:] = True
+    return {
+        "policy": name, "scenario": scenario, "seed": seed,
+        "rms_position_error": float(np.sqrt(np.mean(pos[after] ** 2))),
+        "max_position_error": float(pos[after].max()),
+        "rms_orientation_error": float(np.sqrt(np.mean(ori[after] ** 2))),
+        "rms_position_error_full": float(np.sqrt(np.mean(pos**2))),
+        "effort": float(np.mean(effort)),
+        "clipped_fraction": clipped / steps,
+        "diverged": bool(info.get("diverged", False)),
+        "steps": steps,
+        "trace_time": t[SUBSAMPLE - 1::SUBSAMPLE],
+        "trace_position_error": pos[SUBSAMPLE - 1::SUBSAMPLE].tolist(),
+    }
+
+
+def mean_ci(values: list[float]) -> tuple[float, float]:
+    """Mean and half-width of its 95 % confidence interval (Student t)."""
+    x = np.asarray(values, dtype=float)
+    n = x.size
+    if n < 2:
+        return float(x.mean()), float("nan")
+    t = _T975[n - 1] if n - 1 < len(_T975) else 1.960
+    return float(x.mean()), float(t * x.std(ddof=1) / math.sqrt(n))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    # --- policies and the shared env settings -----------------------------------------------
+    policies: list[tuple[str, str | None]] = []
+    env_kwargs: dict[str, Any] | None = None
+    try:
+        for spec in args.policies:
+            if spec == "baseline":
+                policies.append(("baseline", None))
+                continue
+            if ":" not in spec:
+                raise ConfigError(f"policy {spec!r}: expected 'baseline' or NAME:PATH")
+            name, path = spec.split(":", 1)
+            run = load_run(path)  # fail early, with a clear message, on a bad model file
+            if run.config.env_id != args.env:
+                raise ConfigError(f"policy {name}: trained on {run.config.env_id}, not {args.env}")
+            if env_kwargs is None:
+                env_kwargs = run.config.env_kwargs
+            elif env_kwargs != run.config.env_kwargs:
+                print(f"warning: {name} was trained with env kwargs {run.config.env_kwargs}; "
+                      f"the baseline runs with {env_kwargs}", file=sys.stderr)
+            policies.append((name, path))
+        if env_kwargs is None:
+            env_kwargs = json.loads(args.env_kwargs)
+        for s in args.scenarios:
+            load_scenario(s, args.env)
+    except (ConfigError, json.JSONDecodeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+    jobs = [{"policy": name, "path": path, "scenario": s, "seed": EVAL_SEED_BASE + args.seed + i,
+             "env_id": args.env, "env_kwargs": env_kwargs, "skip": args.skip}
+            for s in args.scenarios for name, path in policies for i in range(args.episodes)]
+    print(f"{len(jobs)} episodes ({len(policies)} policies × {len(args.scenarios)} scenarios × "
+          f"{args.episodes} seeds) on {args.workers} worker(s)")
+    t0 = time.time()
+    if args.workers > 1:
+        with ProcessPoolExecutor(args.workers) as pool:
+            records = list(pool.map(run_episode, jobs))
+    else:
+        records = [run_episode(j) for j in jobs]
+    wall = time.time() - t0
+
+    # --- results -----------------------------------------------------------------------------
+    write_json(out / "results.json", {"env": args.env, "env_kwargs": env_kwargs, "episodes": records,
+                                      "wall_time_s": round(wall, 1)})
+    table = results_table(records, [p for p, _ in policies], args.scenarios)
+    (out / "results.md").write_text(table)
+    print(table)
+    print(f"wall time {wall:.0f} s → {out}")
+    if not args.no_plots:
+        plot(records, [p for p, _ in policies], args.scenarios, out)
+    return 0
+
+
+def results_table(records: list[dict[str, Any]], policies: list[str], scenarios: list[str]) -> str:
+    """Markdown: mean ± 95 % CI per policy and scenario, and the change of RMS error vs the baseline."""
+    metrics = ("rms_position_error", "max_position_error", "rms_orientation_error", "effort", "clipped_fraction")
+    lines = ["| scenario | policy | episodes | RMS pos. error (m) | max pos. error (m) | RMS orient. error (rad) "
+             "| effort | clipped | vs baseline |", "|---|---|---|---|---|---|---|---|---|"]
+    for s in scenarios:
+        base = [r["rms_position_error"] for r in records if r["scenario"] == s and r["policy"] == "baseline"]
+        for p in policies:
+            rs = [r for r in records if r["scenario"] == s and r["policy"] == p]
+            if not rs:
+                continue
+            cells = []
+            for m in metrics:
+                mean, ci = mean_ci([r[m] for r in rs])
+                cells.append(f"{mean:.4g} ± {ci:.2g}" if math.isfinite(ci) else f"{mean:.4g}")
+            change = "—"
+            if base and p != "baseline":
+                change = f"{100 * (np.mean([r['rms_position_error'] for r in rs]) / np.mean(base) - 1):+.1f} %"
+            diverged = sum(r["diverged"] for r in rs)
+            name = p + (f" ({diverged} diverged)" if diverged else "")
+            lines.append(f"| {s} | {name} | {len(rs)} | " + " | ".join(cells) + f" | {change} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(records: list[dict[str, Any]], policies: list[str], scenarios: list[str], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for s in scenarios:
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for p in policies:
+            rs = [r for r in records if r["scenario"] == s and r["policy"] == p]
+            if not rs:
+                continue
+            n = min(len(r["trace_position_error"]) for r in rs)
+            err = np.mean([r["trace_position_error"][:n] for r in rs], axis=0)
+            ax.semilogy(rs[0]["trace_time"][:n], err, label=p)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("position error (m), mean over episodes")
+        ax.set_title(f"scenario: {s}")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / f"error_{s}.png", dpi=110)
+        plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    width = 0.8 / max(len(policies), 1)
+    for k, p in enumerate(policies):
+        stats = [mean_ci([r["rms_position_error"] for r in records if r["scenario"] == s and r["policy"] == p])
+                 for s in scenarios]
+        ax.bar(np.arange(len(scenarios)) + k * width, [m for m, _ in stats], width,
+               yerr=[c if math.isfinite(c) else 0 for _, c in stats], label=p, capsize=3)
+    ax.set_xticks(np.arange(len(scenarios)) + width * (len(policies) - 1) / 2, scenarios)
+    ax.set_ylabel("RMS position error (m)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "bars.png", dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,203 @@
+"""Train a residual policy on top of the computed-torque baseline (or one from scratch) with SB3.
+
+    python -m baselines.train --config configs/base_residual_sac.yaml [--out DIR] [--resume]
+
+Reads top to bottom: arguments, config, seeding, the env stack, the algorithm with its residual
+initialisation, callbacks, learning, saving. The output folder holds ``model.zip``,
+``vecnormalize.pkl``, ``config.yaml`` (the resolved config), ``train_info.json`` (command, wall time,
+env steps), ``checkpoints/``, ``eval/`` (periodic evaluation on a separate env) and ``tb/``
+(TensorBoard).
+
+Residual-learning practice built in: the actor's output layer starts at zero, so the first policy is
+exactly the baseline; exploration starts small (``initial_std``); there is no phase of uniformly random
+actions before learning starts (SAC/TD3 ``learning_starts`` is forced to 0 for residual runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from baselines.common import TRAIN_SEED_LIMIT, make_env, write_json
+from omni_gym.config import ConfigError, load_scenario, load_train_config
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", required=True, help="training config YAML (configs/*.yaml)")
+    p.add_argument("--out", default=None, help="output folder (default runs/<config name>)")
+    p.add_argument("--n-timesteps", type=int, default=None, help="override the config's n_timesteps")
+    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    return p.parse_args(argv)
+
+
+def zero_init_actor(model, algo: str, initial_std: float) -> None:
+    """Make the untrained policy output exactly zero residual, with small exploration."""
+    with torch.no_grad():
+        if algo == "sac":
+            model.actor.mu.weight.zero_()
+            model.actor.mu.bias.zero_()
+            model.actor.log_std.weight.zero_()
+            model.actor.log_std.bias.fill_(math.log(initial_std))
+        elif algo == "td3":
+            for actor in (model.actor, model.actor_target):
+                last = [m for m in actor.mu if isinstance(m, torch.nn.Linear)][-1]
+                last.weight.zero_()
+                last.bias.zero_()
+        else:  # ppo
+            model.policy.action_net.weight.zero_()
+            model.policy.action_net.bias.zero_()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    torch.set_num_threads(args.threads)
+    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    # --- config -------------------------------------------------------------------------------
+    overrides = {}
+    if args.n_timesteps is not None:
+        overrides["n_timesteps"] = args.n_timesteps
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    try:
+        cfg = load_train_config(args.config, overrides)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path("runs") / Path(args.config).stem)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    if cfg.seed * max(cfg.n_envs, 1) + cfg.n_envs >= TRAIN_SEED_LIMIT:
+        print(f"error: seed {cfg.seed} reaches into the evaluation seeds (≥ {TRAIN_SEED_LIMIT})", file=sys.stderr)
+        return 2
+    resolved = cfg.to_dict()
+    resolved["scenario_kwargs"] = load_scenario(cfg.scenario, cfg.env_id)  # for the record
+    (out / "config.yaml").write_text(yaml.safe_dump({k: v for k, v in resolved.items() if k != "scenario_kwargs"},
+                                                    sort_keys=False))
+    (out / "resolved_scenario.yaml").write_text(yaml.safe_dump(resolved["scenario_kwargs"], sort_keys=False))
+
+    # --- seeding and environments -----------------------------------------------------------
+    np.random.seed(cfg.seed)
+    torch.manual_seed(cfg.seed)
+
+    def thunk(rank: int):
+        def _make():
+            return make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs)
+        return _make
+
+    vec_cls = SubprocVecEnv if cfg.n_envs > 1 else DummyVecEnv
+    venv = vec_cls([thunk(i) for i in range(cfg.n_envs)])
+    venv.seed(cfg.seed * cfg.n_envs)
+    eval_venv = DummyVecEnv([thunk(0)])
+    eval_venv.seed(TRAIN_SEED_LIMIT - 1 - cfg.seed)  # a separate env, still below the evaluation seeds
+    latest = _latest_checkpoint(out) if args.resume else None
+    if cfg.normalize:
+        if latest and latest[1].is_file():
+            venv = VecNormalize.load(str(latest[1]), venv)
+        else:
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+        eval_venv = VecNormalize(eval_venv, norm_obs=True, norm_reward=False, clip_obs=10.0, training=False)
+
+    # --- algorithm ----------------------------------------------------------------------------
+    algo_cls = {"sac": SAC, "td3": TD3, "ppo": PPO}[cfg.algo]
+    hp = dict(cfg.hyperparams)
+    policy_kwargs = dict(cfg.policy_kwargs)
+    if cfg.algo in ("sac", "td3") and cfg.residual:
+        hp["learning_starts"] = 0  # no uniformly random actions: the baseline already acts well
+    if cfg.algo == "td3":
+        n_act = venv.action_space.shape[0]
+        hp["action_noise"] = NormalActionNoise(np.zeros(n_act), cfg.initial_std * np.ones(n_act))
+    if cfg.algo == "ppo":
+        policy_kwargs.setdefault("log_std_init", math.log(cfg.initial_std))
+    if latest:
+        print(f"resuming from {latest[0]}")
+        model = algo_cls.load(latest[0], env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        replay = out / "checkpoints" / f"rl_model_replay_buffer_{latest[2]}_steps.pkl"
+        if cfg.algo != "ppo" and replay.is_file():
+            model.load_replay_buffer(replay)
+    else:
+        model = algo_cls(cfg.policy, venv, seed=cfg.seed, verbose=0, device="cpu",
+                         tensorboard_log=str(out / "tb"), policy_kwargs=policy_kwargs, **hp)
+        if cfg.residual:
+            zero_init_actor(model, cfg.algo, cfg.initial_std)
+
+    # --- callbacks ------------------------------------------------------------------------------
+    callbacks = [
+        CheckpointCallback(save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1), save_path=str(out / "checkpoints"),
+                           save_replay_buffer=cfg.algo != "ppo", save_vecnormalize=cfg.normalize),
+    ]
+    if cfg.eval_freq > 0:
+        callbacks.append(EvalCallback(eval_venv, n_eval_episodes=cfg.eval_episodes,
+                                      eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+                                      log_path=str(out / "eval"), best_model_save_path=str(out / "eval"),
+                                      deterministic=True, verbose=0))
+
+    # --- learn (Ctrl-C saves what there is) ---------------------------------------------------------
+    done_steps = model.num_timesteps
+    remaining = max(cfg.n_timesteps - done_steps, 0)
+    t0 = time.time()
+    interrupted = False
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        model.learn(remaining, callback=CallbackList(callbacks), progress_bar=not args.no_progress,
+                    reset_num_timesteps=latest is None, tb_log_name=f"{cfg.algo}_{'residual' if cfg.residual else 'scratch'}")
+    except KeyboardInterrupt:
+        interrupted = True
+        print("interrupted: saving the current model", file=sys.stderr)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    wall = time.time() - t0
+
+    # --- save ------------------------------------------------------------------------------------
+    model.save(out / "model.zip")
+    if cfg.normalize:
+        venv.save(str(out / "vecnormalize.pkl"))
+    info_file = out / "train_info.json"
+    write_json(info_file, {
+        "command": "python -m baselines.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
+        "config": str(args.config),
+        "env_steps": int(model.num_timesteps),
+        "wall_time_s": round(wall, 1),
+        "resumed_from_steps": int(done_steps),
+        "interrupted": interrupted,
+        "torch_threads": args.threads,
+    })
+    print(f"{'interrupted after' if interrupted else 'trained'} {model.num_timesteps} env steps in {wall:.0f} s "
+          f"→ {out / 'model.zip'}")
+    venv.close()
+    eval_venv.close()
+    return 130 if interrupted else 0
+
+
+def _raise_interrupt(signum, frame) -> None:
+    """SIGTERM (a killed job) is handled like Ctrl-C: save, then stop."""
+    raise KeyboardInterrupt
+
+
+def _latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
+    """(model, vecnormalize, steps) of the newest checkpoint, or None."""
+    ckpts = sorted((out / "checkpoints").glob("rl_model_*_steps.zip"),
+                   key=lambda p: int(p.stem.split("_")[-2]))
+    if not ckpts:
+        return None
+    steps = int(ckpts[-1].stem.split("_")[-2])
+    return ckpts[-1], out / "checkpoints" / f"rl_model_vecnormalize_{steps}_steps.pkl", steps
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

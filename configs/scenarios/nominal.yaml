@@ -1,0 +1,1 @@
+description: The nominal robot, exactly the controller's model. Nothing is changed.

@@ -1,0 +1,169 @@
+"""YAML configuration: mismatch scenarios and training runs, validated eagerly.
+
+Scenarios live in ``configs/scenarios/<name>.yaml`` and hold mismatch arguments only (see
+:mod:`omni_gym.envs.mismatch`). Training configs (``configs/<name>.yaml``) use RL Zoo's key names
+where one exists. Unknown keys, wrong types and missing files raise :class:`ConfigError`, which names
+the file and the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from omni_gym.envs.mismatch import MISMATCH_KEYS, Mismatch
+
+__all__ = ["ConfigError", "TrainConfig", "CONFIG_DIR", "load_yaml", "load_scenario", "load_train_config",
+           "scenario_names"]
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+"""The repository's ``configs/`` folder (scripts are run from a checkout)."""
+
+
+class ConfigError(ValueError):
+    """A configuration file is missing, unreadable or invalid."""
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping, with errors that name the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
+
+
+def scenario_names(config_dir: Path = CONFIG_DIR) -> list[str]:
+    return sorted(p.stem for p in (config_dir / "scenarios").glob("*.yaml"))
+
+
+def load_scenario(name_or_path: str | Path, env_id: str, config_dir: Path = CONFIG_DIR) -> dict[str, Any]:
+    """Env keyword arguments of a scenario for ``env_id``: a name in ``configs/scenarios`` or a path.
+
+    A scenario file holds mismatch arguments, an optional ``description`` and an optional
+    ``overrides`` mapping from env id to arguments that replace the common ones for that env.
+    """
+    import omni_gym
+
+    if env_id not in omni_gym.ENV_IDS:
+        raise ConfigError(f"unknown env_id {env_id!r}; valid: {', '.join(omni_gym.ENV_IDS)}")
+    p = Path(name_or_path)
+    if p.suffix not in (".yaml", ".yml"):
+        p = config_dir / "scenarios" / f"{name_or_path}.yaml"
+        if not p.is_file():
+            raise ConfigError(f"unknown scenario {str(name_or_path)!r}; known: {', '.join(scenario_names(config_dir))}")
+    data = load_yaml(p)
+    unknown = sorted(set(data) - set(MISMATCH_KEYS) - {"description", "overrides"})
+    if unknown:
+        raise ConfigError(f"{p}: unknown scenario key(s) {unknown}; valid: {', '.join(MISMATCH_KEYS)}, "
+                          "description, overrides")
+    data.pop("description", None)
+    overrides = data.pop("overrides", None) or {}
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"{p}: overrides must map env ids to arguments")
+    bad_ids = sorted(set(overrides) - set(omni_gym.ENV_IDS))
+    if bad_ids:
+        raise ConfigError(f"{p}: overrides for unknown env id(s) {bad_ids}")
+    for eid, extra in overrides.items():
+        if not isinstance(extra, dict):
+            raise ConfigError(f"{p}: overrides[{eid!r}] must be a mapping")
+        merged = {**data, **extra}
+        try:
+            Mismatch.from_kwargs(merged, has_arm="WholeBody" in eid)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"{p} (for {eid}): {err}") from None
+    data.update(overrides.get(env_id, {}))
+    try:
+        Mismatch.from_kwargs(data, has_arm="WholeBody" in env_id)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{p}: {err}") from None
+    return data
+
+
+ALGOS = ("sac", "td3", "ppo")
+
+
+@dataclass
+class TrainConfig:
+    """One training run (RL Zoo key names where they exist)."""
+
+    env_id: str
+    algo: str = "sac"
+    n_timesteps: int = 100_000
+    policy: str = "MlpPolicy"
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the SB3 algorithm (learning_rate, batch_size, gamma, ...)."""
+    n_envs: int = 1
+    normalize: bool = True
+    """VecNormalize on observations (rewards left raw)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    scenario: str = "nominal"
+    """Mismatch scenario the training episodes are drawn from (a name in configs/scenarios)."""
+    residual: bool = True
+    """Learn a residual on the baseline (True) or the whole action from scratch (False)."""
+    wrapper_kwargs: dict[str, Any] = field(default_factory=dict)
+    """ResidualWrapper arguments: alpha, append_baseline_action."""
+    initial_std: float = 0.05
+    """Exploration noise at the start (std of the Gaussian policy / action noise), normalised units."""
+    seed: int = 0
+    eval_freq: int = 10_000
+    eval_episodes: int = 2
+    checkpoint_freq: int = 20_000
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> TrainConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"{source}: unknown key(s) {unknown}; valid: {', '.join(sorted(names))}")
+        if "env_id" not in data:
+            raise ConfigError(f"{source}: missing required key 'env_id'")
+        cfg = cls(**data)
+        cfg.validate(source)
+        return cfg
+
+    def validate(self, source: str = "<config>") -> None:
+        import omni_gym
+
+        if self.env_id not in omni_gym.ENV_IDS:
+            raise ConfigError(f"{source}: unknown env_id {self.env_id!r}; valid: {', '.join(omni_gym.ENV_IDS)}")
+        if self.algo not in ALGOS:
+            raise ConfigError(f"{source}: unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
+        for key, typ in (("n_timesteps", int), ("n_envs", int), ("seed", int), ("eval_freq", int),
+                         ("eval_episodes", int), ("checkpoint_freq", int)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, typ) or v < 0:
+                raise ConfigError(f"{source}: {key} must be a non-negative integer, got {v!r}")
+        if self.n_envs < 1:
+            raise ConfigError(f"{source}: n_envs must be ≥ 1")
+        for key in ("policy_kwargs", "hyperparams", "env_kwargs", "wrapper_kwargs"):
+            if not isinstance(getattr(self, key), dict):
+                raise ConfigError(f"{source}: {key} must be a mapping")
+        bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action"})
+        if bad:
+            raise ConfigError(f"{source}: unknown wrapper_kwargs {bad}; valid: alpha, append_baseline_action")
+        if not (isinstance(self.initial_std, (int, float)) and self.initial_std > 0):
+            raise ConfigError(f"{source}: initial_std must be a positive number")
+        load_scenario(self.scenario, self.env_id)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def load_train_config(path: str | Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
+    """Read and validate a training config; ``overrides`` replace top-level keys."""
+    data = load_yaml(path)
+    data.update(overrides or {})
+    return TrainConfig.from_dict(data, source=str(path))

@@ -1,0 +1,137 @@
+"""Residual learning: a learned correction added to the computed-torque baseline.
+
+``ResidualWrapper`` (one env) and ``ResidualVectorWrapper`` (a Gymnasium vector env) turn an omni_gym
+environment into one whose action is the residual r ∈ [−1, 1]ⁿ:
+
+    a = clip(baseline(obs) + α · r, −1, 1)
+
+The baseline always sees the raw observation of the wrapped env, so an observation normaliser put
+*outside* this wrapper (SB3's VecNormalize, Gymnasium's NormalizeObservation) changes only what the
+learner sees. With ``append_baseline_action=True`` the baseline's action is appended to the
+observation, so the learner knows what it is correcting. ``info["baseline_action"]`` and
+``info["residual"]`` report both parts of every step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from omni_gym.control import BaselinePolicy, make_baseline
+
+__all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
+
+
+def _check_alpha(alpha: float) -> float:
+    alpha = float(alpha)
+    if not (np.isfinite(alpha) and alpha >= 0):
+        raise ValueError(f"alpha must be finite and ≥ 0, got {alpha}")
+    return alpha
+
+
+def _obs_space(base: spaces.Box, n_act: int, append: bool) -> spaces.Box:
+    if not append:
+        return base
+    low = np.concatenate([base.low, -np.ones(n_act)]).astype(base.dtype)
+    high = np.concatenate([base.high, np.ones(n_act)]).astype(base.dtype)
+    return spaces.Box(low, high, dtype=base.dtype)
+
+
+class ResidualWrapper(gym.Wrapper):
+    """a = clip(baseline(obs) + α·r, −1, 1) on a single environment.
+
+    Args:
+        env: an omni_gym environment (any wrappers allowed).
+        baseline: the policy to correct; default ``make_baseline(env)``. ``None``-like zero baseline
+            is available as ``baseline="none"``, which turns the wrapper into plain α-scaling (used to
+            train from scratch with the same action interface).
+        alpha: residual scale (fraction of the normalised action range).
+        append_baseline_action: append the baseline's action to the observation.
+    """
+
+    def __init__(self, env: gym.Env, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
+                 append_baseline_action: bool = True) -> None:
+        super().__init__(env)
+        if baseline is None:
+            baseline = make_baseline(env)
+        elif baseline == "none":
+            baseline = None
+        elif isinstance(baseline, str):
+            raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
+        self.baseline = baseline
+        self.alpha = _check_alpha(alpha)
+        self.append_baseline_action = bool(append_baseline_action)
+        n_act = env.action_space.shape[0]
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        self.observation_space = _obs_space(env.observation_space, n_act, self.append_baseline_action)
+        self._base_action = np.zeros(n_act)
+
+    def _baseline(self, obs: np.ndarray) -> np.ndarray:
+        if self.baseline is None:
+            return np.zeros(self.action_space.shape)
+        return np.asarray(self.baseline(obs), dtype=np.float64)
+
+    def _augment(self, obs: np.ndarray) -> np.ndarray:
+        self._base_action = self._baseline(obs)
+        if self.append_baseline_action:
+            return np.concatenate([obs, self._base_action]).astype(self.observation_space.dtype)
+        return obs
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        return self._augment(obs), info
+
+    def step(self, action: Any):
+        r = np.asarray(action, dtype=np.float64)
+        if r.shape != self.action_space.shape:
+            raise ValueError(f"residual action has shape {r.shape}; expected {self.action_space.shape}")
+        if not np.isfinite(r).all():
+            bad = np.flatnonzero(~np.isfinite(r)).tolist()
+            raise ValueError(f"residual action has non-finite entries at indices {bad}")
+        base = self._base_action
+        a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
+        obs, reward, terminated, truncated, info = self.env.step(a)
+        info["baseline_action"] = base
+        info["residual"] = r
+        return self._augment(obs), reward, terminated, truncated, info
+
+
+class ResidualVectorWrapper(gym.vector.VectorWrapper):
+    """The same on a Gymnasium vector env: one batched baseline call per step for all sub-envs."""
+
+    def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | None = None, alpha: float = 0.3,
+                 append_baseline_action: bool = True) -> None:
+        super().__init__(env)
+        self.baseline = make_baseline(env) if baseline is None else baseline
+        self.alpha = _check_alpha(alpha)
+        self.append_baseline_action = bool(append_baseline_action)
+        n_act = env.single_action_space.shape[0]
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
+        self.single_observation_space = _obs_space(env.single_observation_space, n_act,
+                                                   self.append_baseline_action)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, env.num_envs)
+        self._base_action = np.zeros((env.num_envs, n_act))
+
+    def _augment(self, obs: np.ndarray) -> np.ndarray:
+        self._base_action = np.asarray(self.baseline(obs), dtype=np.float64)
+        if self.append_baseline_action:
+            return np.concatenate([obs, self._base_action], axis=1).astype(self.single_observation_space.dtype)
+        return obs
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        return self._augment(obs), info
+
+    def step(self, actions: Any):
+        r = np.asarray(actions, dtype=np.float64)
+        if r.shape != self.action_space.shape:
+            raise ValueError(f"residual actions have shape {r.shape}; expected {self.action_space.shape}")
+        if not np.isfinite(r).all():
+            raise ValueError("residual actions contain non-finite entries")
+        a = np.clip(self._base_action + self.alpha * r, -1.0, 1.0).astype(np.float32)
+        obs, reward, terminated, truncated, info = self.env.step(a)
+        return self._augment(obs), reward, terminated, truncated, info
