@@ -22,6 +22,7 @@ env_kwargs:
   position_weight: 100.0
   orientation_weight: 20.0
   effort_weight: 0.01
+  tracking_reward_start: 2.0
 scenario: all
 residual: true
 wrapper_kwargs: {alpha: 0.2, append_baseline_action: true}

@@ -21,6 +21,7 @@ env_kwargs:
   position_weight: 10.0
   orientation_weight: 2.0
   effort_weight: 0.01
+  tracking_reward_start: 10.0
 scenario: all
 residual: false
 wrapper_kwargs: {alpha: 1.0, append_baseline_action: false}

@@ -112,6 +112,7 @@ class YoubotPlant:
             self._arm_dof = np.array([m.joint(n).dofadr[0] for n in names])
             self._arm_act = np.array([m.actuator(n).id for n in names])
         self._ee_site = m.site("ee").id
+        self._jac = np.zeros((6, m.nv))
         self._base_body = m.body("base_link").id
         self._healthy = True
         self._wheel_cmd = np.zeros(4)
@@ -329,7 +330,7 @@ class YoubotPlant:
 
     def ee_velocity(self) -> np.ndarray:
         """End-effector linear and angular velocity (world frame, 6)."""
-        jac = np.zeros((6, self.model.nv))
+        jac = self._jac
         mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], self._ee_site)
         return jac @ self.data.qvel
 

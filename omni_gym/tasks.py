@@ -57,13 +57,18 @@ def quat_error(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     paper's e = x − x_d on quaternion components (eq. 40), which is not an orientation error: it
     depends on the quaternion's sign and its components are not angles.
     """
-    e = quat_mul(q, quat_conj(q_d))
-    if e[0] < 0.0:
-        e = -e
-    s = math.sqrt(e[1] * e[1] + e[2] * e[2] + e[3] * e[3])
-    if s < 1e-12:
-        return 2.0 * e[1:]
-    return (2.0 * math.atan2(s, e[0]) / s) * e[1:]
+    w1, x1, y1, z1 = (float(v) for v in q)
+    w2, x2, y2, z2 = (float(v) for v in q_d)
+    # q ⊗ conj(q_d)
+    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
+    x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
+    y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
+    z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    return np.array([k * x, k * y, k * z])
 
 
 # ----------------------------------------------------------------------------- vehicle task (§6)

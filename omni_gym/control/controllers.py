@@ -160,7 +160,9 @@ class WholeBodyComputedTorque(BaselinePolicy):
     - Q = J H⁻¹ and μ = Q (h + D q̇) − J̇ q̇ (eq. 42, D folded into h), and τ = Q^{#H}(ë_ref + μ) (eq. 43),
       where Q^{#H} = H Qᵀ (Q H Qᵀ)⁻¹ = Jᵀ Λ, Λ = (J H⁻¹ Jᵀ)⁻¹ the task-space inertia — the H-weighted
       (minimum τᵀH⁻¹τ) inverse of Q. Q is 6×8, so this is a right inverse; the paper calls it a left
-      one. Λ is damped: (J H⁻¹ Jᵀ + λ²I)⁻¹;
+      one. Λ is damped near singularities only: (J H⁻¹ Jᵀ + μI)⁻¹ with μ = λ²(1 − σ/ε)² while the
+      smallest eigenvalue σ of J H⁻¹ Jᵀ is below ε = ``singular_threshold`` (1/kg), else μ = 0 (a
+      constant damping would leak the posture term into the task: 1.3 mm at λ = 0.05);
     - the task part leaves h's null-space component uncompensated, so the null-space term is
       τ_0 = H acc_0 + h + D q̇; in total τ = Jᵀ Λ (ë_ref − J̇q̇) + h + D q̇ + Nᵀ H acc_0;
     - joint-limit clamping: an arm joint within ``limit_margin`` of a limit has its Jacobian column
@@ -192,6 +194,7 @@ class WholeBodyComputedTorque(BaselinePolicy):
         limit_margin: float = 0.2,
         kp_limit: float = 50.0,
         damping: float = 0.05,
+        singular_threshold: float = 0.01,
         include_wheel_inertia: bool = True,
     ) -> None:
         super().__init__(action_scale, action_mode, params)
@@ -203,6 +206,7 @@ class WholeBodyComputedTorque(BaselinePolicy):
         self.kp_posture, self.kd_posture = float(kp_posture), float(kd_posture)
         self.limit_margin, self.kp_limit = float(limit_margin), float(kp_limit)
         self.damping = float(damping)
+        self.singular_threshold = float(singular_threshold)
         self.ranges = params.arm.ranges
         self.model = NominalModel(params, arm="joints", include_wheel_inertia=include_wheel_inertia)
         self._s = _slices(WHOLE_BODY_OBSERVATION_STRUCTURE)
@@ -235,7 +239,11 @@ class WholeBodyComputedTorque(BaselinePolicy):
         weights[3:] = 1.0 - closeness
         Jw = J * weights
         Hinv = np.linalg.inv(H)
-        Lam = np.linalg.inv(Jw @ Hinv @ Jw.T + self.damping**2 * np.eye(6))
+        A = Jw @ Hinv @ Jw.T  # inverse task-space inertia
+        # damp only near singularities: λ² fades in as A's smallest eigenvalue drops below ε
+        lam_min = float(np.linalg.eigvalsh(A)[0])
+        mu = self.damping**2 * max(0.0, 1.0 - lam_min / self.singular_threshold) ** 2
+        Lam = np.linalg.inv(A + mu * np.eye(6))
         Q = Jw @ Hinv                                                            # eq. (42)
         mu = Q @ (dyn.h + dyn.D * qd) - dyn.Jdot_qdot
         tau_task = Jw.T @ (Lam @ (acc_ref + mu))                                 # eq. (43)

@@ -101,6 +101,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | position_weight | 1.0 | per m of position error |
     | orientation_weight | 0.5 | per rad of yaw error |
     | effort_weight | 0.01 | per unit mean squared normalised action |
+    | tracking_reward_start | 0.0 | s: position and orientation terms count from this time on (RL configs skip the start transient) |
     | divergence_penalty | 100.0 | one-off penalty when the physics diverges |
     | reset_noise_scale | 0.01 | half-width of the uniform noise on the initial x, y (m) and ψ (rad) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
@@ -126,6 +127,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         orientation_weight: float = 0.5,
         effort_weight: float = 0.01,
         divergence_penalty: float = 100.0,
+        tracking_reward_start: float = 0.0,
         reset_noise_scale: float = 0.01,
         params: YoubotParams = DEFAULT_PARAMS,
         render_mode: str | None = None,
@@ -137,7 +139,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         EzPickle.__init__(
             self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, tracking_end,
             origin_tolerance, arm_q, position_weight, orientation_weight, effort_weight,
-            divergence_penalty, reset_noise_scale, params, render_mode, width, height, camera_name,
+            divergence_penalty, tracking_reward_start, reset_noise_scale, params, render_mode, width, height, camera_name,
             **mismatch,
         )
         if arm_q is not None:
@@ -154,6 +156,9 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         self.position_weight = float(position_weight)
         self.orientation_weight = float(orientation_weight)
         self.effort_weight = float(effort_weight)
+        if not tracking_reward_start >= 0:
+            raise ValueError(f"tracking_reward_start must be ≥ 0, got {tracking_reward_start!r}")
+        self.tracking_reward_start = float(tracking_reward_start)
         self.observation_structure = dict(BASE_OBSERVATION_STRUCTURE)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = self._observation_space(n_obs)
@@ -184,9 +189,10 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         pos_err = math.hypot(e[0], e[1])
         ori_err = abs(e[2])
         a = applied["clipped_action"]
+        tracking = 1.0 if self.plant.data.time >= self.tracking_reward_start else 0.0
         rewards = {
-            "reward_position": -self.position_weight * pos_err,
-            "reward_orientation": -self.orientation_weight * ori_err,
+            "reward_position": -self.position_weight * pos_err * tracking,
+            "reward_orientation": -self.orientation_weight * ori_err * tracking,
             "reward_effort": -self.effort_weight * float(a @ a) / a.size,
         }
         info = {

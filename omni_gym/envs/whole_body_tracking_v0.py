@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -101,6 +102,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | position_weight | 1.0 | per m |
     | orientation_weight | 0.2 | per rad |
     | effort_weight | 0.01 | per unit mean squared normalised action |
+    | tracking_reward_start | 0.0 | s: position and orientation terms count from this time on (RL configs skip the start transient) |
     | divergence_penalty | 100.0 | one-off penalty |
     | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
@@ -128,6 +130,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         orientation_weight: float = 0.2,
         effort_weight: float = 0.01,
         divergence_penalty: float = 100.0,
+        tracking_reward_start: float = 0.0,
         reset_noise_scale: float = 0.01,
         params: YoubotParams = DEFAULT_PARAMS,
         render_mode: str | None = None,
@@ -139,7 +142,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         EzPickle.__init__(
             self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, regulation_end,
             setpoint, setpoint_quat, tracking_height, tracking_quat, position_weight,
-            orientation_weight, effort_weight, divergence_penalty, reset_noise_scale, params,
+            orientation_weight, effort_weight, divergence_penalty, tracking_reward_start, reset_noise_scale, params,
             render_mode, width, height, camera_name, **mismatch,
         )
         super().__init__(
@@ -154,6 +157,9 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         self.position_weight = float(position_weight)
         self.orientation_weight = float(orientation_weight)
         self.effort_weight = float(effort_weight)
+        if not tracking_reward_start >= 0:
+            raise ValueError(f"tracking_reward_start must be ≥ 0, got {tracking_reward_start!r}")
+        self.tracking_reward_start = float(tracking_reward_start)
         self.observation_structure = dict(WHOLE_BODY_OBSERVATION_STRUCTURE)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = self._observation_space(n_obs)
@@ -204,12 +210,15 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         return o.copy()
 
     def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
-        pos_err = float(np.linalg.norm(self._e_pos))
-        ori_err = float(np.linalg.norm(self._e_ori))
+        ex, ey, ez = self._e_pos.tolist()
+        ox, oy, oz = self._e_ori.tolist()
+        pos_err = math.sqrt(ex * ex + ey * ey + ez * ez)
+        ori_err = math.sqrt(ox * ox + oy * oy + oz * oz)
         a = applied["clipped_action"]
+        tracking = 1.0 if self.plant.data.time >= self.tracking_reward_start else 0.0
         rewards = {
-            "reward_position": -self.position_weight * pos_err,
-            "reward_orientation": -self.orientation_weight * ori_err,
+            "reward_position": -self.position_weight * pos_err * tracking,
+            "reward_orientation": -self.orientation_weight * ori_err * tracking,
             "reward_effort": -self.effort_weight * float(a @ a) / a.size,
         }
         info = {

@@ -1,0 +1,304 @@
+"""Residual learning wrappers: a = clip(baseline(obs) + α·r, −1, 1).
+
+Every check compares the wrapped env against an identical env driven by hand (``make_baseline`` on
+the raw observation, same seed), so "the wrapper adds nothing but the residual" is tested exactly.
+Warnings are errors throughout. Known library problems are strict xfails naming the bug.
+Episodes are tens of steps on the ideal plant (one rollers case), the file runs in a few seconds.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import omni_gym
+from omni_gym import make_baseline
+from omni_gym.wrappers import ResidualVectorWrapper, ResidualWrapper
+
+pytestmark = pytest.mark.filterwarnings("error")
+
+BASE_ID = "omni_gym/YoubotBaseTracking-v0"
+WB_ID = "omni_gym/YoubotWholeBodyTracking-v0"
+N_OBS = {BASE_ID: 28, WB_ID: 67}
+N_ACT = {BASE_ID: 3, WB_ID: 8}
+STEPS = 25
+
+
+def known_bug(reason: str, raises: type[BaseException] | tuple = AssertionError) -> pytest.MarkDecorator:
+    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
+    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
+
+
+def make(env_id: str = BASE_ID, wheel_model: str = "ideal", **kwargs) -> gym.Env:
+    return gym.make(env_id, wheel_model=wheel_model, **kwargs)
+
+
+class RecordObs(gym.Wrapper):
+    """Records the observations the wrapped env returns (the raw ones, under ResidualWrapper)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.last_obs = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.last_obs = obs.copy()
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.last_obs = obs.copy()
+        return obs, reward, terminated, truncated, info
+
+
+# ================================================================== zero residual = the baseline
+@pytest.mark.parametrize("env_id, wheel_model", [(BASE_ID, "ideal"), (BASE_ID, "rollers"), (WB_ID, "ideal")])
+@pytest.mark.parametrize("append", [True, False])
+def test_zero_residual_reproduces_baseline(env_id, wheel_model, append):
+    wrapped = ResidualWrapper(make(env_id, wheel_model), alpha=0.3, append_baseline_action=append)
+    raw = make(env_id, wheel_model)
+    policy = make_baseline(raw)
+    n_obs, n_act = N_OBS[env_id], N_ACT[env_id]
+    ow, _ = wrapped.reset(seed=7)
+    oe, _ = raw.reset(seed=7)
+    zero = np.zeros(n_act, dtype=np.float32)
+    for _ in range(STEPS):
+        np.testing.assert_array_equal(ow[:n_obs], oe)
+        a = policy(oe)
+        if append:
+            np.testing.assert_array_equal(ow[n_obs:], a)
+        ow, rw, tw, trw, iw = wrapped.step(zero)
+        oe, re_, te, tre, ie = raw.step(a)
+        assert rw == re_ and (tw, trw) == (te, tre)
+        np.testing.assert_array_equal(iw["baseline_action"], a)
+        np.testing.assert_array_equal(iw["clipped_action"], ie["clipped_action"])
+        np.testing.assert_array_equal(iw["residual"], zero)
+    np.testing.assert_array_equal(ow[:n_obs], oe)
+
+
+@pytest.mark.parametrize("env_id", [BASE_ID, WB_ID])
+@pytest.mark.parametrize("append", [True, False])
+def test_observation_space(env_id, append):
+    inner = make(env_id)
+    env = ResidualWrapper(inner, append_baseline_action=append)
+    n_obs, n_act = N_OBS[env_id], N_ACT[env_id]
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (n_act,), np.float32)
+    if append:
+        space = env.observation_space
+        assert space.shape == (n_obs + n_act,) and space.dtype == inner.observation_space.dtype
+        np.testing.assert_array_equal(space.low[:n_obs], inner.observation_space.low)
+        np.testing.assert_array_equal(space.high[:n_obs], inner.observation_space.high)
+        np.testing.assert_array_equal(space.low[n_obs:], -1.0)
+        np.testing.assert_array_equal(space.high[n_obs:], 1.0)
+    else:
+        assert env.observation_space == inner.observation_space
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == env.observation_space.shape and obs.dtype == env.observation_space.dtype
+    assert env.observation_space.contains(obs)
+    obs, *_ = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+
+
+# ====================================================================== the action composition
+@pytest.mark.parametrize("env_id", [BASE_ID, WB_ID])
+def test_action_is_clipped_sum(env_id):
+    """a = clip(baseline + α·r, −1, 1): the env's clipped_action, with clipping actually happening."""
+    alpha = 1.5  # large, so that clipping happens on both envs within a few steps
+    rec = RecordObs(make(env_id))
+    env = ResidualWrapper(rec, alpha=alpha)
+    policy = make_baseline(make(env_id))
+    obs, _ = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    n_clipped = 0
+    for _ in range(STEPS):
+        expected_base = policy(rec.last_obs)
+        r = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        obs, _, _, _, info = env.step(r)
+        base = info["baseline_action"]
+        np.testing.assert_array_equal(base, expected_base)
+        unclipped = base + alpha * r.astype(np.float64)
+        expected = np.clip(unclipped, -1.0, 1.0).astype(np.float32)
+        np.testing.assert_array_equal(info["clipped_action"], expected)
+        np.testing.assert_array_equal(info["residual"], r)
+        n_clipped += int((np.abs(unclipped) > 1).any())
+    assert n_clipped > 0, "no step saturated: the clip was not exercised"
+
+
+def test_baseline_none_is_alpha_scaling():
+    alpha = 0.4
+    env = ResidualWrapper(make(), baseline="none", alpha=alpha, append_baseline_action=True)
+    assert env.baseline is None
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs[N_OBS[BASE_ID]:], 0.0)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        r = rng.uniform(-1, 1, 3).astype(np.float32)
+        obs, _, _, _, info = env.step(r)
+        np.testing.assert_array_equal(info["baseline_action"], 0.0)
+        np.testing.assert_allclose(info["clipped_action"], alpha * r, rtol=1e-6)
+        np.testing.assert_array_equal(obs[N_OBS[BASE_ID]:], 0.0)
+    # α = 1, no baseline: the residual is the action itself (the "scratch" configs)
+    env = ResidualWrapper(make(), baseline="none", alpha=1.0, append_baseline_action=False)
+    env.reset(seed=0)
+    r = np.array([0.5, -1.0, 0.25], np.float32)
+    _, _, _, _, info = env.step(r)
+    np.testing.assert_array_equal(info["clipped_action"], r)
+
+
+def test_custom_baseline_policy():
+    env = ResidualWrapper(make(), baseline=lambda obs: np.full(3, 0.1), alpha=0.5)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs[-3:], 0.1, rtol=1e-6)
+    _, _, _, _, info = env.step(np.full(3, 0.2, np.float32))
+    np.testing.assert_allclose(info["clipped_action"], 0.2, rtol=1e-6)
+
+
+# ================================================= the baseline sees raw observations (normaliser outside)
+def test_baseline_sees_raw_obs_under_normalize_observation():
+    rec = RecordObs(make())
+    res = ResidualWrapper(rec, alpha=0.3, append_baseline_action=True)
+    env = gym.wrappers.NormalizeObservation(res)
+    policy = make_baseline(make())
+    obs, _ = env.reset(seed=11)
+    n = N_OBS[BASE_ID]
+    assert not np.allclose(obs[:n], rec.last_obs), "the normaliser did nothing: the test would be vacuous"
+    for _ in range(10):
+        raw = rec.last_obs
+        expected = policy(raw)
+        obs, _, _, _, info = env.step(np.zeros(3, np.float32))
+        np.testing.assert_array_equal(info["baseline_action"], expected)
+        np.testing.assert_array_equal(info["clipped_action"], expected)
+        assert not np.allclose(obs[:n], rec.last_obs)
+
+
+# ============================================================================== bad input
+@pytest.mark.parametrize("bad", [
+    np.array([np.nan, 0, 0], np.float32),
+    np.array([0, np.inf, 0], np.float32),
+    np.zeros(2, np.float32),
+    np.zeros(4, np.float32),
+    np.zeros((1, 3), np.float32),
+])
+def test_bad_residual_raises(bad):
+    env = ResidualWrapper(make())
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="residual action"):
+        env.step(bad)
+
+
+@pytest.mark.parametrize("alpha", [-0.1, float("nan"), float("inf")])
+def test_bad_alpha_raises(alpha):
+    with pytest.raises(ValueError, match="alpha"):
+        ResidualWrapper(make(), alpha=alpha)
+    with pytest.raises(ValueError, match="alpha"):
+        ResidualVectorWrapper(gym.make_vec(BASE_ID, num_envs=1, vectorization_mode="sync", wheel_model="ideal"),
+                              alpha=alpha)
+
+
+def test_alpha_zero_allowed_and_bad_baseline_string():
+    ResidualWrapper(make(), alpha=0.0)
+    with pytest.raises(ValueError, match="baseline"):
+        ResidualWrapper(make(), baseline="paper")
+
+
+# ============================================================================ vector envs
+def test_vector_wrapper_zero_residual_reproduces_per_env_baseline():
+    venv = ResidualVectorWrapper(gym.make_vec(BASE_ID, num_envs=2, vectorization_mode="sync", wheel_model="ideal"),
+                                 alpha=0.3)
+    assert venv.single_action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
+    assert venv.action_space.shape == (2, 3)
+    assert venv.single_observation_space.shape == (31,) and venv.observation_space.shape == (2, 31)
+    raws = [make() for _ in range(2)]
+    policy = make_baseline(raws[0])
+    obs, _ = venv.reset(seed=5)  # sub-envs seeded 5 and 6
+    raw_obs = [e.reset(seed=5 + i)[0] for i, e in enumerate(raws)]
+    assert obs.shape == (2, 31)
+    for _ in range(STEPS):
+        for i in range(2):
+            np.testing.assert_array_equal(obs[i, :28], raw_obs[i])
+            np.testing.assert_array_equal(obs[i, 28:], policy(raw_obs[i]))
+        obs, rew, term, trunc, _ = venv.step(np.zeros((2, 3), np.float32))
+        for i, e in enumerate(raws):
+            raw_obs[i], r, *_ = e.step(policy(raw_obs[i]))
+            assert rew[i] == r
+    for bad in (np.zeros((2, 2)), np.zeros(3), np.full((2, 3), np.nan)):
+        with pytest.raises(ValueError, match="residual actions"):
+            venv.step(bad)
+    venv.close()
+
+
+def test_vector_wrapper_append_false():
+    venv = ResidualVectorWrapper(gym.make_vec(BASE_ID, num_envs=2, vectorization_mode="sync", wheel_model="ideal"),
+                                 append_baseline_action=False)
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (2, 28) and venv.single_observation_space.shape == (28,)
+    venv.close()
+
+
+@known_bug("ResidualVectorWrapper has no baseline='none' (ResidualWrapper has): the string is called as a "
+           "policy at reset, TypeError: 'str' object is not callable", raises=TypeError)
+def test_vector_wrapper_baseline_none():
+    venv = ResidualVectorWrapper(gym.make_vec(BASE_ID, num_envs=2, vectorization_mode="sync", wheel_model="ideal"),
+                                 baseline="none", append_baseline_action=False)
+    venv.reset(seed=0)
+    venv.close()
+
+
+def test_sb3_dummy_vec_env_per_env_wrapper():
+    venv = DummyVecEnv([lambda: ResidualWrapper(make(), alpha=0.2) for _ in range(2)])
+    venv.seed(5)  # env i gets seed 5 + i
+    obs = venv.reset()
+    raws = [make() for _ in range(2)]
+    policy = make_baseline(raws[0])
+    raw_obs = [e.reset(seed=5 + i)[0] for i, e in enumerate(raws)]
+    assert obs.shape == (2, 31)
+    for _ in range(15):
+        for i in range(2):
+            np.testing.assert_array_equal(obs[i, :28], raw_obs[i])
+        obs, rew, done, infos = venv.step(np.zeros((2, 3), np.float32))
+        for i, e in enumerate(raws):
+            a = policy(raw_obs[i])
+            np.testing.assert_array_equal(infos[i]["baseline_action"], a)
+            raw_obs[i], r, *_ = e.step(a)
+            assert rew[i] == np.float32(r)
+    venv.close()
+
+
+# ================================================================================ checkers
+@pytest.mark.parametrize("env_id", [BASE_ID, WB_ID])
+@pytest.mark.parametrize("append", [True, False])
+def test_sb3_check_env_on_wrapper(env_id, append):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = ResidualWrapper(make(env_id), append_baseline_action=append)
+        sb3_check_env(env, warn=True)
+        env.close()
+
+
+def test_gymnasium_check_env_on_wrapper():
+    """Gymnasium's checker, every warning an error except its notice that the env is wrapped (which is
+    the point here). The close check re-creates the env from its spec: see the known bug below."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=r".*is different from the unwrapped version")
+        env = ResidualWrapper(make())
+        gym_check_env(env, skip_render_check=True, skip_close_check=True)
+        env.close()
+
+
+@known_bug("ResidualWrapper does not inherit gymnasium.utils.RecordConstructorArgs, so wrapped.spec cannot be "
+           "re-made (gymnasium's check_env close check, gym.make(wrapped.spec)) -> ValueError", raises=ValueError)
+def test_wrapped_spec_can_be_remade():
+    env = ResidualWrapper(make(), alpha=0.1)
+    again = gym.make(env.spec)
+    assert isinstance(again, ResidualWrapper) and again.alpha == 0.1
+
+
+def test_registered_ids_cover_both_envs():
+    assert set(N_OBS) == set(omni_gym.ENV_IDS)
