@@ -92,8 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     (out / "resolved_scenario.yaml").write_text(yaml.safe_dump(resolved["scenario_kwargs"], sort_keys=False))
 
     # --- seeding and environments -----------------------------------------------------------
-    np.random.seed(cfg.seed)
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed)  # SB3 seeds numpy, random and the envs from `seed`
 
     def thunk(rank: int):
         def _make():
@@ -155,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         model.learn(remaining, callback=CallbackList(callbacks), progress_bar=not args.no_progress,
-                    reset_num_timesteps=latest is None, tb_log_name=f"{cfg.algo}_{'residual' if cfg.residual else 'scratch'}")
+                    reset_num_timesteps=latest is None,
+                    tb_log_name=f"{cfg.algo}_{'residual' if cfg.residual else 'scratch'}")
     except KeyboardInterrupt:
         interrupted = True
         print("interrupted: saving the current model", file=sys.stderr)

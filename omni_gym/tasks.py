@@ -123,7 +123,9 @@ class BaseTrackingTask:
         return BaseReference((c, s, 0.0), (-s, c, 0.0), (-c, -s, 0.0), 3)
 
     @staticmethod
-    def errors(pose: Sequence[float], velocity: Sequence[float], ref: BaseReference) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    def errors(
+        pose: Sequence[float], velocity: Sequence[float], ref: BaseReference
+    ) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """(e, ė): pose error (x − x_d, y − y_d, wrap(ψ − ψ_d)) and its rate, world frame."""
         p, v = ref.position, ref.velocity
         e = (pose[0] - p[0], pose[1] - p[1], wrap_angle(pose[2] - p[2]))

@@ -101,11 +101,11 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | position_weight | 1.0 | per m of position error |
     | orientation_weight | 0.5 | per rad of yaw error |
     | effort_weight | 0.01 | per unit mean squared normalised action |
-    | tracking_reward_start | 0.0 | s: position and orientation terms count from this time on (RL configs skip the start transient) |
+    | tracking_reward_start | 0.0 | s; position and orientation terms count from then on |
     | divergence_penalty | 100.0 | one-off penalty when the physics diverges |
     | reset_noise_scale | 0.01 | half-width of the uniform noise on the initial x, y (m) and ψ (rad) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
-    | payload_mass, floor_friction, wheel_friction, motor_strength, obs_noise_std, encoder_counts, action_delay, ... | nominal | model mismatch, see :mod:`omni_gym.envs.mismatch` |
+    | payload_mass, floor_friction, wheel_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
 
     ## Version history
     - v0: initial release (omni_gym 0.1.0).
@@ -139,7 +139,8 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         EzPickle.__init__(
             self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, tracking_end,
             origin_tolerance, arm_q, position_weight, orientation_weight, effort_weight,
-            divergence_penalty, tracking_reward_start, reset_noise_scale, params, render_mode, width, height, camera_name,
+            divergence_penalty, tracking_reward_start, reset_noise_scale, params, render_mode, width, height,
+            camera_name,
             **mismatch,
         )
         if arm_q is not None:

@@ -14,7 +14,7 @@ takes a value or a ``[low, high]`` range, drawn uniformly per episode from the e
 | wheel_viscous_friction | 0 | N·m·s/rad | gearbox viscous friction at each wheel |
 | motor_strength | 1 | – | torque delivered / torque commanded, each wheel and arm motor |
 | obs_noise_std | 0 | SI | Gaussian noise on every measured state entry (pose, velocities, joints) |
-| encoder_counts | None | counts/rev | quantise wheel and joint angles at the motor (the paper: 400), velocities by differencing |
+| encoder_counts | None | counts/rev | quantise angles at the motor (paper: 400); rates by differencing |
 | action_delay | 0 | control steps | actions act this many control steps late |
 """
 

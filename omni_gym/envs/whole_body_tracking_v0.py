@@ -102,11 +102,11 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | position_weight | 1.0 | per m |
     | orientation_weight | 0.2 | per rad |
     | effort_weight | 0.01 | per unit mean squared normalised action |
-    | tracking_reward_start | 0.0 | s: position and orientation terms count from this time on (RL configs skip the start transient) |
+    | tracking_reward_start | 0.0 | s; position and orientation terms count from then on |
     | divergence_penalty | 100.0 | one-off penalty |
     | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
-    | payload_mass, payload_location, floor_friction, wheel_friction, motor_strength, obs_noise_std, encoder_counts, action_delay, ... | nominal | model mismatch, see :mod:`omni_gym.envs.mismatch` |
+    | payload_mass, payload_location, floor_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
 
     ## Version history
     - v0: initial release (omni_gym 0.1.0).

@@ -141,8 +141,8 @@ def _wheel_xml(params: YoubotParams, i: int, wheel_model: str) -> str:
     if wheel_model == "rollers":
         c = params.contact
         hub_mass = b.wheel_mass - c.n_rollers * c.roller_mass
-        I = hub_inertia(params, i)
-        full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
+        hub = hub_inertia(params, i)
+        full = (hub[0, 0], hub[1, 1], hub[2, 2], hub[0, 1], hub[0, 2], hub[1, 2])
         lines.append(f'  <joint name="wheel_{name}" type="hinge" axis="0 1 0" damping="{b.wheel_damping:.9g}"/>')
         lines.append(f'  <inertial pos="0 0 0" mass="{hub_mass:.9g}" fullinertia="{_v(full)}"/>')
         lines.append(f'  <geom class="visual" type="cylinder" size="0.025 {w / 2:.6g}" '
@@ -197,8 +197,9 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
 def _arm_xml(params: YoubotParams, arm: str, arm_q: Sequence[float]) -> str:
     a = params.arm
     lines = [f'<body name="arm_link_0" pos="{_v(a.mount_xyz)}">',
-             f'<inertial pos="0 0 0" mass="{a.link0_mass:.9g}" diaginertia="{_v(_box_inertia(a.link0_mass, (0.1, 0.1, 0.1)))}"/>',
-             f'<geom class="visual" type="cylinder" size="0.05 0.02" pos="0 0 0.02" rgba="1 0.5 0 1"/>']
+             f'<inertial pos="0 0 0" mass="{a.link0_mass:.9g}" '
+             f'diaginertia="{_v(_box_inertia(a.link0_mass, (0.1, 0.1, 0.1)))}"/>',
+             '<geom class="visual" type="cylinder" size="0.05 0.02" pos="0 0 0.02" rgba="1 0.5 0 1"/>']
     depth = 1
     n = a.n_joints
     for i, j in enumerate(a.joints):
@@ -215,19 +216,21 @@ def _arm_xml(params: YoubotParams, arm: str, arm_q: Sequence[float]) -> str:
             tip = np.asarray(a.joints[i + 1].origin_xyz)
         else:
             tip = tool_direction(params) * a.tool_length * 0.5
-        lines.append(f'  <geom class="visual" type="sphere" size="0.035" rgba="1 0.5 0 1"/>')
+        lines.append('  <geom class="visual" type="sphere" size="0.035" rgba="1 0.5 0 1"/>')
         if np.linalg.norm(tip) > 1e-6:
-            lines.append(f'  <geom class="visual" type="capsule" size="0.03" fromto="0 0 0 {_v(tip)}" rgba="1 0.55 0.1 1"/>')
+            lines.append(f'  <geom class="visual" type="capsule" size="0.03" fromto="0 0 0 {_v(tip)}" '
+                         'rgba="1 0.55 0.1 1"/>')
         depth += 1
     d = tool_direction(params)
-    lines.append(f'<body name="gripper" pos="0 0 0">')
+    lines.append('<body name="gripper" pos="0 0 0">')
     lines.append(f'  <inertial pos="{_v(d * a.gripper_com[2])}" mass="{a.gripper_mass:.9g}" '
                  f'diaginertia="{_v(a.gripper_inertia)}"/>')
     for side in (-1, 1):
         finger = d * a.tool_length * 0.75
         off = np.cross(d, np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0]))
         off = off / np.linalg.norm(off) * 0.015 * side
-        lines.append(f'  <geom class="visual" type="box" size="0.006 0.006 0.006" pos="{_v(finger + off)}" rgba="0.3 0.3 0.3 1"/>')
+        lines.append(f'  <geom class="visual" type="box" size="0.006 0.006 0.006" pos="{_v(finger + off)}" '
+                     'rgba="0.3 0.3 0.3 1"/>')
     # The end-effector frame is aligned with the base frame at the candle pose, so that the paper's
     # x0 = [p, 1 0 0 0] holds there (§5): its quaternion is the inverse of link 5's at q = 0.
     ee_quat = _quat_from_matrix(_link5_rotation_at_candle(params).T)
