@@ -1,0 +1,336 @@
+"""YAML configuration: scenarios (configs/scenarios) and training runs (configs/*.yaml).
+
+Every shipped file must load and validate, and every kind of mistake must raise ConfigError naming
+the file and the key. Known library problems are strict xfails naming the bug. Runs in about a second.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import omni_gym
+from omni_gym.config import (
+    CONFIG_DIR,
+    ConfigError,
+    TrainConfig,
+    load_scenario,
+    load_train_config,
+    load_yaml,
+    scenario_names,
+)
+from omni_gym.envs.mismatch import MISMATCH_KEYS
+
+pytestmark = pytest.mark.filterwarnings("error")
+
+BASE_ID = "omni_gym/YoubotBaseTracking-v0"
+WB_ID = "omni_gym/YoubotWholeBodyTracking-v0"
+SCENARIO_FILES = sorted((CONFIG_DIR / "scenarios").glob("*.yaml"))
+TRAIN_FILES = sorted(CONFIG_DIR.glob("*.yaml"))
+
+
+def known_bug(reason: str, raises: type[BaseException] | tuple = AssertionError) -> pytest.MarkDecorator:
+    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
+    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+# ================================================================================ scenarios
+def test_shipped_scenarios_found():
+    assert {"nominal", "payload", "friction", "delay_noise", "all"} <= set(scenario_names())
+    assert len(SCENARIO_FILES) == len(scenario_names())
+
+
+@pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
+def test_load_every_scenario_for_every_env(path, env_id):
+    kw = load_scenario(path.stem, env_id)
+    assert isinstance(kw, dict) and set(kw) <= set(MISMATCH_KEYS)
+    assert load_scenario(path, env_id) == kw  # by path too
+    # and the env accepts it: an episode starts and steps
+    env = gym.make(env_id, wheel_model="ideal", **kw)
+    _, info = env.reset(seed=0)
+    env.step(np.zeros(env.action_space.shape, np.float32))
+    env.close()
+    if path.stem == "nominal":
+        assert kw == {}
+        assert not env.unwrapped.mismatch.active
+
+
+def test_payload_scenario_overrides():
+    base = load_scenario("payload", BASE_ID)
+    wb = load_scenario("payload", WB_ID)
+    assert base["payload_location"] == "base" and base["payload_mass"] == [5.0, 15.0]
+    assert wb["payload_location"] == "ee" and wb["payload_mass"] == [0.3, 1.0]
+    assert wb["payload_offset"] == [0.0, 0.0, 0.0]
+    # the common entries stay for the other env (all.yaml: everything plus the override)
+    wb_all = load_scenario("all", WB_ID)
+    assert wb_all["payload_location"] == "ee" and wb_all["encoder_counts"] == 400
+
+
+def test_load_scenario_returns_fresh_dicts():
+    a = load_scenario("all", BASE_ID)
+    a["payload_mass"] = 99
+    assert load_scenario("all", BASE_ID)["payload_mass"] != 99
+
+
+def test_unknown_scenario_lists_known():
+    with pytest.raises(ConfigError, match="unknown scenario 'payloads'") as err:
+        load_scenario("payloads", BASE_ID)
+    for name in scenario_names():
+        assert name in str(err.value)
+
+
+def test_scenario_unknown_env_id():
+    with pytest.raises(ConfigError, match="YoubotBase-v9"):
+        load_scenario("nominal", "omni_gym/YoubotBase-v9")
+
+
+def test_scenario_broken_yaml_names_file(tmp_path):
+    p = write(tmp_path, "broken.yaml", "payload_mass: [1.0, 2.0\nfloor_friction: 0.5\n")
+    with pytest.raises(ConfigError, match="broken.yaml.*not valid YAML"):
+        load_scenario(p, BASE_ID)
+
+
+def test_scenario_not_a_mapping(tmp_path):
+    p = write(tmp_path, "list.yaml", "- payload_mass\n- 1.0\n")
+    with pytest.raises(ConfigError, match="list.yaml.*mapping"):
+        load_scenario(p, BASE_ID)
+
+
+def test_scenario_empty_file_is_nominal(tmp_path):
+    assert load_scenario(write(tmp_path, "empty.yml", ""), BASE_ID) == {}
+
+
+def test_scenario_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="not found.*nope.yaml"):
+        load_scenario(tmp_path / "nope.yaml", BASE_ID)
+
+
+def test_scenario_unknown_key_named(tmp_path):
+    p = write(tmp_path, "typo.yaml", "payload_mas: 5.0\n")
+    with pytest.raises(ConfigError, match=r"typo.yaml.*payload_mas\b") as err:
+        load_scenario(p, BASE_ID)
+    assert "payload_mass" in str(err.value)  # the valid keys are listed
+
+
+@pytest.mark.parametrize("text, key", [
+    ("payload_mass: -1.0\n", "payload_mass"),
+    ("payload_mass: [15.0, 5.0]\n", "payload_mass"),
+    ("floor_friction: .nan\n", "floor_friction"),
+    ("action_delay: 1.5\n", "action_delay"),
+    ("encoder_counts: -400\n", "encoder_counts"),
+    ("payload_location: roof\n", "payload_location"),
+    ("obs_noise_std: lots\n", "obs_noise_std"),
+])
+def test_scenario_bad_value(tmp_path, text, key):
+    p = write(tmp_path, "bad.yaml", text)
+    with pytest.raises(ConfigError, match=f"bad.yaml.*{key}"):
+        load_scenario(p, BASE_ID)
+
+
+def test_scenario_ee_payload_needs_an_override_on_the_base_env(tmp_path):
+    p = write(tmp_path, "ee.yaml", "payload_mass: 0.5\npayload_location: ee\n")
+    assert load_scenario(p, WB_ID)["payload_location"] == "ee"
+    with pytest.raises(ConfigError, match="payload_location"):
+        load_scenario(p, BASE_ID)
+
+
+def test_scenario_overrides_for_unknown_env_id(tmp_path):
+    p = write(tmp_path, "ov.yaml", "payload_mass: 1.0\noverrides:\n  omni_gym/YoubotArm-v0:\n    payload_mass: 2.0\n")
+    with pytest.raises(ConfigError, match="ov.yaml.*omni_gym/YoubotArm-v0"):
+        load_scenario(p, BASE_ID)
+
+
+def test_scenario_overrides_validated_for_the_other_env_too(tmp_path):
+    p = write(tmp_path, "ov.yaml", f"overrides:\n  {WB_ID}:\n    payload_mass: -2.0\n")
+    with pytest.raises(ConfigError, match="ov.yaml.*payload_mass"):
+        load_scenario(p, BASE_ID)
+
+
+@pytest.mark.parametrize("text", ["overrides: [1, 2]\n", f"overrides:\n  {WB_ID}: 3\n"])
+def test_scenario_overrides_must_be_mappings(tmp_path, text):
+    with pytest.raises(ConfigError, match="ov.yaml.*overrides"):
+        load_scenario(write(tmp_path, "ov.yaml", text), BASE_ID)
+
+
+# =========================================================================== training configs
+@pytest.mark.parametrize("path", TRAIN_FILES, ids=lambda p: p.stem)
+def test_every_train_config_validates(path):
+    cfg = load_train_config(path)
+    assert cfg.env_id in omni_gym.ENV_IDS and cfg.algo in ("sac", "td3", "ppo")
+    assert cfg.n_timesteps > 0
+    # the round trip through to_dict (what baselines.train writes as config.yaml) validates again
+    again = TrainConfig.from_dict(yaml.safe_load(yaml.safe_dump(cfg.to_dict())), source="roundtrip")
+    assert again == cfg
+
+
+def test_shipped_train_configs_cover_all_algos():
+    assert {load_train_config(p).algo for p in TRAIN_FILES} == {"sac", "td3", "ppo"}
+
+
+def test_overrides_replace_top_level_keys():
+    cfg = load_train_config(CONFIG_DIR / "base_residual_sac.yaml", {"n_timesteps": 123, "seed": 4})
+    assert (cfg.n_timesteps, cfg.seed) == (123, 4)
+    with pytest.raises(ConfigError, match="n_timesteps"):
+        load_train_config(CONFIG_DIR / "base_residual_sac.yaml", {"n_timesteps": -1})
+
+
+@pytest.fixture
+def sac_dict():
+    return yaml.safe_load((CONFIG_DIR / "base_residual_sac.yaml").read_text())
+
+
+def dump(tmp_path: Path, data: dict, name: str = "train.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_train_unknown_top_level_key(tmp_path, sac_dict):
+    sac_dict["n_timestep"] = 100
+    with pytest.raises(ConfigError, match=r"train.yaml.*n_timestep\b") as err:
+        load_train_config(dump(tmp_path, sac_dict))
+    assert "n_timesteps" in str(err.value)  # valid keys listed
+
+
+def test_train_missing_env_id(tmp_path, sac_dict):
+    del sac_dict["env_id"]
+    with pytest.raises(ConfigError, match="train.yaml.*env_id"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+def test_train_unknown_env_id(tmp_path, sac_dict):
+    sac_dict["env_id"] = "omni_gym/Youbot-v1"
+    with pytest.raises(ConfigError, match="train.yaml.*env_id.*Youbot-v1"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+def test_train_bad_algo(tmp_path, sac_dict):
+    sac_dict["algo"] = "ddpg"
+    with pytest.raises(ConfigError, match="train.yaml.*algo.*ddpg"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+@pytest.mark.parametrize("key, value", [
+    ("n_timesteps", "100k"), ("n_timesteps", 1.5e5), ("n_timesteps", True), ("n_timesteps", -5),
+    ("n_envs", 0), ("n_envs", "2"), ("seed", 0.5), ("eval_freq", None), ("eval_episodes", "one"),
+    ("checkpoint_freq", [1]),
+])
+def test_train_bad_integers(tmp_path, sac_dict, key, value):
+    sac_dict[key] = value
+    with pytest.raises(ConfigError, match=f"train.yaml.*{key}"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+def test_train_yaml_1e5_is_a_string(tmp_path, sac_dict):
+    """PyYAML reads 1e5 (no dot) as a string: a clear error, not a crash later."""
+    p = write(tmp_path, "t.yaml", yaml.safe_dump(sac_dict).replace("n_timesteps: 100000", "n_timesteps: 1e5"))
+    with pytest.raises(ConfigError, match="n_timesteps.*1e5"):
+        load_train_config(p)
+
+
+@pytest.mark.parametrize("key", ["policy_kwargs", "hyperparams", "env_kwargs", "wrapper_kwargs"])
+def test_train_mappings(tmp_path, sac_dict, key):
+    sac_dict[key] = [1, 2]
+    with pytest.raises(ConfigError, match=f"train.yaml.*{key}"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+def test_train_unknown_wrapper_kwargs_key(tmp_path, sac_dict):
+    sac_dict["wrapper_kwargs"] = {"alpha": 0.2, "append_baseline": True}
+    with pytest.raises(ConfigError, match=r"train.yaml.*append_baseline\b"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+@pytest.mark.parametrize("value", [0, -0.1, "small"])
+def test_train_bad_initial_std(tmp_path, sac_dict, value):
+    sac_dict["initial_std"] = value
+    with pytest.raises(ConfigError, match="train.yaml.*initial_std"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+def test_train_unknown_scenario(tmp_path, sac_dict):
+    sac_dict["scenario"] = "paylod"
+    with pytest.raises(ConfigError, match="paylod.*known: .*payload"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+def test_train_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="not found.*missing.yaml"):
+        load_train_config(tmp_path / "missing.yaml")
+
+
+def test_train_broken_yaml(tmp_path):
+    p = write(tmp_path, "broken.yaml", "env_id: omni_gym/YoubotBaseTracking-v0\nhyperparams: {batch_size: 3\n")
+    with pytest.raises(ConfigError, match="broken.yaml"):
+        load_train_config(p)
+
+
+def test_load_yaml_top_level_must_be_mapping(tmp_path):
+    with pytest.raises(ConfigError, match="x.yaml.*mapping.*list"):
+        load_yaml(write(tmp_path, "x.yaml", "[1, 2]\n"))
+
+
+# --------------------------------------------------------------- reported, not fixed: strict xfails
+@known_bug("a scenario-name error from TrainConfig.validate does not name the config file "
+           "(load_scenario's ConfigError is not prefixed with the source)")
+def test_train_unknown_scenario_names_the_file(tmp_path, sac_dict):
+    sac_dict["scenario"] = "paylod"
+    with pytest.raises(ConfigError) as err:
+        load_train_config(dump(tmp_path, sac_dict))
+    assert "train.yaml" in str(err.value)
+
+
+@known_bug("wrapper_kwargs values are not validated: alpha < 0 passes load_train_config, then baselines.train "
+           "dies with a ValueError traceback when it builds the env", raises=pytest.fail.Exception)
+@pytest.mark.parametrize("alpha", [-0.2, "big"])
+def test_train_bad_alpha_value(tmp_path, sac_dict, alpha):
+    sac_dict["wrapper_kwargs"] = {"alpha": alpha}
+    with pytest.raises(ConfigError, match="alpha"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+@known_bug("an env_kwargs key that the scenario also sets passes validation; baselines.common.make_env then "
+           "raises TypeError: make() got multiple values for keyword argument 'action_delay'",
+           raises=pytest.fail.Exception)
+def test_train_env_kwargs_clash_with_scenario(tmp_path, sac_dict):
+    sac_dict["env_kwargs"] = {**sac_dict["env_kwargs"], "action_delay": 1}  # scenario "all" sets it too
+    with pytest.raises(ConfigError, match="action_delay"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+@known_bug("env_kwargs are not validated (a typo such as wheel_modle passes, then gym.make raises TypeError "
+           "in baselines.train); hyperparams/policy_kwargs keys likewise reach SB3 unchecked",
+           raises=pytest.fail.Exception)
+@pytest.mark.parametrize("key, value", [("env_kwargs", {"wheel_modle": "ideal"}),
+                                        ("hyperparams", {"learning_rat": 0.001})])
+def test_train_unknown_nested_keys(tmp_path, sac_dict, key, value):
+    sac_dict[key] = value
+    with pytest.raises(ConfigError, match=next(iter(value))):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+@known_bug("bool fields are not type-checked: residual: 'false' (a quoted string) is truthy and trains a "
+           "residual policy", raises=pytest.fail.Exception)
+def test_train_bool_fields(tmp_path, sac_dict):
+    sac_dict["residual"] = "false"
+    with pytest.raises(ConfigError, match="residual"):
+        load_train_config(dump(tmp_path, sac_dict))
+
+
+def test_train_config_dict_is_not_shared(sac_dict):
+    a = TrainConfig.from_dict(copy.deepcopy(sac_dict))
+    b = TrainConfig.from_dict(copy.deepcopy(sac_dict))
+    a.hyperparams["batch_size"] = 1
+    assert b.hyperparams["batch_size"] == 256

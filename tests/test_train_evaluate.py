@@ -1,0 +1,329 @@
+"""End to end: ``python -m baselines.train`` and ``python -m baselines.evaluate`` as a user runs them.
+
+The command lines run as subprocesses from the repository root (PYTHONPATH=repo, MUJOCO_GL=egl) on
+tiny configs: a copy of configs/base_residual_sac.yaml with 300 steps, the ideal plant, 1 s episodes,
+16×16 networks. One training run (module fixture) feeds the output, resume and evaluation tests; the
+TD3/PPO smoke runs and the error cases call the scripts' ``main`` in-process, which is the same code
+without the interpreter start-up. Known library problems are strict xfails naming the bug.
+About 40 s on two idle cores.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from baselines import evaluate, train
+from baselines.common import EVAL_SEED_BASE, TRAIN_SEED_LIMIT, load_run, make_env
+from omni_gym.config import ConfigError, load_train_config
+
+REPO = Path(__file__).resolve().parents[1]
+BASE_ID = "omni_gym/YoubotBaseTracking-v0"
+WB_ID = "omni_gym/YoubotWholeBodyTracking-v0"
+RECORD_FIELDS = ("policy", "scenario", "seed", "rms_position_error", "max_position_error", "rms_orientation_error",
+                 "effort", "clipped_fraction")
+
+
+def known_bug(reason: str, raises: type[BaseException] | tuple = AssertionError) -> pytest.MarkDecorator:
+    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
+    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
+
+
+def tiny_config(folder: Path, source: str = "base_residual_sac.yaml", name: str = "tiny.yaml", **top) -> Path:
+    """A copy of a shipped config, made tiny; ``top`` replaces top-level keys afterwards."""
+    cfg = yaml.safe_load((REPO / "configs" / source).read_text())
+    cfg["n_timesteps"] = 300
+    cfg["env_kwargs"] = {**cfg["env_kwargs"], "wheel_model": "ideal", "episode_duration": 1.0}
+    cfg.update(eval_freq=200, eval_episodes=1, checkpoint_freq=100)
+    if cfg["algo"] in ("sac", "td3"):
+        cfg["hyperparams"] = {**cfg["hyperparams"], "buffer_size": 1000, "batch_size": 32}
+    cfg["policy_kwargs"] = {**cfg["policy_kwargs"], "net_arch": [16, 16]}
+    cfg.update(top)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return path
+
+
+def script_env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl"}
+
+
+def run_script(module: str, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", module, *args], cwd=REPO, env=script_env(), capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def checkpoint_steps(run: Path) -> list[int]:
+    return sorted(int(p.stem.split("_")[-2]) for p in (run / "checkpoints").glob("rl_model_*_steps.zip"))
+
+
+def info_of(run: Path) -> dict:
+    return json.loads((run / "train_info.json").read_text())
+
+
+# ================================================================================ training
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("train")
+    cfg = tiny_config(tmp)
+    out = tmp / "run"
+    proc = run_script("baselines.train", "--config", str(cfg), "--out", str(out), "--no-progress")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "trained 300 env steps" in proc.stdout
+    return out
+
+
+def test_train_outputs(trained):
+    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "train_info.json", "resolved_scenario.yaml"):
+        assert (trained / name).is_file(), name
+    info = info_of(trained)
+    assert info["env_steps"] == 300 and info["interrupted"] is False and info["resumed_from_steps"] == 0
+    assert info["command"].startswith("python -m baselines.train --config")
+    assert checkpoint_steps(trained) == [100, 200, 300]
+    for k in (100, 200, 300):
+        assert (trained / "checkpoints" / f"rl_model_vecnormalize_{k}_steps.pkl").is_file()
+        assert (trained / "checkpoints" / f"rl_model_replay_buffer_{k}_steps.pkl").is_file()
+    assert (trained / "eval" / "evaluations.npz").is_file()
+    # the written config is the resolved one and loads again
+    cfg = load_train_config(trained / "config.yaml")
+    assert cfg.n_timesteps == 300 and cfg.env_kwargs["wheel_model"] == "ideal"
+    assert cfg.policy_kwargs["net_arch"] == [16, 16]
+    assert yaml.safe_load((trained / "resolved_scenario.yaml").read_text())["encoder_counts"] == 400  # scenario all
+    run = load_run(trained)
+    assert run.obs_rms is not None and run.model.num_timesteps == 300
+
+
+def test_resume(trained, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    proc = run_script("baselines.train", "--config", str(run / "config.yaml"), "--out", str(run), "--no-progress",
+                      "--resume", "--n-timesteps", "400")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resuming from" in proc.stdout and "rl_model_300_steps.zip" in proc.stdout
+    info = info_of(run)
+    assert info["env_steps"] == 400 and info["resumed_from_steps"] == 300 and not info["interrupted"]
+    assert checkpoint_steps(run)[-1] == 400
+    assert load_run(run).model.num_timesteps == 400
+
+
+# ======================================================================= the policy at step 0
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_zero_init_actor_is_the_baseline(algo):
+    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    env_kwargs = {"wheel_model": "ideal", "episode_duration": 1.0}
+    venv = DummyVecEnv([lambda: make_env(BASE_ID, env_kwargs, "nominal", True, {"alpha": 0.2})])
+    kw = dict(policy_kwargs={"net_arch": [16, 16]}, seed=0, device="cpu")
+    if algo == "ppo":
+        model = PPO("MlpPolicy", venv, n_steps=64, batch_size=32, **kw)
+    else:
+        model = {"sac": SAC, "td3": TD3}[algo]("MlpPolicy", venv, buffer_size=100, learning_starts=0, **kw)
+    obs = venv.reset()
+    before, _ = model.predict(obs, deterministic=True)
+    assert np.abs(before).max() > 0  # a fresh network does not output zero by itself
+    train.zero_init_actor(model, algo, 0.05)
+    rng = np.random.default_rng(0)
+    for o in (obs, rng.normal(0, 10, obs.shape), rng.normal(0, 10, (5, obs.shape[1]))):
+        action, _ = model.predict(o, deterministic=True)
+        np.testing.assert_array_equal(action, 0.0)
+    if algo == "sac":
+        import torch
+
+        _, log_std, _ = model.actor.get_action_dist_params(torch.as_tensor(obs, dtype=torch.float32))
+        np.testing.assert_allclose(log_std.detach().numpy(), np.log(0.05), rtol=1e-6)
+    # through the wrapper: the action applied is the baseline's
+    for _ in range(5):
+        action, _ = model.predict(obs, deterministic=True)
+        obs, _, _, infos = venv.step(action)
+        np.testing.assert_array_equal(infos[0]["clipped_action"], infos[0]["baseline_action"].astype(np.float32))
+    venv.close()
+
+
+# ============================================================================== evaluation
+@pytest.fixture(scope="module")
+def evaluated(trained, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("eval") / "eval"
+    proc = run_script("baselines.evaluate", "--env", BASE_ID, "--policies", "baseline", f"res:{trained}",
+                      "--scenarios", "nominal", "payload", "--episodes", "2", "--workers", "1", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out
+
+
+def test_evaluate_results(evaluated):
+    data = json.loads((evaluated / "results.json").read_text())
+    records = data["episodes"]
+    assert len(records) == 8
+    for r in records:
+        for f in RECORD_FIELDS:
+            assert f in r, f
+        for f in RECORD_FIELDS[3:]:
+            assert np.isfinite(r[f]) and r[f] >= 0, (f, r[f])
+        assert r["max_position_error"] >= r["rms_position_error"]
+        assert 0 <= r["clipped_fraction"] <= 1
+        assert r["seed"] >= EVAL_SEED_BASE >= TRAIN_SEED_LIMIT
+        assert r["steps"] == 100 and not r["diverged"]  # the run's 1 s episodes, for the baseline too
+    combos = {(r["policy"], r["scenario"]) for r in records}
+    assert combos == {(p, s) for p in ("baseline", "res") for s in ("nominal", "payload")}
+    # both policies meet the same episodes: same seeds per scenario
+    for s in ("nominal", "payload"):
+        seeds = {p: sorted(r["seed"] for r in records if r["policy"] == p and r["scenario"] == s)
+                 for p in ("baseline", "res")}
+        assert seeds["baseline"] == seeds["res"] and len(set(seeds["res"])) == 2
+    assert data["env_kwargs"]["episode_duration"] == 1.0
+
+
+def test_evaluate_table_and_plots(evaluated):
+    md = (evaluated / "results.md").read_text()
+    rows = [line for line in md.splitlines() if line.startswith("| ") and not line.startswith("| scenario")]
+    cells = {tuple(c.strip() for c in row.split("|")[1:3]) for row in rows}
+    assert cells == {(s, p) for s in ("nominal", "payload") for p in ("baseline", "res")}
+    for name in ("error_nominal.png", "error_payload.png", "bars.png"):
+        p = evaluated / name
+        assert p.is_file() and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_evaluate_corrupt_model(trained, tmp_path):
+    bad = tmp_path / "bad"
+    shutil.copytree(trained, bad, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
+    (bad / "model.zip").write_bytes(b"this is not a zip archive" * 10)
+    proc = run_script("baselines.evaluate", "--env", BASE_ID, "--policies", f"res:{bad}", "--episodes", "1",
+                      "--workers", "1", "--out", str(tmp_path / "eval"), "--no-plots")
+    assert proc.returncode != 0
+    assert str(bad / "model.zip") in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "eval" / "results.json").exists()
+
+
+def test_evaluate_model_from_another_env(trained, tmp_path, capsys):
+    other = tmp_path / "other"
+    shutil.copytree(trained, other, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
+    cfg = yaml.safe_load((other / "config.yaml").read_text())
+    cfg["env_id"] = WB_ID
+    (other / "config.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError, match="model.zip.*shape"):
+        load_run(other)
+    for env in (BASE_ID, WB_ID):
+        rc = evaluate.main(["--env", env, "--policies", f"res:{other}", "--episodes", "1", "--workers", "1",
+                            "--out", str(tmp_path / "eval"), "--no-plots"])
+        err = capsys.readouterr().err
+        assert rc != 0 and "model.zip" in err and "shape" in err, err
+
+
+def test_evaluate_run_trained_on_other_env_id(trained, tmp_path, capsys):
+    rc = evaluate.main(["--env", WB_ID, "--policies", f"res:{trained}", "--episodes", "1", "--workers", "1",
+                        "--out", str(tmp_path / "eval"), "--no-plots"])
+    err = capsys.readouterr().err
+    assert rc != 0 and BASE_ID in err, err
+
+
+@pytest.mark.parametrize("argv, pattern", [
+    (["--policies", "res"], "NAME:PATH"),
+    (["--policies", "res:/nonexistent/run"], "no trained model"),
+    (["--scenarios", "paylod"], "unknown scenario"),
+    (["--env-kwargs", "{bad json"], "error"),
+])
+def test_evaluate_bad_arguments(tmp_path, capsys, argv, pattern):
+    rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(tmp_path), *argv])
+    assert rc == 2
+    assert pattern in capsys.readouterr().err
+
+
+def test_evaluate_baseline_alone_in_process(tmp_path):
+    """The baseline row is the α = 0 wrapper: its effort equals the env's own clipped action."""
+    job = {"policy": "baseline", "path": None, "scenario": "nominal", "seed": EVAL_SEED_BASE, "env_id": BASE_ID,
+           "env_kwargs": {"wheel_model": "ideal", "episode_duration": 0.5}, "skip": 0.0}
+    r1 = evaluate.run_episode(job)
+    r2 = evaluate.run_episode(job)
+    assert r1 == r2 and r1["steps"] == 50
+
+
+# ============================================================================= interrupt
+def test_interrupt_saves_and_resumes(tmp_path):
+    cfg = tiny_config(tmp_path, n_timesteps=100_000, checkpoint_freq=200, eval_freq=0)
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "baselines.train", "--config", str(cfg), "--out", str(out),
+                             "--no-progress"], cwd=REPO, env=script_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    first = out / "checkpoints" / "rl_model_vecnormalize_200_steps.pkl"  # the last file of a checkpoint
+    deadline = time.time() + 90
+    try:
+        while not first.is_file():
+            assert proc.poll() is None, proc.communicate()[1][-3000:]
+            assert time.time() < deadline, "no checkpoint within 90 s"
+            time.sleep(0.02)
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr[-3000:]
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    assert "interrupted after" in stdout
+    assert (out / "model.zip").is_file() and (out / "vecnormalize.pkl").is_file()
+    info = info_of(out)
+    assert info["interrupted"] is True and 200 <= info["env_steps"] < 100_000
+    assert load_run(out).model.num_timesteps == info["env_steps"]
+
+    latest = checkpoint_steps(out)[-1]
+    target = latest + 100
+    proc = run_script("baselines.train", "--config", str(cfg), "--out", str(out), "--no-progress", "--resume",
+                      "--n-timesteps", str(target))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"resuming from {out / 'checkpoints' / f'rl_model_{latest}_steps.zip'}" in proc.stdout
+    info = info_of(out)
+    assert info["env_steps"] == target and info["resumed_from_steps"] == latest and not info["interrupted"]
+
+
+# ===================================================================== other algorithms
+@pytest.mark.parametrize("source, extra", [
+    ("base_residual_td3.yaml", {}),
+    ("base_residual_ppo.yaml", {"n_envs": 1, "hyperparams": {"n_steps": 64, "batch_size": 32, "n_epochs": 2,
+                                                             "learning_rate": 0.0003, "gamma": 0.98}}),
+])
+def test_td3_and_ppo_train(tmp_path, capsys, source, extra):
+    cfg = tiny_config(tmp_path, source, n_timesteps=200, eval_freq=100, checkpoint_freq=100, **extra)
+    out = tmp_path / "run"
+    rc = train.main(["--config", str(cfg), "--out", str(out), "--no-progress"])
+    assert rc == 0, capsys.readouterr().err[-3000:]
+    info = info_of(out)
+    assert info["env_steps"] >= 200
+    run = load_run(out)
+    assert run.config.algo == load_train_config(cfg).algo
+    assert checkpoint_steps(out)
+
+
+def test_train_bad_config_exits_2(tmp_path, capsys):
+    cfg = tiny_config(tmp_path, algo="ddpg")
+    assert train.main(["--config", str(cfg), "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+    assert "algo" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_seed_into_eval_seeds_refused(tmp_path, capsys):
+    cfg = tiny_config(tmp_path)
+    assert train.main(["--config", str(cfg), "--out", str(tmp_path / "run"), "--seed", str(TRAIN_SEED_LIMIT)]) == 2
+    assert "evaluation seeds" in capsys.readouterr().err
+
+
+@known_bug("--resume from a checkpoint whose vecnormalize file is missing (e.g. interrupted while saving) "
+           "silently starts fresh normalisation statistics under a trained policy")
+def test_resume_without_checkpoint_normaliser_is_an_error(trained, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    (run / "checkpoints" / "rl_model_vecnormalize_300_steps.pkl").unlink()
+    rc = train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
+                     "--n-timesteps", "350"])
+    assert rc != 0, "resumed with a fresh VecNormalize"
