@@ -85,6 +85,14 @@ def main(argv: list[str] | None = None) -> int:
     if cfg.seed * max(cfg.n_envs, 1) + cfg.n_envs >= TRAIN_SEED_LIMIT:
         print(f"error: seed {cfg.seed} reaches into the evaluation seeds (≥ {TRAIN_SEED_LIMIT})", file=sys.stderr)
         return 2
+    latest = _latest_checkpoint(out) if args.resume else None
+    if args.resume and latest is None:
+        print(f"error: --resume: no checkpoint in {out / 'checkpoints'}", file=sys.stderr)
+        return 2
+    if latest and cfg.normalize and not latest[1].is_file():
+        print(f"error: --resume: checkpoint {latest[0].name} has no normaliser {latest[1].name}; "
+              "resuming would pair the trained policy with fresh observation statistics", file=sys.stderr)
+        return 2
     resolved = cfg.to_dict()
     resolved["scenario_kwargs"] = load_scenario(cfg.scenario, cfg.env_id)  # for the record
     (out / "config.yaml").write_text(yaml.safe_dump({k: v for k, v in resolved.items() if k != "scenario_kwargs"},
@@ -104,7 +112,6 @@ def main(argv: list[str] | None = None) -> int:
     venv.seed(cfg.seed * cfg.n_envs)
     eval_venv = DummyVecEnv([thunk(0)])
     eval_venv.seed(TRAIN_SEED_LIMIT - 1 - cfg.seed)  # a separate env, still below the evaluation seeds
-    latest = _latest_checkpoint(out) if args.resume else None
     if cfg.normalize:
         if latest and latest[1].is_file():
             venv = VecNormalize.load(str(latest[1]), venv)
@@ -190,7 +197,7 @@ def _raise_interrupt(signum, frame) -> None:
 
 
 def _latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
-    """(model, vecnormalize, steps) of the newest checkpoint, or None."""
+    """(model, vecnormalize, steps) of the newest checkpoint, or None (the normaliser may be absent)."""
     ckpts = sorted((out / "checkpoints").glob("rl_model_*_steps.zip"),
                    key=lambda p: int(p.stem.split("_")[-2]))
     if not ckpts:

@@ -154,9 +154,52 @@ class TrainConfig:
         bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action"})
         if bad:
             raise ConfigError(f"{source}: unknown wrapper_kwargs {bad}; valid: alpha, append_baseline_action")
+        alpha = self.wrapper_kwargs.get("alpha", 0.3)
+        if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not alpha >= 0:
+            raise ConfigError(f"{source}: wrapper_kwargs.alpha must be a number ≥ 0, got {alpha!r}")
+        for key in ("normalize", "residual"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(f"{source}: {key} must be true or false, got {getattr(self, key)!r}")
+        if not isinstance(self.wrapper_kwargs.get("append_baseline_action", True), bool):
+            raise ConfigError(f"{source}: wrapper_kwargs.append_baseline_action must be true or false")
         if not (isinstance(self.initial_std, (int, float)) and self.initial_std > 0):
             raise ConfigError(f"{source}: initial_std must be a positive number")
-        load_scenario(self.scenario, self.env_id)
+        try:
+            scenario = load_scenario(self.scenario, self.env_id)
+        except ConfigError as err:
+            raise ConfigError(f"{source}: {err}") from None
+        clash = sorted(set(self.env_kwargs) & set(scenario))
+        if clash:
+            raise ConfigError(f"{source}: env_kwargs {clash} are also set by scenario {self.scenario!r}; "
+                              "set them in one place")
+        self._check_env_kwargs(source, scenario)
+        self._check_hyperparams(source)
+
+    def _check_env_kwargs(self, source: str, scenario: dict[str, Any]) -> None:
+        """Build the env once (a few tens of ms): a misspelt or invalid argument fails here, not mid-run."""
+        import gymnasium as gym
+
+        try:
+            gym.make(self.env_id, **self.env_kwargs, **scenario).close()
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"{source}: env_kwargs: {err}") from None
+
+    def _check_hyperparams(self, source: str) -> None:
+        """Hyperparameter names must be arguments of the SB3 algorithm (when SB3 is installed)."""
+        import importlib.util
+        import inspect
+
+        if importlib.util.find_spec("stable_baselines3") is None:
+            return
+        import stable_baselines3 as sb3
+
+        algo = {"sac": sb3.SAC, "td3": sb3.TD3, "ppo": sb3.PPO}[self.algo]
+        valid = set(inspect.signature(algo.__init__).parameters) - {"self", "policy", "env", "policy_kwargs",
+                                                                    "seed", "device", "tensorboard_log", "verbose"}
+        bad = sorted(set(self.hyperparams) - valid)
+        if bad:
+            raise ConfigError(f"{source}: unknown hyperparams {bad} for {self.algo.upper()}; "
+                              f"valid: {', '.join(sorted(valid))}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -40,7 +40,7 @@ def _obs_space(base: spaces.Box, n_act: int, append: bool) -> spaces.Box:
     return spaces.Box(low, high, dtype=base.dtype)
 
 
-class ResidualWrapper(gym.Wrapper):
+class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """a = clip(baseline(obs) + α·r, −1, 1) on a single environment.
 
     Args:
@@ -54,7 +54,9 @@ class ResidualWrapper(gym.Wrapper):
 
     def __init__(self, env: gym.Env, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
                  append_baseline_action: bool = True) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, baseline=baseline, alpha=alpha,
+                                                 append_baseline_action=append_baseline_action)
+        gym.Wrapper.__init__(self, env)
         if baseline is None:
             baseline = make_baseline(env)
         elif baseline == "none":
@@ -102,10 +104,16 @@ class ResidualWrapper(gym.Wrapper):
 class ResidualVectorWrapper(gym.vector.VectorWrapper):
     """The same on a Gymnasium vector env: one batched baseline call per step for all sub-envs."""
 
-    def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | None = None, alpha: float = 0.3,
+    def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
                  append_baseline_action: bool = True) -> None:
         super().__init__(env)
-        self.baseline = make_baseline(env) if baseline is None else baseline
+        if baseline is None:
+            baseline = make_baseline(env)
+        elif baseline == "none":
+            baseline = None
+        elif isinstance(baseline, str):
+            raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
+        self.baseline = baseline
         self.alpha = _check_alpha(alpha)
         self.append_baseline_action = bool(append_baseline_action)
         n_act = env.single_action_space.shape[0]
@@ -117,7 +125,10 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         self._base_action = np.zeros((env.num_envs, n_act))
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
-        self._base_action = np.asarray(self.baseline(obs), dtype=np.float64)
+        if self.baseline is None:
+            self._base_action = np.zeros((self.num_envs, self.single_action_space.shape[0]))
+        else:
+            self._base_action = np.asarray(self.baseline(obs), dtype=np.float64)
         if self.append_baseline_action:
             return np.concatenate([obs, self._base_action], axis=1).astype(self.single_observation_space.dtype)
         return obs
@@ -132,6 +143,10 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
             raise ValueError(f"residual actions have shape {r.shape}; expected {self.action_space.shape}")
         if not np.isfinite(r).all():
             raise ValueError("residual actions contain non-finite entries")
-        a = np.clip(self._base_action + self.alpha * r, -1.0, 1.0).astype(np.float32)
+        base = self._base_action
+        a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(a)
+        info = dict(info)
+        info["baseline_action"] = base
+        info["residual"] = r
         return self._augment(obs), reward, terminated, truncated, info

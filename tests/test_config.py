@@ -1,7 +1,7 @@
 """YAML configuration: scenarios (configs/scenarios) and training runs (configs/*.yaml).
 
 Every shipped file must load and validate, and every kind of mistake must raise ConfigError naming
-the file and the key. Known library problems are strict xfails naming the bug. Runs in about a second.
+the file and the key. Runs in about a second.
 """
 
 from __future__ import annotations
@@ -34,9 +34,6 @@ SCENARIO_FILES = sorted((CONFIG_DIR / "scenarios").glob("*.yaml"))
 TRAIN_FILES = sorted(CONFIG_DIR.glob("*.yaml"))
 
 
-def known_bug(reason: str, raises: type[BaseException] | tuple = AssertionError) -> pytest.MarkDecorator:
-    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
-    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:
@@ -282,9 +279,7 @@ def test_load_yaml_top_level_must_be_mapping(tmp_path):
         load_yaml(write(tmp_path, "x.yaml", "[1, 2]\n"))
 
 
-# --------------------------------------------------------------- reported, not fixed: strict xfails
-@known_bug("a scenario-name error from TrainConfig.validate does not name the config file "
-           "(load_scenario's ConfigError is not prefixed with the source)")
+# --------------------------------------------------------------- validation of nested values
 def test_train_unknown_scenario_names_the_file(tmp_path, sac_dict):
     sac_dict["scenario"] = "paylod"
     with pytest.raises(ConfigError) as err:
@@ -292,8 +287,6 @@ def test_train_unknown_scenario_names_the_file(tmp_path, sac_dict):
     assert "train.yaml" in str(err.value)
 
 
-@known_bug("wrapper_kwargs values are not validated: alpha < 0 passes load_train_config, then baselines.train "
-           "dies with a ValueError traceback when it builds the env", raises=pytest.fail.Exception)
 @pytest.mark.parametrize("alpha", [-0.2, "big"])
 def test_train_bad_alpha_value(tmp_path, sac_dict, alpha):
     sac_dict["wrapper_kwargs"] = {"alpha": alpha}
@@ -301,18 +294,12 @@ def test_train_bad_alpha_value(tmp_path, sac_dict, alpha):
         load_train_config(dump(tmp_path, sac_dict))
 
 
-@known_bug("an env_kwargs key that the scenario also sets passes validation; baselines.common.make_env then "
-           "raises TypeError: make() got multiple values for keyword argument 'action_delay'",
-           raises=pytest.fail.Exception)
 def test_train_env_kwargs_clash_with_scenario(tmp_path, sac_dict):
     sac_dict["env_kwargs"] = {**sac_dict["env_kwargs"], "action_delay": 1}  # scenario "all" sets it too
     with pytest.raises(ConfigError, match="action_delay"):
         load_train_config(dump(tmp_path, sac_dict))
 
 
-@known_bug("env_kwargs are not validated (a typo such as wheel_modle passes, then gym.make raises TypeError "
-           "in baselines.train); hyperparams/policy_kwargs keys likewise reach SB3 unchecked",
-           raises=pytest.fail.Exception)
 @pytest.mark.parametrize("key, value", [("env_kwargs", {"wheel_modle": "ideal"}),
                                         ("hyperparams", {"learning_rat": 0.001})])
 def test_train_unknown_nested_keys(tmp_path, sac_dict, key, value):
@@ -321,8 +308,6 @@ def test_train_unknown_nested_keys(tmp_path, sac_dict, key, value):
         load_train_config(dump(tmp_path, sac_dict))
 
 
-@known_bug("bool fields are not type-checked: residual: 'false' (a quoted string) is truthy and trains a "
-           "residual policy", raises=pytest.fail.Exception)
 def test_train_bool_fields(tmp_path, sac_dict):
     sac_dict["residual"] = "false"
     with pytest.raises(ConfigError, match="residual"):

@@ -5,9 +5,6 @@ over the action modes ("wrench", "wheel_torque") where the action path matters. 
 throughout (``pytestmark``): a Gymnasium or SB3 checker warning, or one from the passive env checker
 that ``gymnasium.make`` adds, fails the test.
 
-Known library problems are strict xfails whose reason names the bug: when one is fixed its test
-XPASSes and fails the run, so the marker gets removed.
-
 Episodes are short (tens of steps, ``episode_duration=`` where the end of an episode is tested); the
 whole file runs in well under a minute on two cores.
 """
@@ -33,9 +30,6 @@ import omni_gym
 pytestmark = pytest.mark.filterwarnings("error")
 
 
-def known_bug(reason: str) -> pytest.MarkDecorator:
-    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
-    return pytest.mark.xfail(strict=True, raises=AssertionError, reason=reason)
 
 
 BASE_ID = "omni_gym/YoubotBaseTracking-v0"

@@ -2,8 +2,8 @@
 
 Physics checks push the base with a fixed wrench from rest (``reset_noise_scale=0``) and compare the
 velocity it reaches: on the ideal plant F = m·a holds exactly, so payload and motor strength checks
-are tight; the rollers plant is checked for direction only. Warnings are errors throughout; known
-library problems are strict xfails naming the bug. The whole file runs in a few seconds.
+are tight; the rollers plant is checked for direction only. Warnings are errors throughout. The whole file
+runs in a few seconds.
 """
 
 from __future__ import annotations
@@ -29,9 +29,6 @@ DEFAULTS = dict(payload_mass=0.0, payload_location="base", payload_offset=(0.0, 
                 encoder_counts=None, action_delay=0)
 
 
-def known_bug(reason: str, raises: type[BaseException] | tuple = AssertionError) -> pytest.MarkDecorator:
-    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
-    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
 
 
 def push(wheel_model: str = "ideal", action=(0.1, 0.0, 0.0), steps: int = 1, env_id: str = BASE_ID, **mismatch):
@@ -195,8 +192,6 @@ def test_wheel_viscous_friction_slows(wheel_model):
     assert 0 < v1[0] < 0.99 * v0[0]
 
 
-@known_bug("Mismatch.apply sets the wheel viscous friction to wheel_viscous_friction (default 0) at every reset, "
-           "overwriting the nominal params.base.wheel_damping on both plants")
 @pytest.mark.parametrize("wheel_model", ["ideal", "rollers"])
 def test_nominal_wheel_damping_survives_reset(wheel_model):
     params = dataclasses.replace(DEFAULT_PARAMS, base=dataclasses.replace(DEFAULT_PARAMS.base, wheel_damping=0.05))
@@ -276,9 +271,6 @@ def test_obs_noise(env_id, noisy):
     assert abs(d.mean()) < 4 * std / math.sqrt(d.size)
 
 
-@known_bug("whole-body env: obs_noise_std / encoder_counts reach q but not ee_position, ee_quat, ee_velocity or "
-           "the task errors (obs[23:36], obs[55:67]), which stay exact: the learner sees the true task-space "
-           "error while the baseline computes it from the noisy q")
 def test_whole_body_task_entries_follow_the_measured_q():
     clean = gym.make(WB_ID, wheel_model="ideal")
     noisy = gym.make(WB_ID, wheel_model="ideal", obs_noise_std=0.01)
@@ -357,8 +349,6 @@ def test_ee_payload_accepted_on_whole_body():
     env.reset(seed=0)
 
 
-@known_bug("payload_offset with a non-numeric entry: numpy's 'could not convert string to float' escapes, "
-           "without the argument's name", raises=AssertionError)
 @pytest.mark.parametrize("offset", ["abc", [1.0, "x", 2.0]])
 def test_bad_payload_offset_message(offset):
     with pytest.raises(ValueError) as err:
@@ -366,8 +356,6 @@ def test_bad_payload_offset_message(offset):
     assert "payload_offset" in str(err.value)
 
 
-@known_bug("obs_noise_std rejects numpy float32 (isinstance float check) while every Range argument accepts "
-           "np.floating", raises=ValueError)
 def test_numpy_scalars_accepted():
     gym.make(BASE_ID, wheel_model="ideal", obs_noise_std=np.float32(0.01), motor_strength=np.float32(0.9),
              action_delay=np.int64(1), encoder_counts=np.int64(400))

@@ -4,7 +4,7 @@ The command lines run as subprocesses from the repository root (PYTHONPATH=repo,
 tiny configs: a copy of configs/base_residual_sac.yaml with 300 steps, the ideal plant, 1 s episodes,
 16×16 networks. One training run (module fixture) feeds the output, resume and evaluation tests; the
 TD3/PPO smoke runs and the error cases call the scripts' ``main`` in-process, which is the same code
-without the interpreter start-up. Known library problems are strict xfails naming the bug.
+without the interpreter start-up.
 About 40 s on two idle cores.
 """
 
@@ -34,9 +34,6 @@ RECORD_FIELDS = ("policy", "scenario", "seed", "rms_position_error", "max_positi
                  "effort", "clipped_fraction")
 
 
-def known_bug(reason: str, raises: type[BaseException] | tuple = AssertionError) -> pytest.MarkDecorator:
-    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
-    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
 
 
 def tiny_config(folder: Path, source: str = "base_residual_sac.yaml", name: str = "tiny.yaml", **top) -> Path:
@@ -206,6 +203,39 @@ def test_evaluate_corrupt_model(trained, tmp_path):
     assert not (tmp_path / "eval" / "results.json").exists()
 
 
+def _copy_run(trained: Path, dest: Path) -> Path:
+    shutil.copytree(trained, dest, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
+    return dest
+
+
+def test_load_run_bad_files(trained, tmp_path):
+    import zipfile
+
+    # a zip archive that is not an SB3 model
+    a = _copy_run(trained, tmp_path / "a")
+    with zipfile.ZipFile(a / "model.zip", "w") as z:
+        z.writestr("data", "garbage")
+    with pytest.raises(ConfigError, match=r"a/model.zip.*cannot load as a SAC model"):
+        load_run(a)
+    # a truncated model
+    b = _copy_run(trained, tmp_path / "b")
+    data = (b / "model.zip").read_bytes()
+    (b / "model.zip").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ConfigError, match=r"b/model.zip"):
+        load_run(b)
+    # a corrupt or missing normaliser
+    c = _copy_run(trained, tmp_path / "c")
+    (c / "vecnormalize.pkl").write_bytes(b"\x80\x04garbage")
+    with pytest.raises(ConfigError, match=r"c/vecnormalize.pkl"):
+        load_run(c)
+    (c / "vecnormalize.pkl").unlink()
+    with pytest.raises(ConfigError, match="vecnormalize.pkl is missing"):
+        load_run(c)
+    # no model at all
+    with pytest.raises(ConfigError, match="no trained model"):
+        load_run(tmp_path / "nothing")
+
+
 def test_evaluate_model_from_another_env(trained, tmp_path, capsys):
     other = tmp_path / "other"
     shutil.copytree(trained, other, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
@@ -318,8 +348,6 @@ def test_train_seed_into_eval_seeds_refused(tmp_path, capsys):
     assert "evaluation seeds" in capsys.readouterr().err
 
 
-@known_bug("--resume from a checkpoint whose vecnormalize file is missing (e.g. interrupted while saving) "
-           "silently starts fresh normalisation statistics under a trained policy")
 def test_resume_without_checkpoint_normaliser_is_an_error(trained, tmp_path, capsys):
     run = tmp_path / "run"
     shutil.copytree(trained, run)

@@ -2,7 +2,7 @@
 
 Every check compares the wrapped env against an identical env driven by hand (``make_baseline`` on
 the raw observation, same seed), so "the wrapper adds nothing but the residual" is tested exactly.
-Warnings are errors throughout. Known library problems are strict xfails naming the bug.
+Warnings are errors throughout.
 Episodes are tens of steps on the ideal plant (one rollers case), the file runs in a few seconds.
 """
 
@@ -30,9 +30,6 @@ N_ACT = {BASE_ID: 3, WB_ID: 8}
 STEPS = 25
 
 
-def known_bug(reason: str, raises: type[BaseException] | tuple = AssertionError) -> pytest.MarkDecorator:
-    """A library problem reported but not fixed yet: strict, so the fix makes the test XPASS."""
-    return pytest.mark.xfail(strict=True, raises=raises, reason=reason)
 
 
 def make(env_id: str = BASE_ID, wheel_model: str = "ideal", **kwargs) -> gym.Env:
@@ -241,8 +238,6 @@ def test_vector_wrapper_append_false():
     venv.close()
 
 
-@known_bug("ResidualVectorWrapper has no baseline='none' (ResidualWrapper has): the string is called as a "
-           "policy at reset, TypeError: 'str' object is not callable", raises=TypeError)
 def test_vector_wrapper_baseline_none():
     venv = ResidualVectorWrapper(gym.make_vec(BASE_ID, num_envs=2, vectorization_mode="sync", wheel_model="ideal"),
                                  baseline="none", append_baseline_action=False)
@@ -283,17 +278,15 @@ def test_sb3_check_env_on_wrapper(env_id, append):
 
 def test_gymnasium_check_env_on_wrapper():
     """Gymnasium's checker, every warning an error except its notice that the env is wrapped (which is
-    the point here). The close check re-creates the env from its spec: see the known bug below."""
+    the point here). The close check re-creates the wrapped env from its spec."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=r".*is different from the unwrapped version")
         env = ResidualWrapper(make())
-        gym_check_env(env, skip_render_check=True, skip_close_check=True)
+        gym_check_env(env, skip_render_check=True)
         env.close()
 
 
-@known_bug("ResidualWrapper does not inherit gymnasium.utils.RecordConstructorArgs, so wrapped.spec cannot be "
-           "re-made (gymnasium's check_env close check, gym.make(wrapped.spec)) -> ValueError", raises=ValueError)
 def test_wrapped_spec_can_be_remade():
     env = ResidualWrapper(make(), alpha=0.1)
     again = gym.make(env.spec)

@@ -105,7 +105,10 @@ class Mismatch:
                 raise ValueError("payload_location='ee' needs the arm on joints (the whole-body env)")
             out.payload_location = loc
         if "payload_offset" in kwargs:
-            off = np.asarray(kwargs["payload_offset"], dtype=float)
+            try:
+                off = np.asarray(kwargs["payload_offset"], dtype=float)
+            except (TypeError, ValueError):
+                off = np.full(1, np.nan)
             if off.shape != (3,) or not np.isfinite(off).all():
                 raise ValueError(f"payload_offset must be 3 finite numbers; got {kwargs['payload_offset']!r}")
             out.payload_offset = tuple(off.tolist())
@@ -116,7 +119,8 @@ class Mismatch:
                 setattr(out, key, Range.parse(key, kwargs[key]))
         if "obs_noise_std" in kwargs:
             std = kwargs["obs_noise_std"]
-            if isinstance(std, bool) or not isinstance(std, (int, float)) or not (math.isfinite(std) and std >= 0):
+            if (isinstance(std, bool) or not isinstance(std, (int, float, np.integer, np.floating))
+                    or not (math.isfinite(std) and std >= 0)):
                 raise ValueError(f"obs_noise_std must be a finite number ≥ 0; got {std!r}")
             out.obs_noise_std = float(std)
         if kwargs.get("encoder_counts") is not None:
@@ -154,6 +158,7 @@ class Mismatch:
         if not plant.ideal:
             mu = values["floor_friction"]
             plant.set_contact_friction(nominal_friction if mu is None else mu)
-        plant.set_wheel_friction(values["wheel_friction"], values["wheel_viscous_friction"])
+        plant.set_wheel_friction(values["wheel_friction"],
+                                 plant.params.base.wheel_damping + values["wheel_viscous_friction"])
         s = values["motor_strength"]
         plant.set_motor_strength(s[:4], s[4:])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import mujoco
 import numpy as np
 from gymnasium.utils import EzPickle
 
@@ -74,6 +75,9 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | position_error | 3 | p − p_d | m |
     | orientation_error | 3 | log(θ ⊗ θ_d⁻¹), world | rad |
     | velocity_error | 6 | ee_velocity − reference_velocity | m/s, rad/s |
+
+    With ``obs_noise_std`` or ``encoder_counts`` the end-effector entries (and the errors built on
+    them) come from forward kinematics of the measured joints, not from the simulator.
 
     ## Rewards
     reward = reward_position + reward_orientation + reward_effort + reward_divergence:
@@ -153,6 +157,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
             camera_name=camera_name, **mismatch,
         )
         self._sensing = self.mismatch.obs_noise_std > 0 or self.mismatch.encoder_counts is not None
+        self._scratch = mujoco.MjData(self.model) if self._sensing else None
         self.task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
         self.position_weight = float(position_weight)
         self.orientation_weight = float(orientation_weight)
@@ -177,10 +182,14 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         if self._sensing:
             planar, joints, joint_rates, wheel_rates = self._measure(planar, joints, joint_rates, wheel_rates)
         pose, vel = np.array(planar[:3]), np.array(planar[3:])
-        ee_pos, ee_quat = p.ee_pose()
+        if self._sensing:
+            # what the robot can know: the end effector by forward kinematics of the measured joints
+            ee_pos, ee_quat, ee_vel = self._measured_ee(planar, joints, joint_rates)
+        else:
+            ee_pos, ee_quat = p.ee_pose()
+            ee_vel = p.ee_velocity()
         if ee_quat[0] < 0:
             ee_quat = -ee_quat
-        ee_vel = p.ee_velocity()
         ref = self.task.reference(p.time)
         e_pos = ee_pos - ref.position
         e_ori = quat_error(ee_quat, ref.quat)
@@ -208,6 +217,32 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         self._ee = (ee_pos, ee_quat)
         self._e_pos, self._e_ori = e_pos, e_ori
         return o.copy()
+
+    def _measured_ee(self, planar: tuple[float, ...], joints: np.ndarray, joint_rates: np.ndarray):
+        """End-effector pose and velocity by forward kinematics of the measured state (scratch data)."""
+        p, d = self.plant, self._scratch
+        d.qpos[:] = p.data.qpos
+        d.qvel[:] = p.data.qvel
+        x, y, yaw, vx, vy, wz = planar
+        a, b = p._base_qpos, p._base_dof
+        if p.ideal:
+            d.qpos[a: a + 3] = (x, y, yaw)
+            d.qvel[b: b + 3] = (vx, vy, wz)
+        else:
+            d.qpos[a: a + 2] = (x, y)
+            d.qpos[a + 3: a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+            d.qvel[b: b + 2] = (vx, vy)
+            d.qvel[b + 3: b + 6] = (0.0, 0.0, wz)
+        d.qpos[p._arm_qpos] = joints
+        d.qvel[p._arm_dof] = joint_rates
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        site = p._ee_site
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, d.site_xmat[site])
+        jac = np.zeros((6, self.model.nv))
+        mujoco.mj_jacSite(self.model, d, jac[:3], jac[3:], site)
+        return d.site_xpos[site].copy(), quat, jac @ d.qvel
 
     def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
         ex, ey, ez = self._e_pos.tolist()
