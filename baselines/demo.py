@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         row[0].set_axis_off()
         row[0].set_title(env_id.split("/")[1])
         path, ref = np.array(path), np.array(ref)
-        row[1].plot(ref[:, 0], ref[:, 1], "k--", label="reference")
+        row[1].plot(ref[:, 0], ref[:, 1], "k--x", markevery=[0, len(ref) - 1], label="reference")
         row[1].plot(path[:, 0], path[:, 1], label="baseline (rollers)")
         row[1].set_xlabel("x (m)")
         row[1].set_ylabel("y (m)")

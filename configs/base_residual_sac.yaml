@@ -5,15 +5,14 @@ n_timesteps: 100000
 policy: MlpPolicy
 policy_kwargs: {net_arch: [64, 64]}
 hyperparams:
-  learning_rate: 0.0003
+  learning_rate: 0.0001
   buffer_size: 200000
   batch_size: 256
   gamma: 0.98
   tau: 0.005
   train_freq: 2
   gradient_steps: 1
-  ent_coef: auto_0.01
-  target_entropy: -6.0
+  ent_coef: 0.001
 n_envs: 1
 normalize: true
 env_kwargs:
@@ -25,7 +24,7 @@ env_kwargs:
   tracking_reward_start: 2.0
 scenario: all
 residual: true
-wrapper_kwargs: {alpha: 0.2, append_baseline_action: true}
+wrapper_kwargs: {alpha: 0.1, append_baseline_action: true, residual_penalty: 0.5}
 initial_std: 0.05
 seed: 0
 eval_freq: 20000

@@ -23,7 +23,7 @@ env_kwargs:
   tracking_reward_start: 2.0
 scenario: all
 residual: true
-wrapper_kwargs: {alpha: 0.2, append_baseline_action: true}
+wrapper_kwargs: {alpha: 0.1, append_baseline_action: true}
 initial_std: 0.05
 seed: 0
 eval_freq: 20000

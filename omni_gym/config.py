@@ -114,7 +114,7 @@ class TrainConfig:
     residual: bool = True
     """Learn a residual on the baseline (True) or the whole action from scratch (False)."""
     wrapper_kwargs: dict[str, Any] = field(default_factory=dict)
-    """ResidualWrapper arguments: alpha, append_baseline_action."""
+    """ResidualWrapper arguments: alpha, append_baseline_action, residual_penalty."""
     initial_std: float = 0.05
     """Exploration noise at the start (std of the Gaussian policy / action noise), normalised units."""
     seed: int = 0
@@ -151,12 +151,14 @@ class TrainConfig:
         for key in ("policy_kwargs", "hyperparams", "env_kwargs", "wrapper_kwargs"):
             if not isinstance(getattr(self, key), dict):
                 raise ConfigError(f"{source}: {key} must be a mapping")
-        bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action"})
+        bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action", "residual_penalty"})
         if bad:
-            raise ConfigError(f"{source}: unknown wrapper_kwargs {bad}; valid: alpha, append_baseline_action")
-        alpha = self.wrapper_kwargs.get("alpha", 0.3)
-        if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not alpha >= 0:
-            raise ConfigError(f"{source}: wrapper_kwargs.alpha must be a number ≥ 0, got {alpha!r}")
+            raise ConfigError(f"{source}: unknown wrapper_kwargs {bad}; valid: alpha, append_baseline_action, "
+                              "residual_penalty")
+        for key in ("alpha", "residual_penalty"):
+            v = self.wrapper_kwargs.get(key, 0.0)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
+                raise ConfigError(f"{source}: wrapper_kwargs.{key} must be a number ≥ 0, got {v!r}")
         for key in ("normalize", "residual"):
             if not isinstance(getattr(self, key), bool):
                 raise ConfigError(f"{source}: {key} must be true or false, got {getattr(self, key)!r}")

@@ -50,12 +50,16 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             train from scratch with the same action interface).
         alpha: residual scale (fraction of the normalised action range).
         append_baseline_action: append the baseline's action to the observation.
+        residual_penalty: β in an extra reward term ``reward_residual`` = −β·mean(r²), which keeps
+            the correction at zero unless it pays (reported in ``info``, so the ``reward_*`` terms
+            still sum to the reward).
     """
 
     def __init__(self, env: gym.Env, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
-                 append_baseline_action: bool = True) -> None:
+                 append_baseline_action: bool = True, residual_penalty: float = 0.0) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, baseline=baseline, alpha=alpha,
-                                                 append_baseline_action=append_baseline_action)
+                                                 append_baseline_action=append_baseline_action,
+                                                 residual_penalty=residual_penalty)
         gym.Wrapper.__init__(self, env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -65,6 +69,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
         self.baseline = baseline
         self.alpha = _check_alpha(alpha)
+        self.residual_penalty = _check_alpha(residual_penalty)
         self.append_baseline_action = bool(append_baseline_action)
         n_act = env.action_space.shape[0]
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
@@ -98,6 +103,10 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, reward, terminated, truncated, info = self.env.step(a)
         info["baseline_action"] = base
         info["residual"] = r
+        if self.residual_penalty:
+            penalty = -self.residual_penalty * float(r @ r) / r.size
+            info["reward_residual"] = penalty
+            reward = float(reward) + penalty
         return self._augment(obs), reward, terminated, truncated, info
 
 
