@@ -224,15 +224,17 @@ class YoubotPlant:
         lo = -lim * np.minimum(1.0, np.maximum(0.0, 1.0 + w * self._inv_no_load))
         return lo, hi
 
-    def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None) -> None:
+    def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None,
+                    bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Command wheel torques (4, N·m) and arm torques (n_arm, N·m); both clipped at their limits.
 
         Wheel torques are clipped to ±τ_max and, in the driving direction, to τ_max·(1 − |ω|/ω₀) at
-        the current wheel speed ω (the motor's back-EMF), held until the next command.
+        the current wheel speed ω (the motor's back-EMF), held until the next command. ``bounds`` is
+        :meth:`wheel_torque_bounds` of this instant, if the caller already has it.
         """
         d = self.data
         w = self.wheel_speeds()
-        lo, hi = self.wheel_torque_bounds(w)
+        lo, hi = self.wheel_torque_bounds(w) if bounds is None else bounds
         tau = np.minimum(np.maximum(wheel_torques, lo), hi)
         self._wheel_cmd[:] = tau
         tau = tau * self._wheel_strength

@@ -150,11 +150,12 @@ class YoubotEnv(gym.Env, abc.ABC):
         clipped = bool((a != action).any())
         cmd = a * self.action_scale
         scale = 1.0
+        bounds = self.plant.wheel_torque_bounds()
         if self.action_mode == "wrench":
             tau = self._jb_pinv @ cmd[:3]
             # scale the four torques together into what the motors can give now (±τ_max and the
             # back-EMF envelope), which keeps the direction of the wrench
-            lo, hi = self.plant.wheel_torque_bounds()
+            lo, hi = bounds
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratios = np.where(tau > hi, hi / tau, np.where(tau < lo, lo / tau, 1.0))
             scale = float(ratios.min())
@@ -165,7 +166,7 @@ class YoubotEnv(gym.Env, abc.ABC):
         else:
             tau = cmd[:4]
             arm = cmd[4:]
-        self.plant.set_torques(tau, arm if self.n_arm else None)
+        self.plant.set_torques(tau, arm if self.n_arm else None, bounds)
         applied = self.plant.applied_wheel_torques()
         if not clipped and not np.array_equal(applied, tau):
             clipped = True  # per-wheel clipping by the motor envelope (wheel_torque mode)
