@@ -355,3 +355,14 @@ def test_resume_without_checkpoint_normaliser_is_an_error(trained, tmp_path, cap
     rc = train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
                      "--n-timesteps", "350"])
     assert rc != 0, "resumed with a fresh VecNormalize"
+
+
+def test_plot_learning_curves(trained, tmp_path):
+    """The learning-curve script reads a run's TensorBoard log and evaluations and writes a PNG."""
+    from baselines import plot_learning_curves
+
+    out = tmp_path / "curves.png"
+    assert plot_learning_curves.main(["--runs", f"res:{trained}", "--out", str(out)]) == 0
+    assert out.is_file() and out.stat().st_size > 1000
+    steps, values = plot_learning_curves.training_curve(trained)
+    assert steps.size == values.size
