@@ -3,8 +3,9 @@
 For each wheel model ("rollers", "ideal") × each env id in ``omni_gym.ENV_IDS``, plus Gymnasium's
 Ant-v5 for comparison, on one core:
 
-- raw: ``mujoco.mj_step(m, d, nstep=frame_skip)`` in a loop on the env's own model and data (after
-  a reset and one env step, so ``ctrl`` holds what the env's action path set), in mj_step/s;
+- raw: the same episode's physics without the env layer: the ctrl sequence the env wrote, replayed
+  from the same reset with ``mujoco.mj_step(m, d, nstep=frame_skip)``, in mj_step/s (a constant
+  ctrl from a robot at rest would integrate a different, cheaper trajectory);
 - env: ``env.step(action)`` with a fixed, preallocated action, on the unwrapped env and through
   ``gymnasium.make``'s default wrappers (PassiveEnvChecker, OrderEnforcing; TimeLimit for Ant), in
   env steps/s;
@@ -125,15 +126,35 @@ def new_config(env_id: str, plant: str, env: gym.Env, args: Args) -> Config:
 
 
 def raw_rate(c: Config, steps: int, seed: int) -> float:
-    """mj_step/s of the env's model, stepped the way the env steps it, with constant ctrl."""
+    """mj_step/s of the env's own physics: the same episode, replayed without the env layer.
+
+    The env is stepped once (untimed) from ``reset(seed)`` to record the ctrl it writes at every
+    step; then, from the same reset, only ``d.ctrl[:] = ctrl_k; mj_step(m, d, nstep=frame_skip)`` is
+    timed. So both loops integrate the same trajectory (contacts, solver iterations and all), and
+    the difference is the env layer alone. Episode ends are reset with the clock stopped.
+    """
     u = c.env.unwrapped
     u.reset(seed=seed)
-    u.step(c.action)  # ctrl now holds what the env's action path writes for this action
+    ctrls, ends = [], set()
+    for k in range(steps):
+        _, _, terminated, truncated, _ = u.step(c.action)
+        ctrls.append(u.data.ctrl.copy())
+        if terminated or truncated:
+            ends.add(k)
+            u.reset()
+    u.reset(seed=seed)
     m, d, n = u.model, u.data, c.frame_skip
+    elapsed = 0.0
     t0 = time.perf_counter()
-    for _ in range(steps):
+    for k, ctrl in enumerate(ctrls):
+        d.ctrl[:] = ctrl
         mujoco.mj_step(m, d, nstep=n)
-    return steps * n / (time.perf_counter() - t0)
+        if k in ends:
+            elapsed += time.perf_counter() - t0
+            u.reset()
+            t0 = time.perf_counter()
+    elapsed += time.perf_counter() - t0
+    return steps * n / elapsed
 
 
 def env_rate(c: Config, env: gym.Env, steps: int, seed: int) -> float:

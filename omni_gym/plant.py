@@ -27,8 +27,8 @@ __all__ = ["PAYLOAD_LOCATIONS", "YoubotPlant", "youbot_force_mapping", "wheel_in
 
 PAYLOAD_LOCATIONS = ("base", "ee")
 
-_BADQPOS, _BADQVEL, _BADQACC = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                mujoco.mjtWarning.mjWARN_BADQACC)
+_BADQPOS, _BADQVEL, _BADQACC = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
+                                int(mujoco.mjtWarning.mjWARN_BADQACC))
 _SETTLE_TIME = 0.2  # s of zero-torque settling on the rollers, done once per plant
 
 
@@ -115,6 +115,7 @@ class YoubotPlant:
         self._jac = np.zeros((6, m.nv))
         self._base_body = m.body("base_link").id
         self._healthy = True
+        self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
         self._wheel_cmd = np.zeros(4)
         self._wheel_strength = np.ones(4)
         self._arm_strength = np.ones(self.n_arm)
@@ -219,10 +220,11 @@ class YoubotPlant:
         """(low, high) wheel torque available now (N·m): ±τ_max, and in the driving direction
         τ_max·(1 − |ω|/ω₀), the torque-speed envelope of a current-controlled motor (back-EMF)."""
         w = self.wheel_speeds() if wheel_speeds is None else wheel_speeds
-        lim = self.wheel_torque_limit
-        hi = lim * np.minimum(1.0, np.maximum(0.0, 1.0 - w * self._inv_no_load))
-        lo = -lim * np.minimum(1.0, np.maximum(0.0, 1.0 + w * self._inv_no_load))
-        return lo, hi
+        lim, k = self.wheel_torque_limit, self._inv_no_load
+        speeds = w.tolist() if isinstance(w, np.ndarray) else list(w)
+        hi = [lim * min(1.0, max(0.0, 1.0 - x * k)) for x in speeds]
+        lo = [-lim * min(1.0, max(0.0, 1.0 + x * k)) for x in speeds]
+        return np.array(lo), np.array(hi)
 
     def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None,
                     bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
@@ -233,8 +235,7 @@ class YoubotPlant:
         :meth:`wheel_torque_bounds` of this instant, if the caller already has it.
         """
         d = self.data
-        w = self.wheel_speeds()
-        lo, hi = self.wheel_torque_bounds(w) if bounds is None else bounds
+        lo, hi = self.wheel_torque_bounds() if bounds is None else bounds
         tau = np.minimum(np.maximum(wheel_torques, lo), hi)
         self._wheel_cmd[:] = tau
         tau = tau * self._wheel_strength
@@ -242,6 +243,7 @@ class YoubotPlant:
             if self._wheel_damping or self._wheel_coulomb:
                 # gearbox friction on the ideal wheels (the rollers model has it on the hinges);
                 # Coulomb smoothed over ±0.01 rad/s so that it does not chatter at rest
+                w = self.wheel_speeds()
                 tau = tau - self._wheel_damping * w - self._wheel_coulomb * np.tanh(w / 0.01)
             d.ctrl[self._wrench_act] = self.mapping.J_b @ tau
         else:
@@ -259,13 +261,13 @@ class YoubotPlant:
         """
         m, d = self.model, self.data
         t_end = d.time + n * m.opt.timestep
-        w = d.warning
-        bad0 = w[_BADQPOS].number + w[_BADQVEL].number + w[_BADQACC].number
+        w = self._warnings
+        bad0 = int(w[_BADQPOS]) + int(w[_BADQVEL]) + int(w[_BADQACC])
         mujoco.mj_step(m, d, nstep=n)
         # mj_step leaves positions and Jacobians at the state before its last integration: refresh them
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        bad = w[_BADQPOS].number + w[_BADQVEL].number + w[_BADQACC].number
+        bad = int(w[_BADQPOS]) + int(w[_BADQVEL]) + int(w[_BADQACC])
         self._healthy = bad == bad0 and abs(d.time - t_end) < 1e-6 * m.opt.timestep + 1e-12
         return self._healthy
 

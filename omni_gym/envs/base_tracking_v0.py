@@ -172,7 +172,12 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     def _observe(self) -> np.ndarray:
         p = self.plant
         planar = p.planar_state()
-        wheel_rates = p.wheel_speeds()
+        if p.ideal:  # J_bᵀ ν from the state just read, rather than reading it again
+            c, s = math.cos(planar[2]), math.sin(planar[2])
+            wheel_rates = p.mapping.wheel_speeds((c * planar[3] + s * planar[4], -s * planar[3] + c * planar[4],
+                                                  planar[5]))
+        else:
+            wheel_rates = p.data.qvel[p._wheel_dof]
         if self._sensing:
             planar, _, _, wheel_rates = self._measure(planar, _EMPTY, _EMPTY, wheel_rates)
         x, y, yaw, vx, vy, wz = planar

@@ -155,10 +155,11 @@ class YoubotEnv(gym.Env, abc.ABC):
             tau = self._jb_pinv @ cmd[:3]
             # scale the four torques together into what the motors can give now (±τ_max and the
             # back-EMF envelope), which keeps the direction of the wrench
-            lo, hi = bounds
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratios = np.where(tau > hi, hi / tau, np.where(tau < lo, lo / tau, 1.0))
-            scale = float(ratios.min())
+            for t, low, high in zip(tau.tolist(), bounds[0].tolist(), bounds[1].tolist(), strict=True):
+                if t > high:  # high ≥ 0, so t > 0
+                    scale = min(scale, high / t)
+                elif t < low:  # low ≤ 0, so t < 0
+                    scale = min(scale, low / t)
             if scale < 1.0:
                 tau = tau * scale
                 clipped = True
