@@ -27,6 +27,8 @@ SHIPPED = {
     "omni_gym/YoubotWholeBodyTracking-v0": "wholebody_residual_sac",
 }
 DEFAULT_SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
+SKIP = {"omni_gym/YoubotBaseTracking-v0": 2.0, "omni_gym/YoubotWholeBodyTracking-v0": 10.0}
+"""Seconds left out of the error metrics: the vehicle's start transient, the whole body's 5.8 m approach."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -113,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nevaluating {env_id}: {' '.join(p.split(':')[0] for p in policies)} "
               f"on {' '.join(args.scenarios)}, {args.episodes} episodes each")
         rc = evaluate.main(["--env", env_id, "--policies", *policies, "--scenarios", *args.scenarios,
-                            "--episodes", str(args.episodes), "--out", str(sub), "--workers", str(args.workers)])
+                            "--episodes", str(args.episodes), "--out", str(sub), "--workers", str(args.workers),
+                            "--skip", str(SKIP[env_id])])
         if rc != 0:
             return rc
         summary += [f"## {env_id}\n", (sub / "results.md").read_text(), ""]
