@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from omni_gym.robot.mjcf import quat_mul
+
 __all__ = [
     "BaseReference",
     "BaseTrackingTask",
@@ -32,18 +34,6 @@ __all__ = [
 def wrap_angle(a: float) -> float:
     """Angle wrapped to [−π, π]."""
     return math.remainder(a, 2.0 * math.pi)
-
-
-def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product p ⊗ q, (w, x, y, z)."""
-    w1, x1, y1, z1 = p
-    w2, x2, y2, z2 = q
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:

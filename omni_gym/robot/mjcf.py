@@ -45,7 +45,8 @@ def _quat_axis_angle(axis: Sequence[float], angle: float) -> np.ndarray:
     return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * a])
 
 
-def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product p ⊗ q of quaternions (w, x, y, z)."""
     w1, x1, y1, z1 = p
     w2, x2, y2, z2 = q
     return np.array([
@@ -59,7 +60,7 @@ def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 def _quat_rpy(rpy: Sequence[float]) -> np.ndarray:
     """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
     r, p, y = rpy
-    return _quat_mul(_quat_mul(_quat_axis_angle((0, 0, 1), y), _quat_axis_angle((0, 1, 0), p)),
+    return quat_mul(quat_mul(_quat_axis_angle((0, 0, 1), y), _quat_axis_angle((0, 1, 0), p)),
                      _quat_axis_angle((1, 0, 0), r))
 
 
@@ -167,7 +168,7 @@ def _link5_rotation_at_candle(params: YoubotParams) -> np.ndarray:
     """Orientation of arm link 5 in the base frame at the candle pose (q = 0)."""
     rot = np.eye(3)
     for j in params.arm.joints:
-        q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
+        q = quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
         rot = rot @ _quat_to_matrix(q)
     return rot
 
@@ -204,9 +205,9 @@ def _arm_xml(params: YoubotParams, arm: str, arm_q: Sequence[float]) -> str:
     n = a.n_joints
     for i, j in enumerate(a.joints):
         if arm == "joints":
-            q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
+            q = quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
         else:
-            q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d + arm_q[i]))
+            q = quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d + arm_q[i]))
         lines.append(f'<body name="arm_link_{i + 1}" pos="{_v(j.origin_xyz)}" quat="{_v(q)}">')
         if arm == "joints":
             lines.append(f'  <joint name="{j.name}" type="hinge" axis="{_v(j.axis)}" '
