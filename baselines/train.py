@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out or Path("runs") / Path(args.config).stem)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-    if cfg.seed * max(cfg.n_envs, 1) + cfg.n_envs >= TRAIN_SEED_LIMIT:
+    if cfg.seed * cfg.n_envs + cfg.n_timesteps // 1000 + cfg.n_envs >= TRAIN_SEED_LIMIT:
         print(f"error: seed {cfg.seed} reaches into the evaluation seeds (≥ {TRAIN_SEED_LIMIT})", file=sys.stderr)
         return 2
     latest = _latest_checkpoint(out) if args.resume else None
@@ -109,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
 
     vec_cls = SubprocVecEnv if cfg.n_envs > 1 else DummyVecEnv
     venv = vec_cls([thunk(i) for i in range(cfg.n_envs)])
-    venv.seed(cfg.seed * cfg.n_envs)
+    # sub-env i gets seed·n_envs + i (SB3 seeds the env from the model's seed), so runs never share
+    # episodes; a resumed run moves on by the steps already done, so it does not repeat them
+    env_seed = cfg.seed * cfg.n_envs + (latest[2] // 1000 if latest else 0)
     eval_venv = DummyVecEnv([thunk(0)])
     eval_venv.seed(TRAIN_SEED_LIMIT - 1 - cfg.seed)  # a separate env, still below the evaluation seeds
     if cfg.normalize:
@@ -133,11 +135,12 @@ def main(argv: list[str] | None = None) -> int:
     if latest:
         print(f"resuming from {latest[0]}")
         model = algo_cls.load(latest[0], env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        model.set_random_seed(env_seed)
         replay = out / "checkpoints" / f"rl_model_replay_buffer_{latest[2]}_steps.pkl"
         if cfg.algo != "ppo" and replay.is_file():
             model.load_replay_buffer(replay)
     else:
-        model = algo_cls(cfg.policy, venv, seed=cfg.seed, verbose=0, device="cpu",
+        model = algo_cls(cfg.policy, venv, seed=env_seed, verbose=0, device="cpu",
                          tensorboard_log=str(out / "tb"), policy_kwargs=policy_kwargs, **hp)
         if cfg.residual:
             zero_init_actor(model, cfg.algo, cfg.initial_std)

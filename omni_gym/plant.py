@@ -113,7 +113,6 @@ class YoubotPlant:
             self._arm_act = np.array([m.actuator(n).id for n in names])
         self._ee_site = m.site("ee").id
         self._jac = np.zeros((6, m.nv))
-        self._base_body = m.body("base_link").id
         self._healthy = True
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
         self._wheel_cmd = np.zeros(4)
@@ -177,8 +176,6 @@ class YoubotPlant:
             raise ValueError(f"unknown payload location {location!r}; valid: {', '.join(PAYLOAD_LOCATIONS)}")
         if not (math.isfinite(mass) and mass >= 0):
             raise ValueError(f"payload mass must be finite and ≥ 0, got {mass}")
-        if location == "ee" and not self.n_arm and self.arm_mode != "fixed":
-            raise ValueError("this plant has no arm")
         m = self.model
         body = m.body(f"payload_{location}").id
         mass = max(float(mass), 1e-9)
@@ -236,9 +233,9 @@ class YoubotPlant:
         """
         d = self.data
         lo, hi = self.wheel_torque_bounds() if bounds is None else bounds
-        tau = np.minimum(np.maximum(wheel_torques, lo), hi)
+        # a weak motor (strength s < 1) delivers s·τ; no motor exceeds its envelope
+        tau = np.minimum(np.maximum(np.asarray(wheel_torques) * self._wheel_strength, lo), hi)
         self._wheel_cmd[:] = tau
-        tau = tau * self._wheel_strength
         if self.ideal:
             if self._wheel_damping or self._wheel_coulomb:
                 # gearbox friction on the ideal wheels (the rollers model has it on the hinges);
@@ -250,7 +247,7 @@ class YoubotPlant:
             d.ctrl[self._wheel_act] = tau
         if self.n_arm and arm_torques is not None:
             lim = self.arm_torque_limits
-            d.ctrl[self._arm_act] = np.minimum(np.maximum(arm_torques, -lim), lim) * self._arm_strength
+            d.ctrl[self._arm_act] = np.minimum(np.maximum(np.asarray(arm_torques) * self._arm_strength, -lim), lim)
 
     def step(self, n: int = 1) -> bool:
         """Advance ``n`` physics steps with the current command. Returns False if the state diverged.

@@ -108,7 +108,7 @@ class VehicleComputedTorque(BaselinePolicy):
     ë = ẍ_d − K_D ė − K_P e (eq. 44, on x = (x, y, ψ)), Q = H(q) ë + h(q, q̇) (eq. 36 with the base's
     own dynamics), then F = (R(ψ)ᵀ Q_xy, Q_ψ), the body wrench that the environment maps through J_b⁺
     (eq. 34). Defaults K_P = 200, K_D = 150 are the paper's (§6); they act on accelerations, so the error
-    dynamics are ë + 150 ė + 200 e = 0 (poles −1.36 and −148.6 s⁻¹).
+    dynamics are ë + 150 ė + 200 e = 0 (poles −1.35 and −148.7 s⁻¹).
 
     Args:
         kp, kd: gains (scalars or 3 values for x, y, ψ).
@@ -242,8 +242,8 @@ class WholeBodyComputedTorque(BaselinePolicy):
         A = Jw @ Hinv @ Jw.T  # inverse task-space inertia
         # damp only near singularities: λ² fades in as A's smallest eigenvalue drops below ε
         lam_min = float(np.linalg.eigvalsh(A)[0])
-        mu = self.damping**2 * max(0.0, 1.0 - lam_min / self.singular_threshold) ** 2
-        Lam = np.linalg.inv(A + mu * np.eye(6))
+        mu_damp = self.damping**2 * max(0.0, 1.0 - lam_min / self.singular_threshold) ** 2
+        Lam = np.linalg.inv(A + mu_damp * np.eye(6))
         Q = Jw @ Hinv                                                            # eq. (42)
         mu = Q @ (dyn.h + dyn.D * qd) - dyn.Jdot_qdot
         tau_task = Jw.T @ (Lam @ (acc_ref + mu))                                 # eq. (43)

@@ -90,7 +90,6 @@ class NominalModel:
             armature = tuple(wheel_inertia_armature(self.mapping, params.base.wheel_spin_inertia))
         self.include_wheel_inertia = include_wheel_inertia
         self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, "ideal", arm, arm_q, armature))
-        self.model.opt.gravity[:] = (0.0, 0.0, -9.81)
         self.data = mujoco.MjData(self.model)
         self.nv = self.model.nv
         self.has_arm = arm == "joints"

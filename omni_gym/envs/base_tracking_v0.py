@@ -82,10 +82,14 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     Truncated after ``episode_duration`` seconds of simulated time. Terminated only if the physics
     diverges (``info["diverged"]``); the last finite observation is returned then.
 
+    With ``obs_noise_std`` or ``encoder_counts`` the pose, velocity and wheel entries (and the errors
+    built on them) are what the robot measures; rewards and ``info`` keep the true state.
+
     ## Info
-    ``generalized_force`` (Fx, Fy, Mz applied), ``wheel_torques`` (4, N·m), ``base_pose``, ``base_twist``,
-    ``reference`` (x_d), ``stage``, ``position_error`` (m), ``orientation_error`` (rad),
-    ``action_clipped``, ``torque_scale``, ``diverged``, ``time`` and the ``reward_*`` terms.
+    At reset and every step: ``generalized_force`` (Fx, Fy, Mz applied), ``wheel_torques`` (4, N·m),
+    ``arm_torques`` (empty), ``clipped_action``, ``base_pose``, ``base_twist``, ``reference`` (x_d),
+    ``stage``, ``position_error`` (m), ``orientation_error`` (rad), ``action_clipped``, ``torque_scale``,
+    ``diverged``, ``time`` and the ``reward_*`` terms; at reset also ``scenario`` (the drawn mismatch).
 
     ## Arguments
     | argument | default | meaning |
@@ -178,15 +182,18 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
                                                   planar[5]))
         else:
             wheel_rates = p.data.qvel[p._wheel_dof]
+        true = planar
         if self._sensing:
             planar, _, _, wheel_rates = self._measure(planar, _EMPTY, _EMPTY, wheel_rates)
         x, y, yaw, vx, vy, wz = planar
-        ref = self.task.reference(p.data.time, (x, y))
+        ref = self.task.reference(p.data.time, (x, y))  # the stage switch sees what the robot measures
         e, de = self.task.errors((x, y, yaw), (vx, vy, wz), ref)
         c, s = math.cos(yaw), math.sin(yaw)
         bvx, bvy = c * vx + s * vy, -s * vx + c * vy
         wheels = wheel_rates.tolist()
-        self._ref, self._err = ref, e
+        # rewards and info report the true state; the observation holds the measured one
+        self._ref, self._true = ref, true
+        self._err = self.task.errors(true[:3], true[3:], ref)[0] if self._sensing else e
         return np.array([x, y, yaw, vx, vy, wz, bvx, bvy, wz, *wheels, *ref.position, *ref.velocity,
                          *ref.acceleration, *e, *de])
 
@@ -201,9 +208,11 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
             "reward_orientation": -self.orientation_weight * ori_err * tracking,
             "reward_effort": -self.effort_weight * float(a @ a) / a.size,
         }
+        x, y, yaw, vx, vy, wz = self._true
+        c, s = math.cos(yaw), math.sin(yaw)
         info = {
-            "base_pose": obs[0:3].copy(),
-            "base_twist": obs[6:9].copy(),
+            "base_pose": np.array([x, y, yaw]),
+            "base_twist": np.array([c * vx + s * vy, -s * vx + c * vy, wz]),
             "reference": np.array(self._ref.position),
             "stage": self._ref.stage,
             "position_error": pos_err,
@@ -211,10 +220,6 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
             "time": self.plant.time,
         }
         return rewards, info
-
-    def _reset_info(self) -> dict[str, Any]:
-        return {"base_pose": self.plant.base_pose(), "reference": np.array(self._ref.position),
-                "stage": self._ref.stage, "time": self.plant.time}
 
     def _marker_positions(self) -> list[np.ndarray]:
         return [np.array([self._ref.position[0], self._ref.position[1], 0.01])]

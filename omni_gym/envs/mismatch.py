@@ -68,9 +68,6 @@ class Range:
             return self.low if size is None else np.full(size, self.low)
         return rng.uniform(self.low, self.high, size)
 
-    @property
-    def constant(self) -> bool:
-        return self.low == self.high
 
 
 @dataclass

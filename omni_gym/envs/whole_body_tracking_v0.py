@@ -77,7 +77,8 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | velocity_error | 6 | ee_velocity − reference_velocity | m/s, rad/s |
 
     With ``obs_noise_std`` or ``encoder_counts`` the end-effector entries (and the errors built on
-    them) come from forward kinematics of the measured joints, not from the simulator.
+    them) come from forward kinematics of the measured joints, not from the simulator; rewards and
+    ``info`` keep the true state.
 
     ## Rewards
     reward = reward_position + reward_orientation + reward_effort + reward_divergence:
@@ -182,11 +183,13 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         if self._sensing:
             planar, joints, joint_rates, wheel_rates = self._measure(planar, joints, joint_rates, wheel_rates)
         pose, vel = np.array(planar[:3]), np.array(planar[3:])
+        true_pose = np.array(p.planar_state()[:3]) if self._sensing else pose
+        true_ee = p.ee_pose()
         if self._sensing:
             # what the robot can know: the end effector by forward kinematics of the measured joints
             ee_pos, ee_quat, ee_vel = self._measured_ee(planar, joints, joint_rates)
         else:
-            ee_pos, ee_quat = p.ee_pose()
+            ee_pos, ee_quat = true_ee
             ee_vel = p.ee_velocity()
         if ee_quat[0] < 0:
             ee_quat = -ee_quat
@@ -213,9 +216,15 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         o[55:58] = e_pos
         o[58:61] = e_ori
         o[61:67] = ee_vel - ref.velocity
-        self._ref, self._pose = ref, pose
-        self._ee = (ee_pos, ee_quat)
-        self._e_pos, self._e_ori = e_pos, e_ori
+        # rewards and info report the true state; the observation holds the measured one
+        self._ref, self._pose = ref, true_pose
+        if self._sensing:
+            tq = true_ee[1] if true_ee[1][0] >= 0 else -true_ee[1]
+            self._ee = (true_ee[0], tq)
+            self._e_pos, self._e_ori = true_ee[0] - ref.position, quat_error(tq, ref.quat)
+        else:
+            self._ee = (ee_pos, ee_quat)
+            self._e_pos, self._e_ori = e_pos, e_ori
         return o.copy()
 
     def _measured_ee(self, planar: tuple[float, ...], joints: np.ndarray, joint_rates: np.ndarray):
@@ -258,7 +267,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         }
         info = {
             "base_pose": self._pose,
-            "base_twist": obs[16:19].copy(),
+            "base_twist": self.plant.base_twist() if self._sensing else obs[16:19].copy(),
             "ee_position": self._ee[0],
             "ee_quat": self._ee[1],
             "reference": self._ref.position,
@@ -268,10 +277,6 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
             "time": self.plant.time,
         }
         return rewards, info
-
-    def _reset_info(self) -> dict[str, Any]:
-        return {"base_pose": self._pose, "ee_position": self._ee[0], "reference": self._ref.position,
-                "stage": self._ref.stage, "time": self.plant.time}
 
     def _marker_positions(self) -> list[np.ndarray]:
         return [self._ref.position]

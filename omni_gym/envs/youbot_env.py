@@ -120,7 +120,6 @@ class YoubotEnv(gym.Env, abc.ABC):
             self._encoder_res = 2 * np.pi / (self.mismatch.encoder_counts * np.asarray(gears))
         self._jb_pinv = self.plant.mapping.J_b_pinv
         self._jb = self.plant.mapping.J_b
-        self._tau_max = tau_max
         n_act = self.action_scale.size
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
 
@@ -200,8 +199,7 @@ class YoubotEnv(gym.Env, abc.ABC):
         idle = {"wheel_torques": np.zeros(4), "arm_torques": np.zeros(self.n_arm), "action_clipped": False,
                 "torque_scale": 1.0, "clipped_action": np.zeros(self.action_space.shape)}
         self._last_info = self._step_info(obs, idle)[1]
-        info = self._reset_info()
-        info["scenario"] = dict(self.scenario)
+        info = {**self._last_info, "scenario": dict(self.scenario)}
         return obs, info
 
     def _step_info(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[float, dict[str, Any]]:
@@ -228,8 +226,10 @@ class YoubotEnv(gym.Env, abc.ABC):
         if not healthy:
             # keep the last finite observation and info; the episode ends here
             info = dict(self._last_info)
+            info.update(applied)
+            info["generalized_force"] = np.concatenate([self._jb @ applied["wheel_torques"], applied["arm_torques"]])
             info.update({k: 0.0 for k in self._reward_keys})
-            info.update(diverged=True, reward_divergence=-self.divergence_penalty)
+            info.update(diverged=True, reward_divergence=-self.divergence_penalty, time=self._elapsed)
             return self._last_obs.copy(), -self.divergence_penalty, True, False, info
         reward, info = self._step_info(obs, applied)
         self._last_obs = obs
@@ -290,9 +290,6 @@ class YoubotEnv(gym.Env, abc.ABC):
     def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
         """Reward terms ``{"reward_*": value}`` and task info for the state just observed (``obs``);
         ``applied`` is the action path's output (``clipped_action``, ``wheel_torques``...)."""
-
-    def _reset_info(self) -> dict[str, Any]:
-        return {}
 
     def _marker_positions(self) -> list[np.ndarray]:
         return []

@@ -95,8 +95,6 @@ class BaseParams:
     """Viscous friction on the wheel hinge (N·m·s/rad) [A]; mismatch scenarios change it."""
     wheel_gear_ratio: float = 9405 / 364
     """Wheel gearbox, 25.84:1 [K]."""
-    encoder_counts_per_rev: int = 400
-    """[P] (the driver config [K] has 4000 ticks per motor revolution)."""
 
     @property
     def height(self) -> float:
