@@ -116,6 +116,7 @@ class YoubotPlant:
         self._healthy = True
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
         self._wheel_cmd = np.zeros(4)
+        self.wheel_clipped = False
         self._wheel_strength = np.ones(4)
         self._arm_strength = np.ones(self.n_arm)
         if not self.ideal:
@@ -234,7 +235,10 @@ class YoubotPlant:
         d = self.data
         lo, hi = self.wheel_torque_bounds() if bounds is None else bounds
         # a weak motor (strength s < 1) delivers s·τ; no motor exceeds its envelope
-        tau = np.minimum(np.maximum(np.asarray(wheel_torques) * self._wheel_strength, lo), hi)
+        delivered = np.asarray(wheel_torques) * self._wheel_strength
+        tau = np.minimum(np.maximum(delivered, lo), hi)
+        self.wheel_clipped = bool((tau != delivered).any())
+        """True when the last command was cut by the motor envelope."""
         self._wheel_cmd[:] = tau
         if self.ideal:
             if self._wheel_damping or self._wheel_coulomb:
@@ -336,7 +340,8 @@ class YoubotPlant:
         return jac @ self.data.qvel
 
     def applied_wheel_torques(self) -> np.ndarray:
-        """The wheel torques of the current command, after clipping (N·m)."""
+        """The wheel torques the motors deliver for the current command: motor strength and envelope
+        applied (N·m)."""
         return self._wheel_cmd.copy()
 
     @property

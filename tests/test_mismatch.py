@@ -359,3 +359,17 @@ def test_bad_payload_offset_message(offset):
 def test_numpy_scalars_accepted():
     gym.make(BASE_ID, wheel_model="ideal", obs_noise_std=np.float32(0.01), motor_strength=np.float32(0.9),
              action_delay=np.int64(1), encoder_counts=np.int64(400))
+
+
+@pytest.mark.parametrize("wheel_model", ["rollers", "ideal"])
+def test_weak_motors_are_not_reported_as_clipping(wheel_model):
+    """motor_strength < 1 scales what the motors deliver; only the motor envelope counts as clipping."""
+    env = gym.make(BASE_ID, wheel_model=wheel_model, motor_strength=0.9)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.full(3, 1e-3, np.float32))
+    assert info["action_clipped"] is False
+    a = float(np.float32(1e-3))  # the action as the env receives it
+    requested = env.unwrapped.plant.mapping.wheel_torques(a * env.unwrapped.action_scale[:3])
+    np.testing.assert_allclose(info["wheel_torques"], 0.9 * requested, rtol=1e-12)
+    _, _, _, _, info = env.step(np.ones(3, np.float32))
+    assert info["action_clipped"] is True

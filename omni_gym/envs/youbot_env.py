@@ -167,10 +167,8 @@ class YoubotEnv(gym.Env, abc.ABC):
             tau = cmd[:4]
             arm = cmd[4:]
         self.plant.set_torques(tau, arm if self.n_arm else None, bounds)
-        applied = self.plant.applied_wheel_torques()
-        if not clipped and not np.array_equal(applied, tau):
-            clipped = True  # per-wheel clipping by the motor envelope (wheel_torque mode)
-        tau = applied
+        clipped = clipped or self.plant.wheel_clipped  # per-wheel clipping by the motor envelope
+        tau = self.plant.applied_wheel_torques()  # what the motors deliver (motor_strength included)
         return {"wheel_torques": tau, "arm_torques": arm, "action_clipped": clipped, "torque_scale": scale,
                 "clipped_action": a}
 
