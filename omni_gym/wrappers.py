@@ -32,6 +32,17 @@ def _check_alpha(alpha: float) -> float:
     return alpha
 
 
+def _check_residual(action: Any, shape: tuple[int, ...], noun: str = "residual action") -> np.ndarray:
+    """The residual as float64, or a ValueError naming the wrong shape or the non-finite entries."""
+    r = np.asarray(action, dtype=np.float64)
+    if r.shape != shape:
+        raise ValueError(f"{noun} has shape {r.shape}; expected {shape}")
+    if not np.isfinite(r).all():
+        bad = np.argwhere(~np.isfinite(r)).tolist()
+        raise ValueError(f"{noun} has non-finite entries at indices {bad}")
+    return r
+
+
 def _obs_space(base: spaces.Box, n_act: int, append: bool) -> spaces.Box:
     if not append:
         return base
@@ -92,12 +103,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._augment(obs), info
 
     def step(self, action: Any):
-        r = np.asarray(action, dtype=np.float64)
-        if r.shape != self.action_space.shape:
-            raise ValueError(f"residual action has shape {r.shape}; expected {self.action_space.shape}")
-        if not np.isfinite(r).all():
-            bad = np.flatnonzero(~np.isfinite(r)).tolist()
-            raise ValueError(f"residual action has non-finite entries at indices {bad}")
+        r = _check_residual(action, self.action_space.shape)
         base = self._base_action
         a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(a)
@@ -147,11 +153,7 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         return self._augment(obs), info
 
     def step(self, actions: Any):
-        r = np.asarray(actions, dtype=np.float64)
-        if r.shape != self.action_space.shape:
-            raise ValueError(f"residual actions have shape {r.shape}; expected {self.action_space.shape}")
-        if not np.isfinite(r).all():
-            raise ValueError("residual actions contain non-finite entries")
+        r = _check_residual(actions, self.action_space.shape, "residual actions")
         base = self._base_action
         a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(a)

@@ -702,8 +702,7 @@ def test_render_depth_array(make, env_id, wheel_model):
 
 @env_ids
 def test_render_human_without_display_raises(make, env_id, monkeypatch):
-    if not sys.platform.startswith("linux"):
-        pytest.skip("the DISPLAY check is for Linux")
+    monkeypatch.setattr(sys, "platform", "linux")  # the check is Linux's; run it on any host
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     env = make(env_id, wheel_model="ideal", render_mode="human")
