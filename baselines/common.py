@@ -31,6 +31,21 @@ def make_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, residual: b
     return ResidualWrapper(env, baseline=None if residual else "none", **wrapper_kwargs)
 
 
+def make_native_vec_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, residual: bool,
+                        wrapper_kwargs: dict[str, Any], n_envs: int):
+    """The same stack on omni_gym's batched env, for SB3: batched env (same-step autoreset, + scenario)
+    → ResidualVectorWrapper → SB3VecEnv → VecMonitor."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from omni_gym.sb3 import SB3VecEnv
+    from omni_gym.wrappers import ResidualVectorWrapper
+
+    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", autoreset_mode="same_step",
+                        **env_kwargs, **load_scenario(scenario, env_id))
+    venv = ResidualVectorWrapper(venv, baseline=None if residual else "none", **wrapper_kwargs)
+    return VecMonitor(SB3VecEnv(venv))
+
+
 @dataclass
 class TrainedRun:
     """A trained policy as saved by ``baselines.train``: the SB3 model, its config, its normaliser."""

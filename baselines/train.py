@@ -27,7 +27,7 @@ import numpy as np
 import torch
 import yaml
 
-from baselines.common import TRAIN_SEED_LIMIT, make_env, write_json
+from baselines.common import TRAIN_SEED_LIMIT, make_env, make_native_vec_env, write_json
 from omni_gym.config import ConfigError, load_scenario, load_train_config
 
 
@@ -40,6 +40,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--vec-env", choices=["auto", "dummy", "subproc", "native"], default="auto",
+                   help="training envs: SB3's DummyVecEnv or SubprocVecEnv of single envs, or omni_gym's batched "
+                        "env on mujoco.batch (native); auto = subproc for n_envs > 1, else dummy")
     return p.parse_args(argv)
 
 
@@ -107,8 +110,12 @@ def main(argv: list[str] | None = None) -> int:
             return make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs)
         return _make
 
-    vec_cls = SubprocVecEnv if cfg.n_envs > 1 else DummyVecEnv
-    venv = vec_cls([thunk(i) for i in range(cfg.n_envs)])
+    kind = args.vec_env if args.vec_env != "auto" else ("subproc" if cfg.n_envs > 1 else "dummy")
+    if kind == "native":
+        venv = make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs,
+                                   cfg.n_envs)
+    else:
+        venv = {"subproc": SubprocVecEnv, "dummy": DummyVecEnv}[kind]([thunk(i) for i in range(cfg.n_envs)])
     # sub-env i gets seed·n_envs + i (SB3 seeds the env from the model's seed), so runs never share
     # episodes; a resumed run moves on by the steps already done, so it does not repeat them
     env_seed = cfg.seed * cfg.n_envs + (latest[2] // 1000 if latest else 0)
@@ -186,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         "resumed_from_steps": int(done_steps),
         "interrupted": interrupted,
         "torch_threads": args.threads,
+        "vec_env": kind,
     })
     print(f"{'interrupted after' if interrupted else 'trained'} {model.num_timesteps} env steps in {wall:.0f} s "
           f"→ {out / 'model.zip'}")

@@ -27,10 +27,17 @@ _ENTRY_POINTS = {
     "omni_gym/YoubotWholeBodyTracking-v0": "omni_gym.envs.whole_body_tracking_v0:YoubotWholeBodyTrackingEnv",
 }
 
+_VECTOR_ENTRY_POINTS = {
+    "omni_gym/YoubotBaseTracking-v0": "omni_gym.envs.vector_env:YoubotBaseTrackingVectorEnv",
+    "omni_gym/YoubotWholeBodyTracking-v0": "omni_gym.envs.vector_env:YoubotWholeBodyTrackingVectorEnv",
+}
+
 for _env_id, _entry in _ENTRY_POINTS.items():
     if _env_id not in registry:
         # Episodes end by simulated time inside the env (episode_duration), so no TimeLimit step count.
-        register(id=_env_id, entry_point=_entry, max_episode_steps=None)
+        # vectorization_mode="vector_entry_point" gives the native batched env on mujoco.batch.
+        register(id=_env_id, entry_point=_entry, vector_entry_point=_VECTOR_ENTRY_POINTS[_env_id],
+                 max_episode_steps=None)
 
 
 def make_baseline(env, **gains):

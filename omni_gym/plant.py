@@ -151,19 +151,26 @@ class YoubotPlant:
         """Put the robot at rest at ``base_pose`` = (x, y, yaw) with the arm at ``arm_q``."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        d.qpos[:] = self._qpos_home
-        x, y, yaw = (float(v) for v in base_pose)
-        a = self._base_qpos
-        if self.ideal:
-            d.qpos[a: a + 3] = (x, y, yaw)
-        else:
-            d.qpos[a: a + 2] = (x, y)
-            d.qpos[a + 3: a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-        if self.n_arm:
-            d.qpos[self._arm_qpos] = self.params.arm.home_q if arm_q is None else arm_q
+        d.qpos[:] = self.initial_qpos(base_pose, arm_q)
         self._healthy = True
         self._wheel_cmd[:] = 0.0
         mujoco.mj_forward(m, d)
+
+    def initial_qpos(self, base_pose: Sequence[float] = (0.0, 0.0, 0.0),
+                     arm_q: Sequence[float] | None = None) -> np.ndarray:
+        """The qpos :meth:`reset` writes: the settled robot moved to ``base_pose`` = (x, y, yaw), the arm
+        at ``arm_q`` (default: home)."""
+        qpos = self._qpos_home.copy()
+        x, y, yaw = (float(v) for v in base_pose)
+        a = self._base_qpos
+        if self.ideal:
+            qpos[a: a + 3] = (x, y, yaw)
+        else:
+            qpos[a: a + 2] = (x, y)
+            qpos[a + 3: a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        if self.n_arm:
+            qpos[self._arm_qpos] = self.params.arm.home_q if arm_q is None else arm_q
+        return qpos
 
     # ------------------------------------------------------------------ model mismatch
     def set_payload(self, mass: float, location: str = "base", offset: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
@@ -223,6 +230,13 @@ class YoubotPlant:
         hi = [lim * min(1.0, max(0.0, 1.0 - x * k)) for x in speeds]
         lo = [-lim * min(1.0, max(0.0, 1.0 + x * k)) for x in speeds]
         return np.array(lo), np.array(hi)
+
+    def wheel_torque_envelope(self, wheel_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`wheel_torque_bounds` of many wheel-speed vectors at once, (N, 4) → (low, high)."""
+        lim, k = self.wheel_torque_limit, self._inv_no_load
+        hi = lim * np.minimum(1.0, np.maximum(0.0, 1.0 - wheel_speeds * k))
+        lo = -lim * np.minimum(1.0, np.maximum(0.0, 1.0 + wheel_speeds * k))
+        return lo, hi
 
     def set_torques(self, wheel_torques: np.ndarray, arm_torques: np.ndarray | None = None,
                     bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
@@ -291,6 +305,24 @@ class YoubotPlant:
         # free joint: angular velocity in the body frame; world z component = third row of R
         wz_world = 2 * (qx * qz - qw * qy) * wx + 2 * (qy * qz + qw * qx) * wy + (1 - 2 * (qx * qx + qy * qy)) * wz
         return x, y, yaw, vx, vy, wz_world
+
+    def planar_states(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """:meth:`planar_state` of many states at once: ``qpos`` (N, nq), ``qvel`` (N, nv) → (N, 6)."""
+        a, b = self._base_qpos, self._base_dof
+        out = np.empty((qpos.shape[0], 6))
+        if self.ideal:
+            out[:, :2] = qpos[:, a: a + 2]
+            yaw = qpos[:, a + 2]
+            out[:, 2] = yaw - 2 * np.pi * np.round(yaw / (2 * np.pi))  # math.remainder: ties to even
+            out[:, 3:] = qvel[:, b: b + 3]
+            return out
+        qw, qx, qy, qz = qpos[:, a + 3], qpos[:, a + 4], qpos[:, a + 5], qpos[:, a + 6]
+        wx, wy, wz = qvel[:, b + 3], qvel[:, b + 4], qvel[:, b + 5]
+        out[:, :2] = qpos[:, a: a + 2]
+        out[:, 2] = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        out[:, 3:5] = qvel[:, b: b + 2]
+        out[:, 5] = 2 * (qx * qz - qw * qy) * wx + 2 * (qy * qz + qw * qx) * wy + (1 - 2 * (qx * qx + qy * qy)) * wz
+        return out
 
     def base_pose(self) -> np.ndarray:
         """(x, y, yaw) of base_link in the world (m, m, rad), yaw in (−π, π]."""

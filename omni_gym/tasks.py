@@ -27,6 +27,7 @@ __all__ = [
     "quat_mul",
     "quat_conj",
     "quat_error",
+    "quat_errors",
     "wrap_angle",
 ]
 
@@ -59,6 +60,22 @@ def quat_error(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     s = math.sqrt(x * x + y * y + z * z)
     k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
     return np.array([k * x, k * y, k * z])
+
+
+def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
+    """:func:`quat_error` of many pairs at once: (N, 4), (N, 4) → (N, 3) rotation vectors (rad)."""
+    w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    w2, x2, y2, z2 = q_d[:, 0], q_d[:, 1], q_d[:, 2], q_d[:, 3]
+    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
+    v = np.stack([-w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2,
+                  -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2,
+                  -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2], axis=1)
+    sign = np.where(w < 0.0, -1.0, 1.0)
+    w, v = w * sign, v * sign[:, None]
+    s = np.sqrt((v * v).sum(axis=1))
+    small = s < 1e-12
+    k = np.where(small, 2.0, 2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
+    return v * k[:, None]
 
 
 # ----------------------------------------------------------------------------- vehicle task (§6)
@@ -111,6 +128,26 @@ class BaseTrackingTask:
             return BaseReference((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 2)
         s, c = math.sin(t), math.cos(t)
         return BaseReference((c, s, 0.0), (-s, c, 0.0), (-c, -s, 0.0), 3)
+
+    def references(self, t: np.ndarray, stage: np.ndarray, position: np.ndarray) -> np.ndarray:
+        """:meth:`reference` for many robots at once, each with its own stage.
+
+        ``t`` (N,), ``stage`` (N,) int, updated in place by the same switches, ``position`` (N, 2).
+        Returns (N, 9): position, velocity and acceleration of the reference.
+        """
+        stage[(stage == 1) & (t >= self.tracking_end)] = 2
+        home = np.hypot(position[:, 0], position[:, 1]) < self.origin_tolerance
+        stage[(stage == 2) & home] = 3
+        out = np.zeros((t.shape[0], 9))
+        s2, c2, s, c = np.sin(t / 2), np.cos(t / 2), np.sin(t), np.cos(t)
+        one, three = stage == 1, stage == 3
+        out[:, 0] = np.where(one, 2 * s2, np.where(three, c, 0.0))
+        out[:, 1] = np.where(one | three, s, 0.0)
+        out[:, 3] = np.where(one, c2, np.where(three, -s, 0.0))
+        out[:, 4] = np.where(one | three, c, 0.0)
+        out[:, 6] = np.where(one, -s2 / 2, np.where(three, -c, 0.0))
+        out[:, 7] = np.where(one | three, -s, 0.0)
+        return out
 
     @staticmethod
     def errors(
@@ -179,3 +216,17 @@ class WholeBodyTask:
         v = np.array([c2, c, 0.0, 0.0, 0.0, 0.0])
         a = np.array([-s2 / 2, -s, 0.0, 0.0, 0.0, 0.0])
         return EEReference(p, self.tracking_quat.copy(), v, a, 2)
+
+    def references(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`reference` at many times (N,): position (N, 3), quat (N, 4), velocity and
+        acceleration (N, 6) and stage (N,)."""
+        n = t.shape[0]
+        regulating = t <= self.regulation_end
+        s2, c2, s, c = np.sin(t / 2), np.cos(t / 2), np.sin(t), np.cos(t)
+        track = np.stack([4 + 2 * s2, 4 + s, np.full(n, self.tracking_height)], axis=1)
+        pos = np.where(regulating[:, None], self.setpoint, track)
+        quat = np.where(regulating[:, None], self.setpoint_quat, self.tracking_quat)
+        vel, acc = np.zeros((n, 6)), np.zeros((n, 6))
+        vel[:, 0], vel[:, 1] = np.where(regulating, 0.0, c2), np.where(regulating, 0.0, c)
+        acc[:, 0], acc[:, 1] = np.where(regulating, 0.0, -s2 / 2), np.where(regulating, 0.0, -s)
+        return pos, quat, vel, acc, np.where(regulating, 1, 2)

@@ -120,7 +120,7 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
     """The same on a Gymnasium vector env: one batched baseline call per step for all sub-envs."""
 
     def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
-                 append_baseline_action: bool = True) -> None:
+                 append_baseline_action: bool = True, residual_penalty: float = 0.0) -> None:
         super().__init__(env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -130,6 +130,7 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
             raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
         self.baseline = baseline
         self.alpha = _check_alpha(alpha)
+        self.residual_penalty = _check_alpha(residual_penalty)
         self.append_baseline_action = bool(append_baseline_action)
         n_act = env.single_action_space.shape[0]
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
@@ -160,4 +161,16 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         info = dict(info)
         info["baseline_action"] = base
         info["residual"] = r
+        if self.residual_penalty:
+            penalty = -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1]
+            info["reward_residual"], info["_reward_residual"] = penalty, np.ones(self.num_envs, dtype=bool)
+            reward = reward + penalty
+        if self.append_baseline_action and "final_obs" in info:
+            # same-step autoreset: the last observations of finished episodes, in this wrapper's space
+            final = info["final_obs"].copy()
+            for i in np.flatnonzero(info["_final_obs"]):
+                last = np.asarray(final[i])
+                base_i = np.zeros(self._base_action.shape[1]) if self.baseline is None else self.baseline(last)
+                final[i] = np.concatenate([last, base_i]).astype(self.single_observation_space.dtype)
+            info["final_obs"] = final
         return self._augment(obs), reward, terminated, truncated, info

@@ -15,6 +15,9 @@ __all__ = ["BaselinePolicy", "NominalModel", "VehicleComputedTorque", "WholeBody
 def _unwrapped(env: Any) -> Any:
     """The omni_gym env under any wrappers; for a vector env, its first sub-env's."""
     if isinstance(env, gym.vector.VectorEnv):
+        template = getattr(env.unwrapped, "env", None)
+        if isinstance(template, gym.Env):  # omni_gym's batched env: its single-env template
+            return template.unwrapped
         envs = getattr(env, "envs", None)
         if envs is not None:  # SyncVectorEnv (and vector wrappers forwarding .envs)
             return envs[0].unwrapped

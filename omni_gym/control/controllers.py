@@ -81,8 +81,14 @@ class BaselinePolicy(abc.ABC):
         if obs.ndim == 2:
             if obs.shape[0] == 0 and obs.shape[1] == self.n_obs:
                 return np.zeros((0, self.n_act), dtype=np.float32)
-            return np.stack([self._safe(o) for o in obs]).astype(np.float32)
+            if obs.shape[1] != self.n_obs:
+                raise ValueError(f"observations have shape {obs.shape}; expected (N, {self.n_obs}) or ({self.n_obs},)")
+            return self._act_batch(obs).astype(np.float32)
         raise ValueError(f"observation must have shape ({self.n_obs},) or (N, {self.n_obs}); got {obs.shape}")
+
+    def _act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """A batch (N, n_obs) → (N, n_act); one observation at a time unless a subclass does better."""
+        return np.stack([self._safe(o) for o in obs])
 
     def _safe(self, obs: np.ndarray) -> np.ndarray:
         if obs.shape != (self.n_obs,):
@@ -144,6 +150,27 @@ class VehicleComputedTorque(BaselinePolicy):
         wrench = NominalModel.base_force_to_body_wrench(Q, q[2])
         self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc}
         return self._to_action(wrench, np.zeros(0), self.model.mapping)
+
+    def _act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """The same law for N observations in one pass: H and h of all N states from one
+        ``mujoco.batch`` call (:meth:`NominalModel.dynamics_batch`), the rest array operations."""
+        s = self._s
+        ok = np.isfinite(obs).all(axis=1)
+        o = np.where(ok[:, None], obs, 0.0)
+        q, qd = o[:, s["base_pose"]], o[:, s["base_velocity"]]
+        acc = o[:, s["reference_acceleration"]] - self.kd * o[:, s["velocity_error"]] \
+            - self.kp * o[:, s["pose_error"]]  # eq. (44)
+        H, h = self.model.dynamics_batch(q, qd)
+        Q = np.einsum("nij,nj->ni", H, acc) + h + self.model.model.dof_damping * qd
+        c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
+        wrench = np.stack([c * Q[:, 0] + sn * Q[:, 1], -sn * Q[:, 0] + c * Q[:, 1], Q[:, 2]], axis=1)
+        cmd = wrench if self.action_mode == "wrench" else wrench @ self.model.mapping.J_b_pinv.T
+        a = cmd / self.action_scale
+        self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc,
+                          "saturated": np.abs(a).max(axis=1) > 1.0, "invalid_observation": ~ok}
+        a = np.clip(a, -1.0, 1.0)
+        a[~ok] = 0.0
+        return a
 
 
 class WholeBodyComputedTorque(BaselinePolicy):

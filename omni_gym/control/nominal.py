@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from omni_gym.plant import wheel_inertia_armature, youbot_force_mapping
@@ -126,6 +127,29 @@ class NominalModel:
         else:
             J, Jdq = np.zeros((0, self.nv)), np.zeros(0)
         return Dynamics(self._H.copy(), self._h.copy(), m.dof_damping.copy(), J, Jdq, pos, quat)
+
+    def dynamics_batch(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """H (N×n×n) and h (N×n) of many states at once, eq. (36), from ``mujoco.batch``.
+
+        The same MuJoCo quantities as :meth:`dynamics` (the mass matrix from MuJoCo's sparse ``M``,
+        h = ``qfrc_bias``, which is mj_rne without accelerations), computed for all N states in one call.
+        """
+        n = q.shape[0]
+        if getattr(self, "_batch", None) is None or self._batch.nsim != n:
+            b = self._batch = mujoco.batch.Batch(self.model, n, nthread=1, persistent=False)
+            # outputs are copied out only for fields bound before the call
+            self._batch_fields = tuple(b.bind(f) for f in ("qpos", "qvel", "M", "qfrc_bias"))
+            rows = np.repeat(np.arange(self.nv), self.model.M_rownnz)
+            self._m_index = (rows, self.model.M_colind.copy())
+        qpos_f, qvel_f, M, bias = self._batch_fields
+        qpos_f[:] = q
+        qvel_f[:] = qdot
+        self._batch.forward(stage=int(mujoco.mjtStage.mjSTAGE_VEL))
+        H = np.zeros((n, self.nv, self.nv))
+        rows, cols = self._m_index
+        H[:, rows, cols] = M
+        H[:, cols, rows] = M
+        return H, bias.copy()
 
     def inertia(self, q: np.ndarray) -> np.ndarray:
         """H(q), eq. (36)."""
