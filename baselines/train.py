@@ -37,12 +37,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", default=None, help="output folder (default runs/<config name>)")
     p.add_argument("--n-timesteps", type=int, default=None, help="override the config's n_timesteps")
     p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument("--n-envs", type=int, default=None, help="override the config's n_envs")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    p.add_argument("--vec-env", choices=["auto", "dummy", "subproc", "native"], default="auto",
-                   help="training envs: SB3's DummyVecEnv or SubprocVecEnv of single envs, or omni_gym's batched "
-                        "env on mujoco.batch (native); auto = subproc for n_envs > 1, else dummy")
+    p.add_argument("--vec-env", choices=["auto", "dummy", "subproc", "native"], default=None,
+                   help="override the config's vec_env: SB3's DummyVecEnv or SubprocVecEnv of single envs, or "
+                        "omni_gym's batched env on mujoco.batch (native); auto = subproc for n_envs > 1, else dummy")
     return p.parse_args(argv)
 
 
@@ -70,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3 import PPO, SAC, TD3
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
     # --- config -------------------------------------------------------------------------------
     overrides = {}
@@ -78,6 +79,10 @@ def main(argv: list[str] | None = None) -> int:
         overrides["n_timesteps"] = args.n_timesteps
     if args.seed is not None:
         overrides["seed"] = args.seed
+    if args.n_envs is not None:
+        overrides["n_envs"] = args.n_envs
+    if args.vec_env is not None:
+        overrides["vec_env"] = args.vec_env
     try:
         cfg = load_train_config(args.config, overrides)
     except ConfigError as err:
@@ -110,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             return make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs)
         return _make
 
-    kind = args.vec_env if args.vec_env != "auto" else ("subproc" if cfg.n_envs > 1 else "dummy")
+    kind = cfg.vec_env if cfg.vec_env != "auto" else ("subproc" if cfg.n_envs > 1 else "dummy")
     if kind == "native":
         venv = make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs,
                                    cfg.n_envs)
@@ -119,7 +124,13 @@ def main(argv: list[str] | None = None) -> int:
     # sub-env i gets seed·n_envs + i (SB3 seeds the env from the model's seed), so runs never share
     # episodes; a resumed run moves on by the steps already done, so it does not repeat them
     env_seed = cfg.seed * cfg.n_envs + (latest[2] // 1000 if latest else 0)
-    eval_venv = DummyVecEnv([thunk(0)])
+    if kind == "native":
+        # the eval stack must mirror the training one (VecNormalize over VecMonitor) for SB3 to sync the
+        # normaliser statistics into it
+        eval_venv = VecMonitor(DummyVecEnv([lambda: make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual,
+                                                             cfg.wrapper_kwargs, monitor=False)]))
+    else:
+        eval_venv = DummyVecEnv([thunk(0)])
     eval_venv.seed(TRAIN_SEED_LIMIT - 1 - cfg.seed)  # a separate env, still below the evaluation seeds
     if cfg.normalize:
         if latest and latest[1].is_file():

@@ -94,6 +94,9 @@ def load_scenario(name_or_path: str | Path, env_id: str, config_dir: Path = CONF
 ALGOS = ("sac", "td3", "ppo")
 
 
+VEC_ENVS = ("auto", "dummy", "subproc", "native")
+
+
 @dataclass
 class TrainConfig:
     """One training run (RL Zoo key names where they exist)."""
@@ -106,6 +109,9 @@ class TrainConfig:
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of the SB3 algorithm (learning_rate, batch_size, gamma, ...)."""
     n_envs: int = 1
+    vec_env: str = "auto"
+    """Training envs: "dummy"/"subproc" (SB3's, of single envs), "native" (omni_gym's batched env on
+    mujoco.batch) or "auto" (subproc for n_envs > 1, else dummy)."""
     normalize: bool = True
     """VecNormalize on observations (rewards left raw)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -148,6 +154,8 @@ class TrainConfig:
                 raise ConfigError(f"{source}: {key} must be a non-negative integer, got {v!r}")
         if self.n_envs < 1:
             raise ConfigError(f"{source}: n_envs must be ≥ 1")
+        if self.vec_env not in VEC_ENVS:
+            raise ConfigError(f"{source}: unknown vec_env {self.vec_env!r}; valid: {', '.join(VEC_ENVS)}")
         for key in ("policy_kwargs", "hyperparams", "env_kwargs", "wrapper_kwargs"):
             if not isinstance(getattr(self, key), dict):
                 raise ConfigError(f"{source}: {key} must be a mapping")

@@ -322,6 +322,10 @@ def test_interrupt_saves_and_resumes(tmp_path):
     ("base_residual_td3.yaml", {}),
     ("base_residual_ppo.yaml", {"n_envs": 1, "hyperparams": {"n_steps": 64, "batch_size": 32, "n_epochs": 2,
                                                              "learning_rate": 0.0003, "gamma": 0.98}}),
+    # the native batched env, with periodic evaluation (normaliser statistics synced into the eval env)
+    ("base_residual_ppo.yaml", {"n_envs": 4, "vec_env": "native",
+                                "hyperparams": {"n_steps": 16, "batch_size": 32, "n_epochs": 2}}),
+    ("base_residual_sac.yaml", {"n_envs": 2, "vec_env": "native"}),
 ])
 def test_td3_and_ppo_train(tmp_path, capsys, source, extra):
     cfg = tiny_config(tmp_path, source, n_timesteps=200, eval_freq=100, checkpoint_freq=100, **extra)
@@ -330,6 +334,8 @@ def test_td3_and_ppo_train(tmp_path, capsys, source, extra):
     assert rc == 0, capsys.readouterr().err[-3000:]
     info = info_of(out)
     assert info["env_steps"] >= 200
+    assert info["vec_env"] == extra.get("vec_env", "dummy")
+    assert (out / "eval" / "evaluations.npz").is_file()
     run = load_run(out)
     assert run.config.algo == load_train_config(cfg).algo
     assert checkpoint_steps(out)

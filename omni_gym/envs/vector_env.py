@@ -235,9 +235,6 @@ class YoubotVectorEnv(VectorEnv):
         truncated = truncated & ~terminated
         truncated[restart] = False
         self._last_obs[good] = obs_all[good]
-        for key, arr in infos.items():
-            if not key.startswith("_"):
-                self._last_info.setdefault(key, arr.copy())[good] = arr[good]
 
         done = terminated | truncated
         if restart.any():  # next-step autoreset: these sub-envs start over instead of stepping
@@ -255,6 +252,8 @@ class YoubotVectorEnv(VectorEnv):
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._autoreset = done.copy()
+        # each row is that sub-env's latest healthy (or reset) info: what a divergence next step reports
+        self._last_info = infos
         return obs_all, reward, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -334,9 +333,13 @@ class YoubotVectorEnv(VectorEnv):
         obs_all = self._last_obs
         obs_all[ids] = obs
         infos = self._blank_info(info, ids)
-        for key, arr in infos.items():
-            if not key.startswith("_"):
-                self._last_info.setdefault(key, arr.copy())[ids] = arr[ids]
+        if ids.size == n or not self._last_info:
+            self._last_info = {k: v.copy() for k, v in infos.items() if not k.startswith("_")}
+        else:
+            self._last_info = {k: v.copy() for k, v in self._last_info.items() if not k.startswith("_")}
+            for key, arr in self._last_info.items():
+                if key in infos:
+                    arr[ids] = infos[key][ids]
         scenario: dict[str, Any] = {}
         for i, sc in zip(ids, scenarios, strict=True):
             scenario = self._add_info(scenario, sc, int(i))
@@ -466,6 +469,11 @@ class YoubotVectorEnv(VectorEnv):
         """Info rows for ``ids`` as full (N, ...) arrays with ``_key`` masks."""
         n = self.num_envs
         out: dict[str, Any] = {}
+        if ids.size == n:  # every row: the arrays as they are (fresh, owned by this step)
+            for key, val in info.items():
+                out[key] = val
+                out[f"_{key}"] = np.ones(n, dtype=bool)
+            return out
         mask = np.zeros(n, dtype=bool)
         mask[ids] = True
         for key, val in info.items():

@@ -1,0 +1,174 @@
+"""Vector-env benchmark: the native batched env on mujoco.batch against Gymnasium's Sync/AsyncVectorEnv.
+
+For each env id × wheel model × N (number of sub-envs), in env steps per second (one env step = one
+control step of one sub-env = ``frame_skip`` physics steps):
+
+- sync: ``gymnasium.make_vec(..., vectorization_mode="sync")``, N single envs stepped one by one;
+- async: ``vectorization_mode="async"``, one process per sub-env (left out above ``--async-max``: N
+  processes of ~150 MB each on a 2-core machine measure the scheduler, not the envs);
+- native: ``vectorization_mode="vector_entry_point"``, the batched env, on ``--threads`` threads;
+- raw: ``mujoco.batch.Batch.step`` on the same model with the same threads, replaying the ctrl sequence
+  the native env wrote from the same start state: the physics alone, the limit of any env layer;
+- kept = native / raw; native/async;
+- baseline: µs per sub-env of one batched call of the paper's controller on the N observations.
+
+Then thread scaling at N = 32: native and raw with one thread and with ``--threads``.
+
+Every sub-env gets the same fixed action (a 30 % forward push and small arm torques), as in
+``benchmark_speed``. Each figure is the best of ``--repeats`` timed runs of at least ``--min-time`` s.
+
+    python -m baselines.benchmark_vector              # ~3-5 min on 2 cores
+    python -m baselines.benchmark_vector --quick      # smoke run, ~20 s
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+import gymnasium as gym
+import mujoco
+import mujoco.batch
+import numpy as np
+
+import omni_gym
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--envs", nargs="+", default=list(omni_gym.ENV_IDS))
+    p.add_argument("--wheel-models", nargs="+", default=["rollers", "ideal"])
+    p.add_argument("--num-envs", nargs="+", type=int, default=[1, 8, 32, 128])
+    p.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="physics threads of native and raw")
+    p.add_argument("--async-max", type=int, default=32, help="largest N run with AsyncVectorEnv")
+    p.add_argument("--min-time", type=float, default=0.5, help="seconds per timed run")
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--quick", action="store_true", help="N = 1, 4; short runs (a smoke test)")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.num_envs, args.min_time, args.repeats, args.async_max = [1, 4], 0.05, 1, 2
+    return args
+
+
+def fixed_action(space: gym.spaces.Box) -> np.ndarray:
+    a = np.zeros(space.shape, dtype=np.float32)
+    a[..., 0] = 0.3
+    a[..., 3:] = 0.05
+    return a
+
+
+def steps_for(step, min_time: float) -> int:
+    """How many calls of ``step`` fill ``min_time`` seconds (from a 3-call calibration)."""
+    t = time.perf_counter()
+    for _ in range(3):
+        step()
+    per = (time.perf_counter() - t) / 3
+    return max(3, int(min_time / max(per, 1e-9)))
+
+
+def time_env(venv: gym.vector.VectorEnv, n: int, args) -> float:
+    """Best env steps/s of ``repeats`` runs, each from a fresh reset."""
+    action = fixed_action(venv.action_space)
+    venv.reset(seed=0)
+    k = steps_for(lambda: venv.step(action), args.min_time)
+    best = 0.0
+    for _ in range(args.repeats):
+        venv.reset(seed=0)
+        t = time.perf_counter()
+        for _ in range(k):
+            venv.step(action)
+        best = max(best, n * k / (time.perf_counter() - t))
+    return best
+
+
+def time_native_and_raw(env_id: str, wheel_model: str, n: int, threads: int, args) -> tuple[float, float]:
+    """(native env steps/s, raw batch env-steps/s) on ``threads`` threads, raw replaying native's ctrl."""
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", wheel_model=wheel_model,
+                        nthread=threads)
+    u = venv.unwrapped
+    native = time_env(venv, n, args)
+    # the ctrl sequence of one timed run, from the reset state
+    action = fixed_action(venv.action_space)
+    venv.reset(seed=0)
+    state0 = u.batch.state.copy()
+    k = max(3, int(args.min_time * native / n))
+    ctrls = np.empty((k, *u._ctrl.shape))
+    for i in range(k):
+        venv.step(action)
+        ctrls[i] = u._ctrl
+    raw_batch = mujoco.batch.Batch(u.model, n, nthread=threads, persistent=True)
+    raw_ctrl = raw_batch.bind("ctrl")
+    frame_skip, stage = u.env.frame_skip, u._step_stage
+    best = 0.0
+    for _ in range(args.repeats):
+        raw_batch.reset()
+        raw_batch.state[:] = state0
+        raw_batch.forward()
+        t = time.perf_counter()
+        for i in range(k):
+            raw_ctrl[:] = ctrls[i]
+            raw_batch.step(nstep=frame_skip, stage=stage)
+        best = max(best, n * k / (time.perf_counter() - t))
+    venv.close()
+    return native, best
+
+
+def time_baseline(env_id: str, wheel_model: str, n: int, args) -> float:
+    """µs per sub-env of one batched baseline call."""
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", wheel_model=wheel_model)
+    policy = omni_gym.make_baseline(venv)
+    obs, _ = venv.reset(seed=0)
+    k = steps_for(lambda: policy(obs), args.min_time / 2)
+    t = time.perf_counter()
+    for _ in range(k):
+        policy(obs)
+    venv.close()
+    return (time.perf_counter() - t) / k / n * 1e6
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    print(f"# vector-env benchmark: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"mujoco {mujoco.__version__}, gymnasium {gym.__version__}, threads={args.threads}")
+    print("\n| env | wheels | N | sync | async | native | raw batch | kept (native/raw) | native/async "
+          "| baseline µs/env |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for env_id in args.envs:
+        short = env_id.split("/")[-1].replace("Youbot", "").replace("-v0", "")
+        for wm in args.wheel_models:
+            for n in args.num_envs:
+                sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", wheel_model=wm)
+                r_sync = time_env(sync, n, args)
+                sync.close()
+                r_async = float("nan")
+                if n <= args.async_max:
+                    asy = gym.make_vec(env_id, num_envs=n, vectorization_mode="async", wheel_model=wm)
+                    r_async = time_env(asy, n, args)
+                    asy.close()
+                r_native, r_raw = time_native_and_raw(env_id, wm, n, args.threads, args)
+                base_us = time_baseline(env_id, wm, n, args)
+                a_txt = f"{r_async:,.0f}" if r_async == r_async else "–"
+                ratio = f"{r_native / r_async:.1f}×" if r_async == r_async else "–"
+                print(f"| {short} | {wm} | {n} | {r_sync:,.0f} | {a_txt} | {r_native:,.0f} | {r_raw:,.0f} "
+                      f"| {r_native / r_raw:.0%} | {ratio} | {base_us:.1f} |", flush=True)
+
+    n = 32 if not args.quick else 4
+    print(f"\nThread scaling at N = {n} (env steps/s):\n")
+    print(f"| env | wheels | native 1 thread | native {args.threads} threads | ×  | raw 1 thread "
+          f"| raw {args.threads} threads | × |")
+    print("|---|---|---|---|---|---|---|---|")
+    for env_id in args.envs:
+        short = env_id.split("/")[-1].replace("Youbot", "").replace("-v0", "")
+        for wm in args.wheel_models:
+            n1, r1 = time_native_and_raw(env_id, wm, n, 1, args)
+            n2, r2 = time_native_and_raw(env_id, wm, n, args.threads, args)
+            print(f"| {short} | {wm} | {n1:,.0f} | {n2:,.0f} | {n2 / n1:.2f} | {r1:,.0f} | {r2:,.0f} "
+                  f"| {r2 / r1:.2f} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
