@@ -568,3 +568,38 @@ def test_extreme_but_finite_state_is_bounded(wb):
         o = obs.copy()
         o[WS["q"]][:3] = value
         check_bounded(env, policy, o)
+
+
+# ============================================================================ batched evaluation
+def test_batched_whole_body_law_equals_one_at_a_time(wb):
+    """One call on a batch of hard cases (joint limits, singular poses, unreachable and opposite
+    references, NaN, extreme rates) gives, row by row, the single-observation law's action."""
+    env, policy, obs = wb
+    ranges = env.unwrapped.params.arm.ranges
+    rows = [obs]
+    for q in (ranges[:, 0], ranges[:, 1] + 0.3, *SINGULAR_POSES.values(), (0.3, 1.2, 0.0, 0.0, 0.2)):
+        rows.append(_arm_state(obs, q, np.full(5, 2.0)))
+    for ref, quat in (((100.0, 0.0, 0.4), (1.0, 0.0, 0.0, 0.0)), ((0.2, 0.0, 5.0), (0.0, 0.0, 0.0, 1.0))):
+        o = obs.copy()
+        o[WS["reference_position"]], o[WS["reference_quat"]] = ref, quat
+        rows.append(o)
+    o = obs.copy()
+    o[WS["qdot"]] = 50.0
+    rows.append(o)
+    o = obs.copy()
+    o[WS["q"].start + 2] = np.nan
+    rows.append(o)
+    batch = np.stack(rows)
+    batched = policy(batch)
+    single = np.stack([policy(r) for r in batch])
+    np.testing.assert_allclose(batched, single, rtol=0, atol=1e-6)  # float32 actions
+    assert in_space(env.action_space, batched[0]) and (batched[-1] == 0).all()
+
+
+def test_batched_vehicle_law_equals_one_at_a_time(vehicle):
+    env, policy, obs = vehicle
+    rng = np.random.default_rng(3)
+    batch = obs + rng.normal(0.0, [0.5] * 3 + [1.0] * 3 + [0.0] * 22, (16, obs.size))
+    batch[:, BS["pose_error"]] = rng.normal(0.0, 0.2, (16, 3))
+    batch[4, 0] = np.inf
+    np.testing.assert_allclose(policy(batch), np.stack([policy(r) for r in batch]), rtol=0, atol=1e-6)

@@ -431,3 +431,23 @@ def test_body_wrench_reproduces_generalized_force_in_plant(seed):
     mujoco.mj_forward(m, d)
     dof = [m.joint(n).dofadr[0] for n in ("base_x", "base_y", "base_yaw")]
     np.testing.assert_allclose(d.qfrc_actuator[dof], Q, rtol=1e-12, atol=1e-10)
+
+
+@pytest.mark.parametrize("arm", ["joints", "fixed"])
+def test_dynamics_batch_equals_dynamics(arm):
+    """mujoco.batch's H, h, J, the cdof_dot-based J̇q̇ and the site pose agree with the per-state MuJoCo
+    calls (mj_fullM, mj_rne, mj_jacSite, mj_jacDot) to rounding."""
+    model = NominalModel(arm=arm)
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-1.5, 1.5, (7, model.nv))
+    qd = rng.uniform(-3.0, 3.0, (7, model.nv))
+    batch = model.dynamics_batch(q, qd)
+    for i in range(7):
+        one = model.dynamics(q[i], qd[i])
+        np.testing.assert_allclose(batch.H[i], one.H, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.h[i], one.h, rtol=0, atol=1e-12)
+        if arm == "joints":
+            np.testing.assert_allclose(batch.J[i], one.J, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(batch.Jdot_qdot[i], one.Jdot_qdot, rtol=0, atol=1e-11)
+            np.testing.assert_allclose(batch.ee_position[i], one.ee_position, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(batch.ee_quat[i], one.ee_quat, rtol=0, atol=1e-12)

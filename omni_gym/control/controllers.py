@@ -24,7 +24,7 @@ from omni_gym.control.nominal import NominalModel
 from omni_gym.envs.base_tracking_v0 import BASE_OBSERVATION_STRUCTURE
 from omni_gym.envs.whole_body_tracking_v0 import WHOLE_BODY_OBSERVATION_STRUCTURE
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import quat_error
+from omni_gym.tasks import quat_error, quat_errors
 
 __all__ = ["BaselinePolicy", "VehicleComputedTorque", "WholeBodyComputedTorque", "damped_pinv"]
 
@@ -35,6 +35,19 @@ def _slices(structure: dict[str, int]) -> dict[str, slice]:
         out[name] = slice(i, i + n)
         i += n
     return out
+
+
+def _body_wrenches(Q: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Rows of world-frame (Q_x, Q_y, Q_ψ) → body wrenches (Fx, Fy, Mz), as
+    :meth:`NominalModel.base_force_to_body_wrench`."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * Q[:, 0] + s * Q[:, 1], -s * Q[:, 0] + c * Q[:, 1], Q[:, 2]], axis=1)
+
+
+def _clamp_rows(v: np.ndarray, limit: float) -> np.ndarray:
+    """Each row of v scaled down to norm ``limit`` where it is longer."""
+    n = np.sqrt((v * v).sum(axis=1))
+    return v * np.where(n > limit, limit / np.where(n > 0, n, 1.0), 1.0)[:, None]
 
 
 def damped_pinv(A: np.ndarray, damping: float) -> np.ndarray:
@@ -73,6 +86,19 @@ class BaselinePolicy(abc.ABC):
         a = cmd / self.action_scale
         self.last_info["saturated"] = bool(np.any(np.abs(a) > 1.0))
         return np.clip(a, -1.0, 1.0)
+
+    def _to_actions(self, wrench: np.ndarray, arm_torques: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """:meth:`_to_action` of N rows; rows with ``ok`` False (non-finite observations) act zero."""
+        if self.action_mode == "wrench":
+            cmd = np.concatenate([wrench, arm_torques], axis=1)
+        else:
+            cmd = np.concatenate([wrench @ self.model.mapping.J_b_pinv.T, arm_torques], axis=1)
+        a = cmd / self.action_scale
+        self.last_info["saturated"] = np.abs(a).max(axis=1) > 1.0
+        self.last_info["invalid_observation"] = ~ok
+        a = np.clip(a, -1.0, 1.0)
+        a[~ok] = 0.0
+        return a
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
@@ -160,17 +186,11 @@ class VehicleComputedTorque(BaselinePolicy):
         q, qd = o[:, s["base_pose"]], o[:, s["base_velocity"]]
         acc = o[:, s["reference_acceleration"]] - self.kd * o[:, s["velocity_error"]] \
             - self.kp * o[:, s["pose_error"]]  # eq. (44)
-        H, h = self.model.dynamics_batch(q, qd)
-        Q = np.einsum("nij,nj->ni", H, acc) + h + self.model.model.dof_damping * qd
-        c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
-        wrench = np.stack([c * Q[:, 0] + sn * Q[:, 1], -sn * Q[:, 0] + c * Q[:, 1], Q[:, 2]], axis=1)
-        cmd = wrench if self.action_mode == "wrench" else wrench @ self.model.mapping.J_b_pinv.T
-        a = cmd / self.action_scale
-        self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc,
-                          "saturated": np.abs(a).max(axis=1) > 1.0, "invalid_observation": ~ok}
-        a = np.clip(a, -1.0, 1.0)
-        a[~ok] = 0.0
-        return a
+        dyn = self.model.dynamics_batch(q, qd)
+        Q = np.einsum("nij,nj->ni", dyn.H, acc) + dyn.h + dyn.D * qd
+        wrench = _body_wrenches(Q, q[:, 2])
+        self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc}
+        return self._to_actions(wrench, np.zeros((obs.shape[0], 0)), ok)
 
 
 class WholeBodyComputedTorque(BaselinePolicy):
@@ -287,3 +307,45 @@ class WholeBodyComputedTorque(BaselinePolicy):
         wrench = NominalModel.base_force_to_body_wrench(tau[:3], q[2])
         self.last_info = {"generalized_force": tau, "wrench": wrench, "task_error": e}
         return self._to_action(wrench, tau[3:], self.model.mapping)
+
+    def _act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """:meth:`_act_one` for N observations in one pass: the nominal model of all N states from one
+        ``mujoco.batch`` call (:meth:`NominalModel.dynamics_batch`), the law as stacked linear algebra."""
+        s, n = self._s, obs.shape[0]
+        ok = np.isfinite(obs).all(axis=1)
+        o = np.where(ok[:, None], obs, 0.0)
+        q, qd = o[:, s["q"]], o[:, s["qdot"]]
+        dyn = self.model.dynamics_batch(q, qd)
+        H, J = dyn.H, dyn.J
+        e = np.concatenate([
+            _clamp_rows(dyn.ee_position - o[:, s["reference_position"]], self.max_position_error),
+            _clamp_rows(quat_errors(dyn.ee_quat, o[:, s["reference_quat"]]), self.max_orientation_error),
+        ], axis=1)
+        de = np.einsum("nij,nj->ni", J, qd) - o[:, s["reference_velocity"]]
+        acc_ref = o[:, s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
+        qa, qda = q[:, 3:], qd[:, 3:]
+        lo, hi = self.ranges[:, 0], self.ranges[:, 1]
+        margin = self.limit_margin
+        closeness = np.clip((margin - np.minimum(qa - lo, hi - qa)) / margin, 0.0, 1.0)
+        weights = np.ones((n, 8))
+        weights[:, 3:] = 1.0 - closeness
+        Jw = J * weights[:, None, :]
+        JwT = Jw.transpose(0, 2, 1)
+        Hinv = np.linalg.inv(H)
+        A = Jw @ Hinv @ JwT
+        lam_min = np.linalg.eigvalsh(A)[:, 0]
+        mu_damp = self.damping**2 * np.maximum(0.0, 1.0 - lam_min / self.singular_threshold) ** 2
+        Lam = np.linalg.inv(A + mu_damp[:, None, None] * np.eye(6))
+        bias = dyn.h + dyn.D * qd
+        mu = np.einsum("nij,nj->ni", Jw @ Hinv, bias) - dyn.Jdot_qdot           # eq. (42)
+        tau_task = np.einsum("nij,nj->ni", JwT @ Lam, acc_ref + mu)             # eq. (43)
+        acc0 = np.zeros((n, 8))
+        acc0[:, :3] = -self.kd_posture * qd[:, :3]
+        acc0[:, 3:] = (1.0 - closeness) * (self.kp_posture * (self.posture - qa)) - self.kd_posture * qda
+        acc0[:, 3:] += self.kp_limit * (np.maximum(lo + margin - qa, 0.0) - np.maximum(qa - hi + margin, 0.0))
+        Jbar = Hinv @ JwT @ Lam
+        null = np.eye(8) - JwT @ Jbar.transpose(0, 2, 1)
+        tau = tau_task + np.einsum("nij,nj->ni", null, np.einsum("nij,nj->ni", H, acc0) + bias)
+        wrench = _body_wrenches(tau[:, :3], q[:, 2])
+        self.last_info = {"generalized_force": tau, "wrench": wrench, "task_error": e}
+        return self._to_actions(wrench, tau[:, 3:], ok)

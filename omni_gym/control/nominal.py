@@ -40,7 +40,7 @@ from omni_gym.plant import wheel_inertia_armature, youbot_force_mapping
 from omni_gym.robot.mjcf import build_mjcf
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["NominalModel", "Dynamics", "quat_rate_matrix"]
+__all__ = ["BatchDynamics", "NominalModel", "Dynamics", "quat_rate_matrix"]
 
 
 def quat_rate_matrix(quat: np.ndarray) -> np.ndarray:
@@ -65,6 +65,20 @@ class Dynamics:
     """J̇ q̇ (6)."""
     ee_position: np.ndarray
     ee_quat: np.ndarray
+
+
+@dataclass
+class BatchDynamics:
+    """The nominal model at N states (arrays with a leading N axis); the end-effector fields are set only
+    for a model with the arm on joints."""
+
+    H: np.ndarray
+    h: np.ndarray
+    D: np.ndarray
+    J: np.ndarray | None = None
+    Jdot_qdot: np.ndarray | None = None
+    ee_position: np.ndarray | None = None
+    ee_quat: np.ndarray | None = None
 
 
 class NominalModel:
@@ -128,28 +142,57 @@ class NominalModel:
             J, Jdq = np.zeros((0, self.nv)), np.zeros(0)
         return Dynamics(self._H.copy(), self._h.copy(), m.dof_damping.copy(), J, Jdq, pos, quat)
 
-    def dynamics_batch(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """H (N×n×n) and h (N×n) of many states at once, eq. (36), from ``mujoco.batch``.
+    def dynamics_batch(self, q: np.ndarray, qdot: np.ndarray) -> BatchDynamics:
+        """:meth:`dynamics` of N states at once (eq. 36–39), from one ``mujoco.batch`` call.
 
-        The same MuJoCo quantities as :meth:`dynamics` (the mass matrix from MuJoCo's sparse ``M``,
-        h = ``qfrc_bias``, which is mj_rne without accelerations), computed for all N states in one call.
+        The same MuJoCo quantities: H from MuJoCo's sparse mass matrix ``M``, h = ``qfrc_bias`` (mj_rne
+        without accelerations), the site pose, J from ``Batch.jac`` (mj_jac at the site, as
+        mj_jacSite). J̇q̇, which ``mujoco.batch`` has no call for, is the end effector's acceleration at
+        q̈ = 0 from MuJoCo's ``cdof_dot`` and ``cvel``: the spatial acceleration Σ_j cdof_dot_j q̇_j over
+        the dofs that move the end-effector body, shifted to the site (a_p = a_O + α × (p − O) + ω × v_p,
+        O the subtree centre of mass the com-based vectors refer to); it equals mj_jacDot·q̇ (tested).
         """
         n = q.shape[0]
+        m = self.model
         if getattr(self, "_batch", None) is None or self._batch.nsim != n:
-            b = self._batch = mujoco.batch.Batch(self.model, n, nthread=1, persistent=False)
+            b = self._batch = mujoco.batch.Batch(m, n, nthread=1, persistent=False)
             # outputs are copied out only for fields bound before the call
-            self._batch_fields = tuple(b.bind(f) for f in ("qpos", "qvel", "M", "qfrc_bias"))
-            rows = np.repeat(np.arange(self.nv), self.model.M_rownnz)
-            self._m_index = (rows, self.model.M_colind.copy())
-        qpos_f, qvel_f, M, bias = self._batch_fields
-        qpos_f[:] = q
-        qvel_f[:] = qdot
+            self._batch_fields = {f: b.bind(f) for f in ("qpos", "qvel", "M", "qfrc_bias", "site_xpos",
+                                                          "site_xquat", "cvel", "cdof_dot", "subtree_com")}
+            rows = np.repeat(np.arange(self.nv), m.M_rownnz)
+            self._m_index = (rows, m.M_colind.copy())
+            chain, body = set(), int(self._body)
+            while body > 0:
+                chain.add(body)
+                body = int(m.body_parentid[body])
+            self._ee_dofs = np.array([j for j in range(self.nv) if int(m.dof_bodyid[j]) in chain], dtype=int)
+        f = self._batch_fields
+        f["qpos"][:] = q
+        f["qvel"][:] = qdot
         self._batch.forward(stage=int(mujoco.mjtStage.mjSTAGE_VEL))
         H = np.zeros((n, self.nv, self.nv))
         rows, cols = self._m_index
-        H[:, rows, cols] = M
-        H[:, cols, rows] = M
-        return H, bias.copy()
+        H[:, rows, cols] = f["M"]
+        H[:, cols, rows] = f["M"]
+        out = BatchDynamics(H, f["qfrc_bias"].copy(), m.dof_damping.copy())
+        if not self.has_arm:
+            return out
+        site, body = self._site, int(self._body)
+        pos = f["site_xpos"][:, site].copy()
+        quat = f["site_xquat"][:, site].copy()
+        quat[quat[:, 0] < 0] *= -1.0
+        jacp, jacr = self._batch.jac(body, pos)
+        # J̇q̇: spatial acceleration at q̈ = 0, com-based (angular; linear at O), then at the site
+        acc = np.einsum("njk,nj->nk", f["cdof_dot"][:, self._ee_dofs], qdot[:, self._ee_dofs])
+        vel = f["cvel"][:, body]
+        r = pos - f["subtree_com"][:, int(m.body_rootid[body])]
+        omega, v_o = vel[:, :3], vel[:, 3:]
+        v_p = v_o + np.cross(omega, r)
+        a_p = acc[:, 3:] + np.cross(acc[:, :3], r) + np.cross(omega, v_p)
+        out.J = np.concatenate([jacp, jacr], axis=1)
+        out.Jdot_qdot = np.concatenate([a_p, acc[:, :3]], axis=1)
+        out.ee_position, out.ee_quat = pos, quat
+        return out
 
     def inertia(self, q: np.ndarray) -> np.ndarray:
         """H(q), eq. (36)."""
