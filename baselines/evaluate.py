@@ -10,8 +10,10 @@ reference leaves at 1 m/s from a robot at rest and every policy saturates the wh
 
 Writes to ``--out``: ``results.json`` (one record per episode), ``results.md`` (means with 95 %
 confidence intervals per policy and scenario, and the change against the baseline), ``error_<scenario>.png``
-(position error over time, mean over episodes, per policy) and ``bars.png`` (RMS position error per
-scenario). Evaluation seeds are ``EVAL_SEED_BASE + seed + i`` and never used for training.
+(position error over time, mean over episodes, per policy), ``bars.png`` (RMS position error per
+scenario) and, with ``--video N``, ``videos/<policy>_<scenario>_seed<seed>.mp4``: the first N episodes of
+each policy and scenario replayed headless with the reference path drawn (MUJOCO_GL=egl or osmesa on
+a machine without a display). Evaluation seeds are ``EVAL_SEED_BASE + seed + i`` and never used for training.
 
 A policy is ``baseline`` (the paper's controller) or ``NAME:PATH`` with PATH a folder written by
 ``baselines.train`` (model.zip, config.yaml, vecnormalize.pkl). Learned policies run in the env and
@@ -56,6 +58,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--skip", type=float, default=2.0,
                    help="seconds at the episode start left out of the RMS/max metrics (the start transient)")
+    p.add_argument("--video", type=int, default=0, metavar="N",
+                   help="record the first N episodes (at most --episodes) per policy and scenario as MP4 "
+                        "into <out>/videos/")
     return p.parse_args(argv)
 
 
@@ -125,6 +130,17 @@ def mean_ci(values: list[float]) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.video < 0:
+        print(f"error: --video must be a number of episodes ≥ 0, got {args.video}", file=sys.stderr)
+        return 2
+    if args.video:
+        from omni_gym.video import check_render_backend
+
+        try:
+            check_render_backend(mp4=True)  # fail now, not after the whole evaluation
+        except RuntimeError as err:
+            print(f"error: --video: {err}", file=sys.stderr)
+            return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -178,7 +194,42 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wall time {wall:.0f} s → {out}")
     if not args.no_plots:
         plot(records, [p for p, _ in policies], args.scenarios, out)
+    if args.video:
+        record_videos(jobs, args.video, out / "videos")
     return 0
+
+
+def record_videos(jobs: list[dict[str, Any]], n: int, folder: Path) -> list[Path]:
+    """MP4s of the first ``n`` episodes of each policy and scenario: the same seeds, so the same episodes
+    as in the metrics, replayed with ``render_mode="rgb_array"`` and the reference path drawn."""
+    from omni_gym.video import record_video
+
+    written: list[Path] = []
+    counts: dict[tuple[str, str], int] = {}
+    t0 = time.time()
+    for job in jobs:
+        key = (job["policy"], job["scenario"])
+        counts[key] = counts.get(key, 0) + 1
+        if counts[key] > n:
+            continue
+        if job["path"] is None:  # the baseline: the residual wrapper with α = 0, as in run_episode
+            env = make_env(job["env_id"], {**job["env_kwargs"], "render_mode": "rgb_array"}, job["scenario"], True,
+                           {"alpha": 0.0, "append_baseline_action": False}, monitor=False)
+
+            def act(obs, env=env):
+                return np.zeros(env.action_space.shape, np.float32)
+        else:
+            run = load_run(job["path"])
+            env = make_env(job["env_id"], {**run.config.env_kwargs, "render_mode": "rgb_array"}, job["scenario"],
+                           run.config.residual, run.config.wrapper_kwargs, monitor=False)
+            act = run.predict
+        name = "".join(c if c.isalnum() or c in "-_." else "_" for c in job["policy"])
+        video = record_video(env, act, folder / f"{name}_{job['scenario']}_seed{job['seed']}.mp4", seed=job["seed"])
+        env.close()
+        written.append(video.path)
+        print(f"video: {video.path} ({video.frames} frames, {video.fps:g} fps)")
+    print(f"{len(written)} video(s) in {time.time() - t0:.0f} s → {folder}")
+    return written
 
 
 def results_table(records: list[dict[str, Any]], policies: list[str], scenarios: list[str]) -> str:

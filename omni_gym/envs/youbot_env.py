@@ -21,6 +21,7 @@ import abc
 import dataclasses
 import os
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -293,6 +294,11 @@ class YoubotEnv(gym.Env, abc.ABC):
         return []
 
     # ------------------------------------------------------------------ rendering
+    render_geoms: Sequence[dict[str, Any]] = ()
+    """Visual-only geoms added to the scene at every :meth:`render` (not to the model: physics is
+    untouched), as keyword dicts of Gymnasium's ``add_marker`` (``type``, ``size``, ``pos``, ``mat``,
+    ``rgba``). :func:`omni_gym.video.show_reference_path` sets them to draw the reference path."""
+
     def _update_markers(self) -> None:
         for mocap, pos in zip(self._mocap, self._marker_positions(), strict=False):
             self.data.mocap_pos[mocap] = pos
@@ -315,6 +321,10 @@ class YoubotEnv(gym.Env, abc.ABC):
                                             self.height, camera_name=self.camera_name)
         self._update_markers()
         mujoco.mj_kinematics(self.model, self.data)  # place the reference markers just moved
+        if self.render_geoms:  # the viewer drops its markers after each frame: add them every time
+            viewer = self._renderer._get_viewer(self.render_mode)
+            for geom in self.render_geoms:
+                viewer.add_marker(**geom)
         return self._renderer.render(self.render_mode)
 
     def close(self) -> None:
