@@ -14,6 +14,7 @@ gradient steps each did.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
@@ -50,7 +51,8 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             argv_run = ["--config", config, "--vec-env", kind, "--n-envs", str(n), "--n-timesteps", str(algo_steps),
                         "--out", tmp, "--no-progress"]
-            rc = train.main(argv_run)
+            with contextlib.redirect_stdout(sys.stderr):  # keep stdout for the table
+                rc = train.main(argv_run)
             if rc != 0:
                 print(f"error: {config} {kind} {n}: train exited {rc}", file=sys.stderr)
                 return rc
