@@ -1,0 +1,581 @@
+"""Property-based tests (hypothesis): bad input gets the documented error or the documented clipping.
+
+What the code documents, and what is checked here for generated input:
+
+- actions (``YoubotEnv._check_action`` / ``_apply_action``): anything numpy converts to float64 with the
+  action space's shape is accepted; entries beyond [−1, 1], however large, are clipped to the box
+  (``info["clipped_action"]``, ``info["action_clipped"]``) and the step is exactly the step of the clipped
+  action; non-finite entries raise ``ValueError`` naming their indices and leave the simulation untouched;
+  a wrong shape raises ``ValueError`` naming the expected shape; non-numeric input raises ``ValueError``;
+- env keyword arguments: a bad value raises ``ValueError`` (or ``TypeError`` for an unknown argument or a
+  wrong type); anything accepted gives finite observations inside the observation space and finite
+  rewards, or the documented divergence flag, never a crash from inside MuJoCo;
+- scenario files (``omni_gym.config.load_scenario``): anything invalid raises ``ConfigError`` naming the
+  file; anything accepted builds an env that runs as above.
+
+Bugs found (each an ``xfail(strict=True)`` test at the end of the file, with the exact reproducer; the
+generators above leave those inputs out, see :func:`known_bug`, so that the properties test the rest).
+
+Examples are few (``max_examples`` 25-60) and one env per test function and parameter set is built and
+reused (reset to the same seed before each example), so the file runs in about 20 s.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import signal
+import tracemalloc
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+from gymnasium.envs.registration import load_env_creator
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import array_shapes, arrays, from_dtype
+
+import omni_gym  # noqa: F401  (registers the environments)
+from omni_gym.config import ConfigError, load_scenario
+from omni_gym.envs.mismatch import MISMATCH_KEYS
+
+pytestmark = pytest.mark.filterwarnings("error")
+
+ENV_IDS = sorted(env_id for env_id in gym.registry if env_id.startswith("omni_gym/"))
+BASE_ID = "omni_gym/YoubotBaseTracking-v0"
+WB_ID = "omni_gym/YoubotWholeBodyTracking-v0"
+NAN, INF = float("nan"), float("inf")
+
+SETTINGS = settings(max_examples=40, deadline=None, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+env_ids = pytest.mark.parametrize("env_id", ENV_IDS, ids=lambda s: s.removeprefix("omni_gym/"))
+wheel_models = pytest.mark.parametrize("wheel_model", ["rollers", "ideal"])
+action_modes = pytest.mark.parametrize("action_mode", ["wrench", "wheel_torque"])
+
+
+def env_class(env_id: str):
+    """The env's class itself: ``gymnasium.make`` would warn (an error here) before the env sees some
+    bad arguments."""
+    return load_env_creator(gym.spec(env_id).entry_point)
+
+
+@cache
+def shared_env(env_id: str, wheel_model: str, action_mode: str) -> gym.Env:
+    """One env per parameter set, reused by every example (each starts with ``reset(seed=0)``)."""
+    return env_class(env_id)(wheel_model=wheel_model, action_mode=action_mode)
+
+
+def sim_state(env: gym.Env) -> tuple[float, bytes, bytes, bytes]:
+    d = env.unwrapped.data
+    return d.time, d.qpos.tobytes(), d.qvel.tobytes(), d.act.tobytes()
+
+
+def assert_healthy_step(env: gym.Env, out: tuple) -> None:
+    """A step's outputs are finite and inside the spaces, or the step is the documented divergence."""
+    obs, reward, terminated, truncated, info = out
+    assert isinstance(obs, np.ndarray) and obs.dtype == np.float64
+    assert np.isfinite(obs).all(), f"non-finite observation {obs}"
+    assert env.observation_space.contains(obs), f"observation outside the space: max |obs| {np.abs(obs).max()}"
+    assert isinstance(reward, float) and math.isfinite(reward), f"reward {reward}"
+    assert isinstance(terminated, bool) and isinstance(truncated, bool)
+    if info["diverged"]:
+        assert terminated and reward == -env.unwrapped.divergence_penalty
+    else:
+        assert not terminated
+    for key, value in info.items():
+        a = np.asarray(value)
+        if a.dtype.kind == "f":
+            assert np.isfinite(a).all(), f"info[{key!r}] = {value}"
+
+
+# ================================================================================= actions
+float_dtypes = st.sampled_from([np.float16, np.float32, np.float64, np.longdouble])
+_F64_MAX = float(np.finfo(np.float64).max)
+int_dtypes = st.sampled_from([np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint32, np.uint64, np.bool_])
+
+
+def finite_actions(n: int) -> st.SearchStrategy:
+    """Anything numeric and finite of shape (n,): every float and integer dtype over its whole range
+    (huge values, subnormals, −0.0), and Python lists of floats or ints."""
+    return st.one_of(
+        # (long doubles beyond the float64 range become inf, which is refused as non-finite)
+        float_dtypes.flatmap(lambda dt: arrays(dt, n, elements=from_dtype(
+            np.dtype(dt), allow_nan=False, allow_infinity=False,
+            **({"min_value": -_F64_MAX, "max_value": _F64_MAX} if dt is np.longdouble else {})))),
+        int_dtypes.flatmap(lambda dt: arrays(dt, n)),
+        st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=n, max_size=n),
+        # Python ints beyond the float range are a known bug (test_unconvertible_action_raises_value_error)
+        st.lists(st.integers(-(2**64), 2**64), min_size=n, max_size=n),
+    )
+
+
+@env_ids
+@wheel_models
+@action_modes
+@SETTINGS
+@given(data=st.data())
+def test_finite_action_is_clipped_to_the_box(env_id, wheel_model, action_mode, data):
+    env = shared_env(env_id, wheel_model, action_mode)
+    n = env.action_space.shape[0]
+    action = data.draw(finite_actions(n), label="action")
+    a64 = np.asarray(action, dtype=np.float64)
+    clipped = np.clip(a64, -1.0, 1.0)
+    event("beyond the box" if np.any(np.abs(a64) > 1) else "inside the box")
+
+    env.reset(seed=0)
+    out = env.step(action)
+    assert_healthy_step(env, out)
+    obs, reward, terminated, truncated, info = out
+    assert not terminated, "one step of an in-box action from rest diverged"
+    np.testing.assert_array_equal(info["clipped_action"], clipped)
+    if np.any(np.abs(a64) > 1):
+        assert info["action_clipped"] is True
+    limit = env.unwrapped.plant.wheel_torque_limit
+    assert np.all(np.abs(info["wheel_torques"]) <= limit * (1 + 1e-12))
+    # exactly the step of the clipped action: clipping is all that happens to it
+    env.reset(seed=0)
+    obs2, reward2, *_ = env.step(clipped)
+    assert obs.tobytes() == obs2.tobytes() and reward == reward2
+
+
+def non_finite_actions(n: int) -> st.SearchStrategy:
+    """Finite arrays with a non-empty set of entries replaced by NaN or ±inf (any float dtype)."""
+    @st.composite
+    def build(draw):
+        dt = draw(st.sampled_from([np.float16, np.float32, np.float64]))
+        a = draw(arrays(dt, n, elements=st.floats(-10, 10, width=16)))
+        bad = draw(st.lists(st.integers(0, n - 1), min_size=1, max_size=n, unique=True))
+        for i in bad:
+            a[i] = draw(st.sampled_from([NAN, INF, -INF]))
+        as_list = draw(st.booleans())
+        return (a.tolist() if as_list else a), sorted(bad)
+    return build()
+
+
+@env_ids
+@action_modes
+@SETTINGS
+@given(data=st.data())
+def test_non_finite_action_raises_naming_indices(env_id, action_mode, data):
+    env = shared_env(env_id, "ideal", action_mode)
+    n = env.action_space.shape[0]
+    action, bad = data.draw(non_finite_actions(n), label="action, bad indices")
+    env.reset(seed=0)
+    before = sim_state(env)
+    with pytest.raises(ValueError, match=re.escape(f"non-finite entries at indices {bad}")):
+        env.step(action)
+    assert sim_state(env) == before, "a rejected action changed the simulation"
+    assert_healthy_step(env, env.step(np.zeros(n, np.float32)))  # and the env goes on
+
+
+@env_ids
+@action_modes
+@SETTINGS
+@given(data=st.data())
+def test_wrong_shape_raises(env_id, action_mode, data):
+    env = shared_env(env_id, "ideal", action_mode)
+    n = env.action_space.shape[0]
+    shape = data.draw(array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=n + 2).filter(lambda s: s != (n,)),
+                      label="shape")
+    fill = data.draw(st.sampled_from([0.0, 0.5, 3e4, NAN]), label="fill")
+    action = np.full(shape, fill, dtype=data.draw(float_dtypes, label="dtype"))
+    env.reset(seed=0)
+    before = sim_state(env)
+    with pytest.raises(ValueError, match=re.escape(f"expected {(n,)}")):
+        env.step(action.tolist() if data.draw(st.booleans(), label="as list") else action)
+    assert sim_state(env) == before
+
+
+_NO_NUMBER = "abcdeghjklmopqrsuvwxyz _-"
+"""Letters that never spell a float ("nan", "inf", "infinity" need n, i or f; digits are left out)."""
+
+
+def non_numeric_actions(n: int) -> st.SearchStrategy:
+    words = st.text(_NO_NUMBER, min_size=1, max_size=6).filter(lambda s: s.strip(" _-") != "e")
+    return st.one_of(
+        words,
+        st.lists(words, min_size=n, max_size=n),
+        st.lists(st.one_of(st.none(), st.floats(-1, 1)), min_size=n, max_size=n).filter(lambda v: None in v),
+        st.dictionaries(words, st.floats(-1, 1), max_size=3),
+        st.none(),
+        st.binary(min_size=1, max_size=8),
+        st.builds(object),
+        st.lists(st.lists(st.floats(-1, 1), min_size=1, max_size=3), min_size=n, max_size=n),  # ragged / nested
+    )
+
+
+@env_ids
+@action_modes
+@SETTINGS
+@given(data=st.data())
+def test_non_numeric_action_raises_value_error(env_id, action_mode, data):
+    env = shared_env(env_id, "ideal", action_mode)
+    n = env.action_space.shape[0]
+    action = data.draw(non_numeric_actions(n), label="action")
+    env.reset(seed=0)
+    before = sim_state(env)
+    with pytest.raises(ValueError, match="action"):
+        env.step(action)
+    assert sim_state(env) == before
+
+
+# ========================================================================== env kwargs
+def numbers(low: float, high: float, specials: tuple = ()) -> st.SearchStrategy:
+    """Floats in [low, high], about half the time, else a special (NaN, inf, a negative...) or a wrong type."""
+    wrong_types = st.sampled_from([None, "1", [1.0], True])
+    return st.one_of(st.floats(low, high), st.sampled_from((NAN, INF, -INF, -1.0, 0.0) + specials), wrong_types)
+
+
+def vectors(size: int, low: float, high: float) -> st.SearchStrategy:
+    """Tuples of ``size`` floats, sometimes of the wrong length or holding a non-finite entry."""
+    return st.one_of(
+        st.tuples(*[st.floats(low, high)] * size),
+        st.lists(st.floats(low, high), min_size=0, max_size=size + 2).map(tuple),
+        st.lists(st.one_of(st.floats(low, high), st.sampled_from([NAN, INF])), min_size=size, max_size=size).map(tuple),
+        st.sampled_from([None, "abc", 1.0]),
+    )
+
+
+def ranges(low: float, high: float) -> st.SearchStrategy:
+    """A mismatch value: a number or [low, high] (sometimes reversed, non-finite or malformed)."""
+    return st.one_of(numbers(low, high), st.lists(numbers(low, high), min_size=0, max_size=3))
+
+
+COMMON_KWARGS: dict[str, st.SearchStrategy] = {
+    "wheel_model": st.sampled_from(["rollers", "ideal", "bogus", "", None]),
+    "action_mode": st.sampled_from(["wrench", "wheel_torque", "bogus", None]),
+    "frame_skip": st.one_of(st.integers(-2, 12), st.floats(0, 12), st.sampled_from([True, "5", None])),
+    "physics_dt": numbers(1e-4, 0.05, (1e-3,)),
+    "episode_duration": numbers(1e-3, 100.0),
+    "reset_noise_scale": numbers(0.0, 1e3),
+    "divergence_penalty": numbers(-1e3, 1e3),
+    "position_weight": numbers(-10.0, 10.0),
+    "orientation_weight": numbers(-10.0, 10.0),
+    "effort_weight": numbers(-10.0, 10.0),
+    "tracking_reward_start": numbers(0.0, 100.0),
+    "render_mode": st.sampled_from([None, "rgb_array", "depth_array", "bogus"]),
+    "payload_mass": ranges(0.0, 100.0),
+    "payload_location": st.sampled_from(["base", "ee", "bogus", None, 3]),
+    "payload_offset": vectors(3, -1.0, 1.0),
+    "floor_friction": st.one_of(st.none(), ranges(0.0, 3.0)),
+    "wheel_friction": ranges(0.0, 1.0),
+    "wheel_viscous_friction": ranges(0.0, 1.0),
+    "motor_strength": ranges(0.0, 3.0),
+    "obs_noise_std": numbers(0.0, 100.0),
+    "encoder_counts": st.one_of(st.integers(-5, 10**6), st.floats(1, 1000), st.sampled_from([None, True, "400"])),
+    "action_delay": st.one_of(st.integers(-2, 50), st.lists(st.integers(-2, 50), max_size=3),
+                              st.floats(0, 5), st.sampled_from([None, NAN, "1"])),
+    "bogus_argument": st.just(1),
+}
+TASK_KWARGS: dict[str, dict[str, st.SearchStrategy]] = {
+    BASE_ID: {
+        "tracking_end": numbers(0.0, 100.0),
+        "origin_tolerance": numbers(1e-6, 1.0),
+        "arm_q": vectors(5, -3.0, 3.0),
+    },
+    WB_ID: {
+        "regulation_end": numbers(0.0, 100.0),
+        "setpoint": vectors(3, -10.0, 10.0),
+        "setpoint_quat": vectors(4, -1.0, 1.0),
+        "tracking_height": numbers(-1.0, 2.0),
+        "tracking_quat": vectors(4, -1.0, 1.0),
+    },
+}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _non_finite(v: Any) -> bool:
+    return _is_number(v) and not math.isfinite(v)
+
+
+def _has_non_finite(v: Any) -> bool:
+    return isinstance(v, (tuple, list)) and any(_non_finite(x) for x in v)
+
+
+def known_bug(kwargs: dict[str, Any]) -> str | None:
+    """The xfail test below that ``kwargs`` would run into, or None: the properties leave those inputs out."""
+    for key in ("position_weight", "orientation_weight", "effort_weight", "divergence_penalty"):
+        if _non_finite(kwargs.get(key)):
+            return "test_non_finite_reward_weights_are_rejected"
+    if _non_finite(kwargs.get("reset_noise_scale")):
+        return "test_infinite_reset_noise_scale_is_rejected"
+    dt, fs = kwargs.get("physics_dt", 0.002), kwargs.get("frame_skip", 5)
+    if isinstance(dt, (int, float)) and isinstance(fs, int) and dt > 0 and fs >= 1 and not fs * dt <= 2.0:
+        return "test_render_fps_is_positive"
+    for key in ("setpoint", "setpoint_quat", "tracking_quat", "arm_q"):
+        if _has_non_finite(kwargs.get(key)):
+            return "test_non_finite_task_parameters_are_rejected"
+    if _non_finite(kwargs.get("tracking_height")):
+        return "test_non_finite_task_parameters_are_rejected"
+    return None
+
+
+def run_episode_start(env: gym.Env, steps: int = 5, seed: int = 0) -> None:
+    """reset and a few random in-box steps, each checked; stops at the end of the episode."""
+    obs, info = env.reset(seed=seed)
+    assert np.isfinite(obs).all() and env.observation_space.contains(obs), f"reset observation {obs}"
+    assert env.metadata["render_fps"] > 0
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        out = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        assert_healthy_step(env, out)
+        if out[2] or out[3]:
+            event("episode ended" + (" by divergence" if out[4]["diverged"] else ""))
+            break
+
+
+@env_ids
+@settings(SETTINGS, max_examples=60)
+@given(data=st.data())
+def test_env_kwargs_clear_error_or_healthy_env(env_id, data):
+    pool = {**COMMON_KWARGS, **TASK_KWARGS.get(env_id, {})}
+    names = data.draw(st.lists(st.sampled_from(sorted(pool)), max_size=3, unique=True), label="arguments")
+    kwargs = {name: data.draw(pool[name], label=name) for name in names}
+    kwargs.setdefault("wheel_model", "ideal")  # the cheap plant unless drawn
+    assume(known_bug(kwargs) is None)
+    try:
+        env = env_class(env_id)(**kwargs)
+    except (ValueError, TypeError) as err:
+        event(f"rejected: {type(err).__name__}")
+        assert str(err), "an error without a message"
+        return
+    event("accepted")
+    try:
+        run_episode_start(env)
+    finally:
+        env.close()
+
+
+# ======================================================================= scenario files
+def yaml_values() -> st.SearchStrategy:
+    scalars = st.one_of(st.none(), st.booleans(), st.integers(-5, 1000), st.floats(-100, 100),
+                        st.sampled_from([NAN, INF, -INF]), st.text(max_size=6))
+    return st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=3),
+                                                         st.dictionaries(st.text(max_size=6), inner, max_size=3)),
+                        max_leaves=6)
+
+
+def mismatch_mappings() -> st.SearchStrategy:
+    keys = st.one_of(st.sampled_from(MISMATCH_KEYS), st.sampled_from(MISMATCH_KEYS), st.text(max_size=8))
+    return st.dictionaries(keys, yaml_values(), max_size=4)
+
+
+def scenario_mappings() -> st.SearchStrategy:
+    """Scenario files as mappings: mismatch keys (or not) with any YAML value, a description and overrides
+    per env id (known, unknown or malformed). Keys are strings (mixed key types: a known bug)."""
+    overrides = st.one_of(st.dictionaries(st.sampled_from(ENV_IDS + ["omni_gym/Nope-v0"]), mismatch_mappings(),
+                                          max_size=2),
+                          yaml_values())
+    return st.builds(lambda base, extra: {**base, **extra}, mismatch_mappings(),
+                     st.fixed_dictionaries({}, optional={"description": st.text(max_size=10), "overrides": overrides}))
+
+
+def check_scenario_file(path: Path, env_id: str) -> None:
+    """ConfigError naming the file, or env arguments that build an env which runs."""
+    try:
+        kwargs = load_scenario(path, env_id)
+    except ConfigError as err:
+        assert str(path) in str(err), f"the error does not name the file: {err}"
+        event("ConfigError")
+        return
+    event("accepted")
+    assert isinstance(kwargs, dict) and set(kwargs) <= set(MISMATCH_KEYS)
+    env = env_class(env_id)(wheel_model="ideal", **kwargs)  # validated: must not raise
+    try:
+        run_episode_start(env, steps=3)
+    finally:
+        env.close()
+
+
+@pytest.fixture(scope="module")
+def scenario_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("scenarios")
+
+
+@env_ids
+@settings(SETTINGS, max_examples=60)
+@given(data=st.data())
+def test_scenario_mapping_config_error_or_healthy_env(scenario_dir, env_id, data):
+    mapping = data.draw(scenario_mappings(), label="scenario")
+    path = scenario_dir / "generated.yaml"
+    path.write_text(yaml.safe_dump(mapping, allow_unicode=True), encoding="utf-8")
+    check_scenario_file(path, env_id)
+
+
+YAML_SNIPPETS = st.sampled_from([
+    "1", "-1", "0.5", "1e400", "-.inf", ".nan", "[1, 2]", "[2, 1]", "[1, 2, 3]", "[]", "{a: 1}", "null", "~", "true",
+    "'5'", "ee", "base", "!!binary AAAA", "!!python/object:os.system ls", "&a 1", "*a", "[", "}", "2001-01-01",
+    "0x10", "1_000", "'", "|\n  text", "- 1\n- 2", "\t1",
+])
+
+
+@env_ids
+@settings(SETTINGS, max_examples=60)
+@given(data=st.data())
+def test_scenario_text_config_error_or_healthy_env(scenario_dir, env_id, data):
+    """Broken YAML: lines of ``key: value`` from known and unknown keys and odd YAML, or free text."""
+    key = st.one_of(st.sampled_from(MISMATCH_KEYS + ("description", "overrides")), st.text(max_size=6))
+    line = st.builds(lambda k, v, sep: f"{k}{sep}{v}", key, st.one_of(YAML_SNIPPETS, st.text(max_size=8)),
+                     st.sampled_from([": ", ":", " : ", " "]))
+    text = data.draw(st.one_of(st.lists(line, max_size=4).map("\n".join), st.text(max_size=40)), label="text")
+    try:  # mixed key types are a known bug (test_scenario_with_mixed_key_types_raises_config_error)
+        parsed = yaml.safe_load(text)
+    except yaml.YAMLError:
+        parsed = None
+    if isinstance(parsed, dict):
+        assume(len({type(k) for k in parsed}) <= 1)
+        overrides = parsed.get("overrides")
+        assume(not isinstance(overrides, dict) or len({type(k) for k in overrides}) <= 1)
+    path = scenario_dir / "generated.yaml"
+    path.write_text(text, encoding="utf-8")
+    check_scenario_file(path, env_id)
+
+
+# ================================================================ known bugs (xfail, strict)
+@pytest.mark.xfail(strict=True, raises=(AssertionError, ConfigError, UnicodeDecodeError, pytest.fail.Exception),
+                   reason="BUG: load_yaml reads with Path.read_text(): a scenario file that is not UTF-8 raises "
+                          "UnicodeDecodeError instead of ConfigError naming the file")
+def test_scenario_not_utf8_raises_config_error(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(b"description: \xe9t\xe9\npayload_mass: 1\n")
+    with pytest.raises(ConfigError, match=re.escape(str(path))):
+        load_scenario(path, BASE_ID)
+
+
+@pytest.mark.xfail(strict=True, raises=(TypeError, pytest.fail.Exception),
+                   reason="BUG: load_scenario sorts unknown keys with sorted(): keys of mixed types (1: 2 and a: 3) "
+                          "raise TypeError ('<' not supported between 'str' and 'int') instead of ConfigError")
+@pytest.mark.parametrize("text", ["1: 2\na: 3\n", "overrides: {1: {}, a: {}}\n"], ids=["top", "overrides"])
+def test_scenario_with_mixed_key_types_raises_config_error(tmp_path, text):
+    path = tmp_path / "mixed.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(str(path))):
+        load_scenario(path, BASE_ID)
+
+
+@pytest.mark.xfail(strict=True, raises=(OverflowError, pytest.fail.Exception),
+                   reason="BUG: reset_noise_scale=inf passes the constructor's check (inf ≥ 0) and reset() then "
+                          "raises OverflowError from numpy's uniform(-inf, inf)")
+@env_ids
+def test_infinite_reset_noise_scale_is_rejected(env_id):
+    with pytest.raises(ValueError, match="reset_noise_scale"):
+        env_class(env_id)(wheel_model="ideal", reset_noise_scale=INF).reset(seed=0)
+
+
+@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception,
+                   reason="BUG: reward weights and divergence_penalty are not validated: NaN or inf gives a NaN "
+                          "reward with no error (inf·0 in the effort term of a zero action, NaN·anything)")
+@pytest.mark.parametrize("key", ["position_weight", "orientation_weight", "effort_weight", "divergence_penalty"])
+@pytest.mark.parametrize("value", [NAN, INF])
+def test_non_finite_reward_weights_are_rejected(key, value):
+    with pytest.raises(ValueError, match=key):
+        env_class(BASE_ID)(wheel_model="ideal", **{key: value})
+
+
+@pytest.mark.xfail(strict=True, raises=(pytest.fail.Exception, RuntimeWarning),
+                   reason="BUG: non-finite task parameters are accepted: setpoint (nan), setpoint_quat / "
+                          "tracking_quat with inf (normalised to NaN), tracking_height nan, arm_q nan give NaN "
+                          "observations at reset or a spurious divergence on every step; tracking_end, "
+                          "origin_tolerance, regulation_end nan silently disable the stage switches")
+@pytest.mark.parametrize("env_id, kwargs", [
+    (WB_ID, {"setpoint": (NAN, 0.0, 0.0)}),
+    (WB_ID, {"setpoint_quat": (INF, 0.0, 0.0, 0.0)}),
+    (WB_ID, {"tracking_quat": (INF, 0.0, 0.0, 0.0)}),
+    (WB_ID, {"tracking_height": NAN}),
+    (WB_ID, {"regulation_end": NAN}),
+    (BASE_ID, {"arm_q": (NAN, 0.0, 0.0, 0.0, 0.0)}),
+    (BASE_ID, {"tracking_end": NAN}),
+    (BASE_ID, {"origin_tolerance": NAN}),
+], ids=lambda v: next(iter(v)) if isinstance(v, dict) else v.removeprefix("omni_gym/"))
+def test_non_finite_task_parameters_are_rejected(env_id, kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        env_class(env_id)(wheel_model="ideal", **kwargs)
+
+
+@pytest.mark.xfail(strict=True, raises=(AssertionError, pytest.fail.Exception),
+                   reason="BUG: metadata['render_fps'] = int(round(1/dt)) is 0 once dt = frame_skip·physics_dt "
+                          "> 2 s (Gymnasium's render checker asserts render_fps > 0), and physics_dt=inf is "
+                          "accepted (inf > 0)")
+@pytest.mark.parametrize("kwargs", [{"physics_dt": 0.5}, {"frame_skip": 1000}, {"physics_dt": INF}],
+                         ids=lambda kw: "-".join(f"{k}={v}" for k, v in kw.items()))
+def test_render_fps_is_positive(kwargs):
+    try:
+        env = env_class(BASE_ID)(wheel_model="ideal", **kwargs)
+    except ValueError:
+        return
+    assert env.metadata["render_fps"] > 0
+
+
+@pytest.mark.xfail(strict=True, raises=(OverflowError, np.exceptions.ComplexWarning, pytest.fail.Exception),
+                   reason="BUG: _check_action catches only TypeError and ValueError from np.asarray: a Python int "
+                          "beyond the float range raises OverflowError; a complex action is cast to its real part "
+                          "(numpy ComplexWarning) instead of being refused")
+@pytest.mark.parametrize("kind", ["huge_int", "complex"])
+def test_unconvertible_action_raises_value_error(kind):
+    env = shared_env(BASE_ID, "ideal", "wrench")
+    env.reset(seed=0)
+    action = [10**400, 0, 0] if kind == "huge_int" else np.array([0.5 + 1j, 0, 0])
+    with pytest.raises(ValueError, match="action"):
+        env.step(action)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="BUG: action_delay has no upper bound and reset() allocates one array per delayed step: "
+                          "action_delay=10**9 is accepted and reset() needs ~100 GB (10**5 here: ~10 MB)")
+def test_huge_action_delay_is_rejected_or_cheap():
+    try:
+        env = env_class(BASE_ID)(wheel_model="ideal", action_delay=10**5)
+    except ValueError:
+        return
+    tracemalloc.start()
+    try:
+        env.reset(seed=0)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 1e6, f"reset allocated {peak / 1e6:.1f} MB for the delay buffer"
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="BUG: reset() never checks its observation against OBS_BOUND: large obs_noise_std or "
+                          "reset_noise_scale give a reset observation outside observation_space (and every "
+                          "step then reports diverged=True)")
+@pytest.mark.parametrize("kwargs", [{"obs_noise_std": 1e5}, {"reset_noise_scale": 1e6}],
+                         ids=lambda kw: next(iter(kw)))
+def test_large_noise_keeps_reset_observation_in_space(kwargs):
+    try:
+        env = env_class(BASE_ID)(wheel_model="ideal", **kwargs)
+    except ValueError:
+        return
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs), f"max |obs| = {np.abs(obs).max():.3g}"
+
+
+class _Timeout(Exception):
+    pass
+
+
+@pytest.mark.xfail(strict=True, raises=_Timeout,
+                   reason="BUG: physics_dt has no lower bound and the rollers plant settles for 0.2 s of "
+                          "simulated time at construction: physics_dt=1e-300 loops forever in "
+                          "YoubotPlant._settle (round(0.2/1e-300) mj_steps)")
+def test_tiny_physics_dt_is_rejected_or_quick():
+    def on_alarm(signum, frame):
+        raise _Timeout
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, 3.0)
+    try:
+        env_class(BASE_ID)(wheel_model="rollers", physics_dt=1e-300)
+    except ValueError:
+        pass
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
