@@ -9,7 +9,9 @@ The baseline always sees the raw observation of the wrapped env, so an observati
 *outside* this wrapper (SB3's VecNormalize, Gymnasium's NormalizeObservation) changes only what the
 learner sees. With ``append_baseline_action=True`` the baseline's action is appended to the
 observation, so the learner knows what it is correcting. ``info["baseline_action"]`` and
-``info["residual"]`` report both parts of every step.
+``info["residual"]`` report both parts of every step. With ``observation_keys`` (names of the env's
+``observation_structure``, e.g. ``["pose_error", "velocity_error"]``) the learner sees only those
+entries (and the baseline action); the baseline still gets the whole observation.
 """
 
 from __future__ import annotations
@@ -43,12 +45,29 @@ def _check_residual(action: Any, shape: tuple[int, ...], noun: str = "residual a
     return r
 
 
-def _obs_space(base: spaces.Box, n_act: int, append: bool) -> spaces.Box:
-    if not append:
-        return base
-    low = np.concatenate([base.low, -np.ones(n_act)]).astype(base.dtype)
-    high = np.concatenate([base.high, np.ones(n_act)]).astype(base.dtype)
-    return spaces.Box(low, high, dtype=base.dtype)
+def _obs_index(structure: dict[str, int] | None, keys: Any) -> np.ndarray | None:
+    """Indices of the named parts of the observation (None: all of it)."""
+    if keys is None:
+        return None
+    if structure is None:
+        raise ValueError("observation_keys needs an omni_gym env (with an observation_structure)")
+    if isinstance(keys, str) or not all(isinstance(k, str) for k in keys) or not keys:
+        raise ValueError(f"observation_keys must be a non-empty list of names; got {keys!r}")
+    starts, start = {}, 0
+    for name, size in structure.items():
+        starts[name] = (start, size)
+        start += size
+    unknown = [k for k in keys if k not in starts]
+    if unknown:
+        raise ValueError(f"unknown observation_keys {unknown}; valid: {', '.join(structure)}")
+    return np.concatenate([np.arange(starts[k][0], starts[k][0] + starts[k][1]) for k in keys])
+
+
+def _obs_space(base: spaces.Box, n_act: int, append: bool, index: np.ndarray | None = None) -> spaces.Box:
+    low, high = (base.low, base.high) if index is None else (base.low[index], base.high[index])
+    if append:
+        low, high = np.concatenate([low, -np.ones(n_act)]), np.concatenate([high, np.ones(n_act)])
+    return spaces.Box(low.astype(base.dtype), high.astype(base.dtype), dtype=base.dtype)
 
 
 class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -64,13 +83,16 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         residual_penalty: β in an extra reward term ``reward_residual`` = −β·mean(r²), which keeps
             the correction at zero unless it pays (reported in ``info``, so the ``reward_*`` terms
             still sum to the reward).
+        observation_keys: parts of the env's ``observation_structure`` the learner sees (default all).
     """
 
     def __init__(self, env: gym.Env, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
-                 append_baseline_action: bool = True, residual_penalty: float = 0.0) -> None:
+                 append_baseline_action: bool = True, residual_penalty: float = 0.0,
+                 observation_keys: list[str] | None = None) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, baseline=baseline, alpha=alpha,
                                                  append_baseline_action=append_baseline_action,
-                                                 residual_penalty=residual_penalty)
+                                                 residual_penalty=residual_penalty,
+                                                 observation_keys=observation_keys)
         gym.Wrapper.__init__(self, env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -84,7 +106,8 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.append_baseline_action = bool(append_baseline_action)
         n_act = env.action_space.shape[0]
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
-        self.observation_space = _obs_space(env.observation_space, n_act, self.append_baseline_action)
+        self._index = _obs_index(getattr(env.unwrapped, "observation_structure", None), observation_keys)
+        self.observation_space = _obs_space(env.observation_space, n_act, self.append_baseline_action, self._index)
         self._base_action = np.zeros(n_act)
 
     def _baseline(self, obs: np.ndarray) -> np.ndarray:
@@ -94,9 +117,10 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         self._base_action = self._baseline(obs)
+        seen = obs if self._index is None else obs[self._index]
         if self.append_baseline_action:
-            return np.concatenate([obs, self._base_action]).astype(self.observation_space.dtype)
-        return obs
+            return np.concatenate([seen, self._base_action]).astype(self.observation_space.dtype)
+        return seen
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
@@ -120,7 +144,8 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
     """The same on a Gymnasium vector env: one batched baseline call per step for all sub-envs."""
 
     def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
-                 append_baseline_action: bool = True, residual_penalty: float = 0.0) -> None:
+                 append_baseline_action: bool = True, residual_penalty: float = 0.0,
+                 observation_keys: list[str] | None = None) -> None:
         super().__init__(env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -135,8 +160,13 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         n_act = env.single_action_space.shape[0]
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
+        template = getattr(env.unwrapped, "env", None)  # omni_gym's batched env: its single-env template
+        if template is None and getattr(env, "envs", None):
+            template = env.envs[0]
+        structure = getattr(getattr(template, "unwrapped", template), "observation_structure", None)
+        self._index = _obs_index(structure, observation_keys)
         self.single_observation_space = _obs_space(env.single_observation_space, n_act,
-                                                   self.append_baseline_action)
+                                                   self.append_baseline_action, self._index)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, env.num_envs)
         self._base_action = np.zeros((env.num_envs, n_act))
 
@@ -145,9 +175,10 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
             self._base_action = np.zeros((self.num_envs, self.single_action_space.shape[0]))
         else:
             self._base_action = np.asarray(self.baseline(obs), dtype=np.float64)
+        seen = obs if self._index is None else obs[:, self._index]
         if self.append_baseline_action:
-            return np.concatenate([obs, self._base_action], axis=1).astype(self.single_observation_space.dtype)
-        return obs
+            return np.concatenate([seen, self._base_action], axis=1).astype(self.single_observation_space.dtype)
+        return seen
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
@@ -165,12 +196,15 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
             penalty = -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1]
             info["reward_residual"], info["_reward_residual"] = penalty, np.ones(self.num_envs, dtype=bool)
             reward = reward + penalty
-        if self.append_baseline_action and "final_obs" in info:
+        if (self.append_baseline_action or self._index is not None) and "final_obs" in info:
             # same-step autoreset: the last observations of finished episodes, in this wrapper's space
             final = info["final_obs"].copy()
             for i in np.flatnonzero(info["_final_obs"]):
                 last = np.asarray(final[i])
-                base_i = np.zeros(self._base_action.shape[1]) if self.baseline is None else self.baseline(last)
-                final[i] = np.concatenate([last, base_i]).astype(self.single_observation_space.dtype)
+                seen = last if self._index is None else last[self._index]
+                if self.append_baseline_action:
+                    base_i = np.zeros(self._base_action.shape[1]) if self.baseline is None else self.baseline(last)
+                    seen = np.concatenate([seen, base_i])
+                final[i] = seen.astype(self.single_observation_space.dtype)
             info["final_obs"] = final
         return self._augment(obs), reward, terminated, truncated, info

@@ -295,3 +295,38 @@ def test_wrapped_spec_can_be_remade():
 
 def test_registered_ids_cover_both_envs():
     assert set(N_OBS) == set(omni_gym.ENV_IDS)
+
+
+# ============================================================================ observation_keys
+def test_observation_keys_select_what_the_learner_sees():
+    base = gym.make("omni_gym/YoubotBaseTracking-v0", wheel_model="ideal")
+    env = ResidualWrapper(base, observation_keys=["pose_error", "velocity_error"])
+    full = ResidualWrapper(gym.make("omni_gym/YoubotBaseTracking-v0", wheel_model="ideal"))
+    obs, _ = env.reset(seed=1)
+    obs_full, _ = full.reset(seed=1)
+    assert env.observation_space.shape == (9,) and env.observation_space.contains(obs)
+    np.testing.assert_array_equal(obs[:6], obs_full[22:28])  # pose_error, velocity_error
+    np.testing.assert_array_equal(obs[6:], obs_full[28:])  # the baseline action, from the full observation
+    r = np.full(3, 0.1)
+    for _ in range(3):
+        o, *_ = env.step(r)
+        o_full, *_ = full.step(r)
+    np.testing.assert_array_equal(o, np.concatenate([o_full[22:28], o_full[28:]]))
+
+
+def test_observation_keys_vector_wrapper_and_final_obs():
+    venv = gym.make_vec("omni_gym/YoubotBaseTracking-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        wheel_model="ideal", autoreset_mode="same_step", episode_duration=0.03)
+    env = ResidualVectorWrapper(venv, observation_keys=["pose_error"])
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (2, 6) and env.single_observation_space.shape == (6,)
+    for _ in range(3):
+        obs, _, _, truncated, info = env.step(np.zeros((2, 3)))
+    assert truncated.all() and all(f.shape == (6,) for f in info["final_obs"])
+
+
+@pytest.mark.parametrize("keys, match", [(["pose"], "unknown observation_keys"), ("pose_error", "list of names"),
+                                         ([], "list of names")])
+def test_observation_keys_bad_names(keys, match):
+    with pytest.raises(ValueError, match=match):
+        ResidualWrapper(gym.make("omni_gym/YoubotBaseTracking-v0", wheel_model="ideal"), observation_keys=keys)
