@@ -21,6 +21,8 @@ import shlex
 import signal
 import sys
 import time
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -95,11 +97,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     latest = _latest_checkpoint(out) if args.resume else None
     if args.resume and latest is None:
-        print(f"error: --resume: no checkpoint in {out / 'checkpoints'}", file=sys.stderr)
+        print(f"error: --resume: no complete checkpoint in {out / 'checkpoints'}", file=sys.stderr)
         return 2
     if latest and cfg.normalize and not latest[1].is_file():
         print(f"error: --resume: checkpoint {latest[0].name} has no normaliser {latest[1].name}; "
-              "resuming would pair the trained policy with fresh observation statistics", file=sys.stderr)
+              "resuming would pair the trained policy with fresh observation statistics (if that save was cut "
+              "short, remove the checkpoint's files to resume from the one before)", file=sys.stderr)
         return 2
     resolved = cfg.to_dict()
     resolved["scenario_kwargs"] = load_scenario(cfg.scenario, cfg.env_id)  # for the record
@@ -219,13 +222,52 @@ def _raise_interrupt(signum, frame) -> None:
 
 
 def _latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
-    """(model, vecnormalize, steps) of the newest checkpoint, or None (the normaliser may be absent)."""
-    ckpts = sorted((out / "checkpoints").glob("rl_model_*_steps.zip"),
-                   key=lambda p: int(p.stem.split("_")[-2]))
-    if not ckpts:
-        return None
-    steps = int(ckpts[-1].stem.split("_")[-2])
-    return ckpts[-1], out / "checkpoints" / f"rl_model_vecnormalize_{steps}_steps.pkl", steps
+    """(model, vecnormalize, steps) of the newest checkpoint not cut short, or None.
+
+    SB3's CheckpointCallback writes the model zip, the replay buffer (SAC/TD3), then the normaliser; a
+    run killed during those writes (SIGKILL: no handler runs) leaves a truncated file and none of the
+    later ones. A checkpoint is taken as cut short, and skipped with a note on stderr, when its zip is
+    not a whole model zip or its replay buffer or normaliser is there but not a whole pickle. The
+    normaliser may be absent (``main`` refuses to resume without it when the config normalizes: a
+    missing file alone does not tell a cut-short save from a deleted file); the replay buffer is optional.
+    """
+    folder = out / "checkpoints"
+    ckpts = sorted(folder.glob("rl_model_[0-9]*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
+    for model in reversed(ckpts):
+        steps = int(model.stem.split("_")[-2])
+        norm = folder / f"rl_model_vecnormalize_{steps}_steps.pkl"
+        replay = folder / f"rl_model_replay_buffer_{steps}_steps.pkl"
+        if not _whole_model_zip(model):
+            cut: str | None = f"{model.name} is not a whole SB3 model zip"
+        else:
+            torn = [f.name for f in (replay, norm) if f.is_file() and not _whole_pickle(f)]
+            cut = f"{torn[0]} is not a whole pickle" if torn else None
+        if cut is None:
+            return model, norm, steps
+        print(f"note: --resume: skipping the checkpoint at {steps} steps, cut short: {cut}", file=sys.stderr)
+    return None
+
+
+def _whole_model_zip(path: Path) -> bool:
+    """True if ``path`` is a readable SB3 model zip: its central directory lists SB3's ``data`` entry and every
+    entry passes its CRC check. (``zipfile.is_zipfile`` is not enough: the torch ``.pth`` entries are zips
+    themselves, so a model zip cut after one of them still ends in a valid end-of-archive record.)"""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "data" in z.namelist() and z.testzip() is None
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, zlib.error):
+        return False
+
+
+def _whole_pickle(path: Path) -> bool:
+    """True if ``path`` ends with pickle's STOP opcode (every whole pickle does; a file cut at a random byte
+    does 1 time in 256, and then fails to load as before)."""
+    with path.open("rb") as f:
+        f.seek(0, 2)
+        if f.tell() == 0:
+            return False
+        f.seek(-1, 2)
+        return f.read(1) == b"."
 
 
 if __name__ == "__main__":

@@ -29,19 +29,34 @@ class ConfigError(ValueError):
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping, with errors that name the file."""
+    """Read a UTF-8 YAML mapping with string keys, with errors that name the file."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark is fine
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start}: {err.object[err.start:err.end]!r}); "
+                          "save the file as UTF-8") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    _check_keys(data, path, "the top level")
     return data
+
+
+def _check_keys(mapping: dict[Any, Any], path: Path, where: str) -> None:
+    """Keys of a config mapping are strings: ``1: 2`` or ``true: x`` is a mistake, and names must sort."""
+    bad = [k for k in mapping if not isinstance(k, str)]
+    if bad:
+        raise ConfigError(f"{path}: keys at {where} must be strings; got {bad[0]!r} ({type(bad[0]).__name__})")
 
 
 def scenario_names(config_dir: Path = CONFIG_DIR) -> list[str]:
@@ -72,12 +87,14 @@ def load_scenario(name_or_path: str | Path, env_id: str, config_dir: Path = CONF
     overrides = data.pop("overrides", None) or {}
     if not isinstance(overrides, dict):
         raise ConfigError(f"{p}: overrides must map env ids to arguments")
+    _check_keys(overrides, p, "overrides")
     bad_ids = sorted(set(overrides) - set(omni_gym.ENV_IDS))
     if bad_ids:
         raise ConfigError(f"{p}: overrides for unknown env id(s) {bad_ids}")
     for eid, extra in overrides.items():
         if not isinstance(extra, dict):
             raise ConfigError(f"{p}: overrides[{eid!r}] must be a mapping")
+        _check_keys(extra, p, f"overrides[{eid!r}]")
         merged = {**data, **extra}
         try:
             Mismatch.from_kwargs(merged, has_arm="WholeBody" in eid)
@@ -159,10 +176,11 @@ class TrainConfig:
         for key in ("policy_kwargs", "hyperparams", "env_kwargs", "wrapper_kwargs"):
             if not isinstance(getattr(self, key), dict):
                 raise ConfigError(f"{source}: {key} must be a mapping")
-        bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action", "residual_penalty"})
+        bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action", "residual_penalty",
+                                                 "observation_keys"})
         if bad:
             raise ConfigError(f"{source}: unknown wrapper_kwargs {bad}; valid: alpha, append_baseline_action, "
-                              "residual_penalty")
+                              "residual_penalty, observation_keys")
         for key in ("alpha", "residual_penalty"):
             v = self.wrapper_kwargs.get(key, 0.0)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:

@@ -17,9 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from omni_gym._checks import check_number, check_vector
 from omni_gym.robot.mjcf import quat_mul
 
 __all__ = [
+    "MAX_TARGET_DISTANCE",
     "BaseReference",
     "BaseTrackingTask",
     "EEReference",
@@ -30,6 +32,10 @@ __all__ = [
     "quat_errors",
     "wrap_angle",
 ]
+
+
+MAX_TARGET_DISTANCE = 1000.0
+"""Largest |entry| of a whole-body setpoint and of the tracking height (m)."""
 
 
 def wrap_angle(a: float) -> float:
@@ -101,10 +107,8 @@ class BaseTrackingTask:
     """
 
     def __init__(self, tracking_end: float = 25.0, origin_tolerance: float = 0.005) -> None:
-        if tracking_end < 0 or origin_tolerance <= 0:
-            raise ValueError("tracking_end must be ≥ 0 and origin_tolerance > 0")
-        self.tracking_end = float(tracking_end)
-        self.origin_tolerance = float(origin_tolerance)
+        self.tracking_end = check_number("tracking_end", tracking_end, low=0.0, unit="s")
+        self.origin_tolerance = check_number("origin_tolerance", origin_tolerance, low=0.0, low_open=True, unit="m")
         self.stage = 1
 
     def reset(self) -> None:
@@ -180,6 +184,10 @@ class WholeBodyTask:
     1. t ≤ ``regulation_end`` (15 s): setpoint p = [5, 3, 0.4] m, θ = [0.7065, 0, 0.7065, 0]
        (normalised: 90° about y, the tool pointing forward).
     2. Then the lemniscate p = [4 + 2 sin(t/2), 4 + sin t, 0.4] with θ = [1, 0, 0, 0].
+
+    Every parameter must be finite; the setpoint's entries and the tracking height must lie within
+    ±``MAX_TARGET_DISTANCE`` (1000 m), which keeps the reference and the errors in the observation far
+    inside its bound. The quaternions are normalised (not all zero).
     """
 
     def __init__(
@@ -190,20 +198,25 @@ class WholeBodyTask:
         tracking_height: float = 0.4,
         tracking_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
     ) -> None:
-        self.setpoint = np.asarray(setpoint, dtype=float)
-        self.setpoint_quat = self._unit(setpoint_quat)
-        self.regulation_end = float(regulation_end)
-        self.tracking_height = float(tracking_height)
-        self.tracking_quat = self._unit(tracking_quat)
-        if self.setpoint.shape != (3,):
-            raise ValueError(f"setpoint must have 3 entries, got {setpoint}")
+        self.setpoint = check_vector("setpoint", setpoint, 3, bound=MAX_TARGET_DISTANCE, unit="m")
+        self.setpoint_quat = self._unit("setpoint_quat", setpoint_quat)
+        self.regulation_end = check_number("regulation_end", regulation_end, unit="s")
+        self.tracking_height = check_number("tracking_height", tracking_height, low=-MAX_TARGET_DISTANCE,
+                                            high=MAX_TARGET_DISTANCE, unit="m")
+        self.tracking_quat = self._unit("tracking_quat", tracking_quat)
 
     @staticmethod
-    def _unit(q: tuple[float, ...]) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
-        if q.shape != (4,) or not np.linalg.norm(q) > 0:
-            raise ValueError(f"a quaternion needs 4 entries, not all zero; got {q}")
-        return q / np.linalg.norm(q)
+    def _unit(name: str, q: Sequence[float]) -> np.ndarray:
+        """The unit quaternion along ``q`` (4 finite entries, not all zero), or ValueError naming ``name``."""
+        try:
+            a = check_vector(name, q, 4)
+        except ValueError:
+            raise ValueError(f"{name} must be a quaternion: 4 finite numbers, not all zero; got {q!r}") from None
+        scale = np.abs(a).max()
+        if not scale > 0:
+            raise ValueError(f"{name} must be a quaternion: 4 finite numbers, not all zero; got {q!r}")
+        a = a / scale  # no overflow in the norm of huge entries
+        return a / np.linalg.norm(a)
 
     def reset(self) -> None:
         pass

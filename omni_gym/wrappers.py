@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from omni_gym._checks import as_real_array
 from omni_gym.control import BaselinePolicy, make_baseline
 
 __all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
@@ -36,9 +37,7 @@ def _check_alpha(alpha: float) -> float:
 
 def _check_residual(action: Any, shape: tuple[int, ...], noun: str = "residual action") -> np.ndarray:
     """The residual as float64, or a ValueError naming the wrong shape or the non-finite entries."""
-    r = np.asarray(action, dtype=np.float64)
-    if r.shape != shape:
-        raise ValueError(f"{noun} has shape {r.shape}; expected {shape}")
+    r = as_real_array(action, noun, shape)
     if not np.isfinite(r).all():
         bad = np.argwhere(~np.isfinite(r)).tolist()
         raise ValueError(f"{noun} has non-finite entries at indices {bad}")

@@ -13,8 +13,10 @@ What the code documents, and what is checked here for generated input:
 - scenario files (``omni_gym.config.load_scenario``): anything invalid raises ``ConfigError`` naming the
   file; anything accepted builds an env that runs as above.
 
-Bugs found (each an ``xfail(strict=True)`` test at the end of the file, with the exact reproducer; the
-generators above leave those inputs out, see :func:`known_bug`, so that the properties test the rest).
+Bugs found (each fixed; a regression test at the end of the file holds the exact reproducer, and the
+generators above now cover those inputs too): scenario files not in UTF-8, scenario keys of mixed types,
+non-finite reset noise, reward weights and task parameters, render_fps 0 for long control periods, unbounded
+physics_dt, action_delay and noise, and actions numpy cannot convert cleanly (huge ints, complex, strings).
 
 Examples are few (``max_examples`` 25-60) and one env per test function and parameter set is built and
 reused (reset to the same seed before each example), so the file runs in about 20 s.
@@ -28,20 +30,20 @@ import signal
 import tracemalloc
 from functools import cache
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
 from gymnasium.envs.registration import load_env_creator
-from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import array_shapes, arrays, from_dtype
 
 import omni_gym  # noqa: F401  (registers the environments)
 from omni_gym.config import ConfigError, load_scenario
-from omni_gym.envs.mismatch import MISMATCH_KEYS
+from omni_gym.envs.mismatch import MAX_ACTION_DELAY, MAX_OBS_NOISE_STD, MISMATCH_KEYS
+from omni_gym.envs.youbot_env import MAX_RESET_NOISE_SCALE, PHYSICS_DT_RANGE
 
 pytestmark = pytest.mark.filterwarnings("error")
 
@@ -109,7 +111,7 @@ def finite_actions(n: int) -> st.SearchStrategy:
             **({"min_value": -_F64_MAX, "max_value": _F64_MAX} if dt is np.longdouble else {})))),
         int_dtypes.flatmap(lambda dt: arrays(dt, n)),
         st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=n, max_size=n),
-        # Python ints beyond the float range are a known bug (test_unconvertible_action_raises_value_error)
+        # (Python ints beyond the float range raise ValueError: test_unconvertible_action_raises_value_error)
         st.lists(st.integers(-(2**64), 2**64), min_size=n, max_size=n),
     )
 
@@ -288,36 +290,6 @@ TASK_KWARGS: dict[str, dict[str, st.SearchStrategy]] = {
 }
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _non_finite(v: Any) -> bool:
-    return _is_number(v) and not math.isfinite(v)
-
-
-def _has_non_finite(v: Any) -> bool:
-    return isinstance(v, (tuple, list)) and any(_non_finite(x) for x in v)
-
-
-def known_bug(kwargs: dict[str, Any]) -> str | None:
-    """The xfail test below that ``kwargs`` would run into, or None: the properties leave those inputs out."""
-    for key in ("position_weight", "orientation_weight", "effort_weight", "divergence_penalty"):
-        if _non_finite(kwargs.get(key)):
-            return "test_non_finite_reward_weights_are_rejected"
-    if _non_finite(kwargs.get("reset_noise_scale")):
-        return "test_infinite_reset_noise_scale_is_rejected"
-    dt, fs = kwargs.get("physics_dt", 0.002), kwargs.get("frame_skip", 5)
-    if isinstance(dt, (int, float)) and isinstance(fs, int) and dt > 0 and fs >= 1 and not fs * dt <= 2.0:
-        return "test_render_fps_is_positive"
-    for key in ("setpoint", "setpoint_quat", "tracking_quat", "arm_q"):
-        if _has_non_finite(kwargs.get(key)):
-            return "test_non_finite_task_parameters_are_rejected"
-    if _non_finite(kwargs.get("tracking_height")):
-        return "test_non_finite_task_parameters_are_rejected"
-    return None
-
-
 def run_episode_start(env: gym.Env, steps: int = 5, seed: int = 0) -> None:
     """reset and a few random in-box steps, each checked; stops at the end of the episode."""
     obs, info = env.reset(seed=seed)
@@ -340,7 +312,6 @@ def test_env_kwargs_clear_error_or_healthy_env(env_id, data):
     names = data.draw(st.lists(st.sampled_from(sorted(pool)), max_size=3, unique=True), label="arguments")
     kwargs = {name: data.draw(pool[name], label=name) for name in names}
     kwargs.setdefault("wheel_model", "ideal")  # the cheap plant unless drawn
-    assume(known_bug(kwargs) is None)
     try:
         env = env_class(env_id)(**kwargs)
     except (ValueError, TypeError) as err:
@@ -370,7 +341,8 @@ def mismatch_mappings() -> st.SearchStrategy:
 
 def scenario_mappings() -> st.SearchStrategy:
     """Scenario files as mappings: mismatch keys (or not) with any YAML value, a description and overrides
-    per env id (known, unknown or malformed). Keys are strings (mixed key types: a known bug)."""
+    per env id (known, unknown or malformed). Keys are strings here; the text test below also writes keys of
+    other and mixed types."""
     overrides = st.one_of(st.dictionaries(st.sampled_from(ENV_IDS + ["omni_gym/Nope-v0"]), mismatch_mappings(),
                                           max_size=2),
                           yaml_values())
@@ -426,115 +398,129 @@ def test_scenario_text_config_error_or_healthy_env(scenario_dir, env_id, data):
     line = st.builds(lambda k, v, sep: f"{k}{sep}{v}", key, st.one_of(YAML_SNIPPETS, st.text(max_size=8)),
                      st.sampled_from([": ", ":", " : ", " "]))
     text = data.draw(st.one_of(st.lists(line, max_size=4).map("\n".join), st.text(max_size=40)), label="text")
-    try:  # mixed key types are a known bug (test_scenario_with_mixed_key_types_raises_config_error)
-        parsed = yaml.safe_load(text)
-    except yaml.YAMLError:
-        parsed = None
-    if isinstance(parsed, dict):
-        assume(len({type(k) for k in parsed}) <= 1)
-        overrides = parsed.get("overrides")
-        assume(not isinstance(overrides, dict) or len({type(k) for k in overrides}) <= 1)
     path = scenario_dir / "generated.yaml"
     path.write_text(text, encoding="utf-8")
     check_scenario_file(path, env_id)
 
 
-# ================================================================ known bugs (xfail, strict)
-@pytest.mark.xfail(strict=True, raises=(AssertionError, ConfigError, UnicodeDecodeError, pytest.fail.Exception),
-                   reason="BUG: load_yaml reads with Path.read_text(): a scenario file that is not UTF-8 raises "
-                          "UnicodeDecodeError instead of ConfigError naming the file")
+# ============================================ regressions: the bugs these properties found (now fixed)
 def test_scenario_not_utf8_raises_config_error(tmp_path):
+    """load_yaml read with Path.read_text(): a file that is not UTF-8 raised UnicodeDecodeError."""
     path = tmp_path / "latin1.yaml"
     path.write_bytes(b"description: \xe9t\xe9\npayload_mass: 1\n")
-    with pytest.raises(ConfigError, match=re.escape(str(path))):
+    with pytest.raises(ConfigError, match=re.escape(str(path)) + ".*UTF-8"):
         load_scenario(path, BASE_ID)
 
 
-@pytest.mark.xfail(strict=True, raises=(TypeError, pytest.fail.Exception),
-                   reason="BUG: load_scenario sorts unknown keys with sorted(): keys of mixed types (1: 2 and a: 3) "
-                          "raise TypeError ('<' not supported between 'str' and 'int') instead of ConfigError")
-@pytest.mark.parametrize("text", ["1: 2\na: 3\n", "overrides: {1: {}, a: {}}\n"], ids=["top", "overrides"])
+@pytest.mark.parametrize("text", ["1: 2\na: 3\n", "overrides: {1: {}, a: {}}\n",
+                                  "overrides: {omni_gym/YoubotBaseTracking-v0: {1: 2, a: 3}}\n"],
+                         ids=["top", "overrides", "override-arguments"])
 def test_scenario_with_mixed_key_types_raises_config_error(tmp_path, text):
+    """load_scenario sorted the unknown keys: keys of mixed types raised TypeError ('<' not supported)."""
     path = tmp_path / "mixed.yaml"
     path.write_text(text)
-    with pytest.raises(ConfigError, match=re.escape(str(path))):
+    with pytest.raises(ConfigError, match=re.escape(str(path)) + ".*must be strings"):
         load_scenario(path, BASE_ID)
 
 
-@pytest.mark.xfail(strict=True, raises=(OverflowError, pytest.fail.Exception),
-                   reason="BUG: reset_noise_scale=inf passes the constructor's check (inf ≥ 0) and reset() then "
-                          "raises OverflowError from numpy's uniform(-inf, inf)")
 @env_ids
 def test_infinite_reset_noise_scale_is_rejected(env_id):
+    """reset_noise_scale=inf passed the check (inf ≥ 0) and reset() raised OverflowError in uniform(-inf, inf)."""
     with pytest.raises(ValueError, match="reset_noise_scale"):
-        env_class(env_id)(wheel_model="ideal", reset_noise_scale=INF).reset(seed=0)
+        env_class(env_id)(wheel_model="ideal", reset_noise_scale=INF)
 
 
-@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception,
-                   reason="BUG: reward weights and divergence_penalty are not validated: NaN or inf gives a NaN "
-                          "reward with no error (inf·0 in the effort term of a zero action, NaN·anything)")
+@env_ids
 @pytest.mark.parametrize("key", ["position_weight", "orientation_weight", "effort_weight", "divergence_penalty"])
-@pytest.mark.parametrize("value", [NAN, INF])
-def test_non_finite_reward_weights_are_rejected(key, value):
+@pytest.mark.parametrize("value", [NAN, INF, -INF, "1", True, None])
+def test_non_finite_reward_weights_are_rejected(env_id, key, value):
+    """The weights were not checked: NaN or inf gave NaN rewards (inf·0 in the effort of a zero action)."""
     with pytest.raises(ValueError, match=key):
-        env_class(BASE_ID)(wheel_model="ideal", **{key: value})
+        env_class(env_id)(wheel_model="ideal", **{key: value})
 
 
-@pytest.mark.xfail(strict=True, raises=(pytest.fail.Exception, RuntimeWarning),
-                   reason="BUG: non-finite task parameters are accepted: setpoint (nan), setpoint_quat / "
-                          "tracking_quat with inf (normalised to NaN), tracking_height nan, arm_q nan give NaN "
-                          "observations at reset or a spurious divergence on every step; tracking_end, "
-                          "origin_tolerance, regulation_end nan silently disable the stage switches")
+@env_ids
+@pytest.mark.parametrize("key", ["position_weight", "orientation_weight", "effort_weight", "divergence_penalty"])
+def test_negative_reward_weights_are_allowed(env_id, key):
+    """Weights are any finite number (the documented semantics): a negative one is taken as given."""
+    env = env_class(env_id)(wheel_model="ideal", **{key: -2.0})
+    assert getattr(env, key) == -2.0
+
+
 @pytest.mark.parametrize("env_id, kwargs", [
     (WB_ID, {"setpoint": (NAN, 0.0, 0.0)}),
+    (WB_ID, {"setpoint": (1e5, 0.0, 0.0)}),  # beyond ±1000 m: the reference would leave the observation bound
+    (WB_ID, {"setpoint": "abc"}),
     (WB_ID, {"setpoint_quat": (INF, 0.0, 0.0, 0.0)}),
+    (WB_ID, {"setpoint_quat": (0.0, 0.0, 0.0, 0.0)}),
     (WB_ID, {"tracking_quat": (INF, 0.0, 0.0, 0.0)}),
+    (WB_ID, {"tracking_quat": (1.0, 0.0, 0.0)}),
     (WB_ID, {"tracking_height": NAN}),
+    (WB_ID, {"tracking_height": "1"}),
     (WB_ID, {"regulation_end": NAN}),
     (BASE_ID, {"arm_q": (NAN, 0.0, 0.0, 0.0, 0.0)}),
+    (BASE_ID, {"arm_q": (0.0, 0.0)}),
     (BASE_ID, {"tracking_end": NAN}),
+    (BASE_ID, {"tracking_end": "25"}),
     (BASE_ID, {"origin_tolerance": NAN}),
-], ids=lambda v: next(iter(v)) if isinstance(v, dict) else v.removeprefix("omni_gym/"))
+    (BASE_ID, {"origin_tolerance": INF}),
+], ids=lambda v: "-".join(f"{k}={w}" for k, w in v.items()) if isinstance(v, dict) else v.removeprefix("omni_gym/"))
 def test_non_finite_task_parameters_are_rejected(env_id, kwargs):
+    """Non-finite task parameters were accepted: NaN observations at reset, a spurious divergence on every
+    step, or (tracking_end, origin_tolerance, regulation_end NaN) stage switches silently disabled."""
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         env_class(env_id)(wheel_model="ideal", **kwargs)
 
 
-@pytest.mark.xfail(strict=True, raises=(AssertionError, pytest.fail.Exception),
-                   reason="BUG: metadata['render_fps'] = int(round(1/dt)) is 0 once dt = frame_skip·physics_dt "
-                          "> 2 s (Gymnasium's render checker asserts render_fps > 0), and physics_dt=inf is "
-                          "accepted (inf > 0)")
-@pytest.mark.parametrize("kwargs", [{"physics_dt": 0.5}, {"frame_skip": 1000}, {"physics_dt": INF}],
-                         ids=lambda kw: "-".join(f"{k}={v}" for k, v in kw.items()))
-def test_render_fps_is_positive(kwargs):
-    try:
-        env = env_class(BASE_ID)(wheel_model="ideal", **kwargs)
-    except ValueError:
-        return
-    assert env.metadata["render_fps"] > 0
+def test_huge_quaternion_entries_are_normalised():
+    """Finite but huge quaternion entries: normalised without overflow in the norm."""
+    env = env_class(WB_ID)(wheel_model="ideal", setpoint_quat=(1e300, 0.0, 1e300, 0.0))
+    np.testing.assert_allclose(env.task.setpoint_quat, [math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0])
 
 
-@pytest.mark.xfail(strict=True, raises=(OverflowError, np.exceptions.ComplexWarning, pytest.fail.Exception),
-                   reason="BUG: _check_action catches only TypeError and ValueError from np.asarray: a Python int "
-                          "beyond the float range raises OverflowError; a complex action is cast to its real part "
-                          "(numpy ComplexWarning) instead of being refused")
-@pytest.mark.parametrize("kind", ["huge_int", "complex"])
+@pytest.mark.parametrize("kwargs", [{"physics_dt": 0.5}, {"physics_dt": INF}, {"physics_dt": NAN},
+                                    {"physics_dt": "0.002"}, {"physics_dt": True}, {"frame_skip": True},
+                                    {"episode_duration": "30"}, {"episode_duration": NAN}],
+                         ids=lambda kw: "-".join(f"{k}={v!r}" for k, v in kw.items()))
+def test_bad_timing_arguments_raise_naming_them(kwargs):
+    """physics_dt=inf was accepted; a string physics_dt or episode_duration gave "'>' not supported"; frame_skip
+    True was taken as 1."""
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        env_class(BASE_ID)(wheel_model="ideal", **kwargs)
+
+
+@pytest.mark.parametrize("frame_skip, fps", [(1000, 1), (333, 2), (5, 100), (1, 500)])
+def test_render_fps_is_positive(frame_skip, fps):
+    """render_fps = round(1/dt) was 0 once the control period passed 2 s (Gymnasium's checker needs > 0)."""
+    env = env_class(BASE_ID)(wheel_model="ideal", frame_skip=frame_skip)
+    assert env.metadata["render_fps"] == fps
+
+
+@pytest.mark.parametrize("kind", ["huge_int", "complex", "complex_list", "numeric_strings", "numeric_string_mixed",
+                                  "bytes_array"])
 def test_unconvertible_action_raises_value_error(kind):
+    """np.asarray's OverflowError (a Python int beyond the float range) escaped _check_action; complex actions
+    were cast to their real part (ComplexWarning) and numeric strings ("0.5") were parsed."""
     env = shared_env(BASE_ID, "ideal", "wrench")
     env.reset(seed=0)
-    action = [10**400, 0, 0] if kind == "huge_int" else np.array([0.5 + 1j, 0, 0])
+    action = {"huge_int": [10**400, 0, 0], "complex": np.array([0.5 + 1j, 0, 0]), "complex_list": [0.5, 1j, 0.0],
+              "numeric_strings": ["0.5", "0", "0"], "numeric_string_mixed": [0.5, "0", 0.0],
+              "bytes_array": np.array([b"0.5", b"0", b"0"])}[kind]
+    before = sim_state(env)
     with pytest.raises(ValueError, match="action"):
         env.step(action)
+    assert sim_state(env) == before
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="BUG: action_delay has no upper bound and reset() allocates one array per delayed step: "
-                          "action_delay=10**9 is accepted and reset() needs ~100 GB (10**5 here: ~10 MB)")
-def test_huge_action_delay_is_rejected_or_cheap():
-    try:
-        env = env_class(BASE_ID)(wheel_model="ideal", action_delay=10**5)
-    except ValueError:
-        return
+@pytest.mark.parametrize("value", [1001, 10**5, 10**9, [0, 10**9], 10**400])
+def test_huge_action_delay_is_rejected(value):
+    """action_delay had no upper bound and reset() allocated one array per delayed step: 10**9 needed ~100 GB."""
+    with pytest.raises(ValueError, match="action_delay"):
+        env_class(BASE_ID)(wheel_model="ideal", action_delay=value)
+
+
+def test_largest_action_delay_is_cheap():
+    env = env_class(BASE_ID)(wheel_model="ideal", action_delay=MAX_ACTION_DELAY)
     tracemalloc.start()
     try:
         env.reset(seed=0)
@@ -542,40 +528,53 @@ def test_huge_action_delay_is_rejected_or_cheap():
     finally:
         tracemalloc.stop()
     assert peak < 1e6, f"reset allocated {peak / 1e6:.1f} MB for the delay buffer"
+    assert_healthy_step(env, env.step(np.zeros(env.action_space.shape, np.float32)))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="BUG: reset() never checks its observation against OBS_BOUND: large obs_noise_std or "
-                          "reset_noise_scale give a reset observation outside observation_space (and every "
-                          "step then reports diverged=True)")
-@pytest.mark.parametrize("kwargs", [{"obs_noise_std": 1e5}, {"reset_noise_scale": 1e6}],
-                         ids=lambda kw: next(iter(kw)))
-def test_large_noise_keeps_reset_observation_in_space(kwargs):
-    try:
-        env = env_class(BASE_ID)(wheel_model="ideal", **kwargs)
-    except ValueError:
-        return
-    obs, _ = env.reset(seed=0)
-    assert env.observation_space.contains(obs), f"max |obs| = {np.abs(obs).max():.3g}"
+@pytest.mark.parametrize("kwargs", [{"obs_noise_std": 1e5}, {"obs_noise_std": 1.5}, {"reset_noise_scale": 1e6},
+                                    {"reset_noise_scale": 1.5}],
+                         ids=lambda kw: "-".join(f"{k}={v}" for k, v in kw.items()))
+def test_large_noise_is_rejected(kwargs):
+    """reset() never checked its observation against OBS_BOUND: a huge obs_noise_std or reset_noise_scale gave a
+    reset observation outside observation_space (and every step then reported diverged=True)."""
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        env_class(BASE_ID)(wheel_model="ideal", **kwargs)
+
+
+@env_ids
+@pytest.mark.parametrize("kwargs", [{"obs_noise_std": MAX_OBS_NOISE_STD},
+                                    {"reset_noise_scale": MAX_RESET_NOISE_SCALE},
+                                    {"obs_noise_std": MAX_OBS_NOISE_STD, "reset_noise_scale": MAX_RESET_NOISE_SCALE}],
+                         ids=lambda kw: "-".join(kw))
+def test_largest_noise_keeps_reset_observation_in_space(env_id, kwargs):
+    env = env_class(env_id)(wheel_model="ideal", **kwargs)
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        assert env.observation_space.contains(obs), f"max |obs| = {np.abs(obs).max():.3g}"
 
 
 class _Timeout(Exception):
     pass
 
 
-@pytest.mark.xfail(strict=True, raises=_Timeout,
-                   reason="BUG: physics_dt has no lower bound and the rollers plant settles for 0.2 s of "
-                          "simulated time at construction: physics_dt=1e-300 loops forever in "
-                          "YoubotPlant._settle (round(0.2/1e-300) mj_steps)")
-def test_tiny_physics_dt_is_rejected_or_quick():
+@pytest.mark.parametrize("physics_dt", [1e-300, 1e-6, 0.0101])
+def test_physics_dt_out_of_range_is_rejected_quickly(physics_dt):
+    """physics_dt had no lower bound and the rollers plant settles for 0.2 s of simulated time at construction:
+    1e-300 looped forever in YoubotPlant._settle (round(0.2/1e-300) mj_steps)."""
     def on_alarm(signum, frame):
         raise _Timeout
     previous = signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, 3.0)
     try:
-        env_class(BASE_ID)(wheel_model="rollers", physics_dt=1e-300)
-    except ValueError:
-        pass
+        with pytest.raises(ValueError, match="physics_dt"):
+            env_class(BASE_ID)(wheel_model="rollers", physics_dt=physics_dt)
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.mark.parametrize("physics_dt", PHYSICS_DT_RANGE)
+def test_physics_dt_range_ends_are_accepted(physics_dt):
+    env = env_class(BASE_ID)(wheel_model="ideal", physics_dt=physics_dt)
+    assert env.model.opt.timestep == physics_dt
+    run_episode_start(env, steps=2)

@@ -4,8 +4,8 @@
 on the way out. Here ``python -m baselines.train`` runs as a user starts it, on a tiny config (the ideal
 plant, 1 s episodes, 16×16 networks) with a checkpoint every 100 steps; once the first checkpoint is
 complete (SB3's CheckpointCallback writes the model, the replay buffer, then the normaliser, so the
-normaliser's file marks a complete checkpoint) the process is killed with SIGKILL, then restarted with
-``--resume``. About 20 s on two cores.
+normaliser's file, once whole, marks a complete checkpoint) the process is killed with SIGKILL, then restarted
+with ``--resume``; two more tests fake a kill in the middle of the next save. About 30 s on two cores.
 """
 
 from __future__ import annotations
@@ -67,7 +67,9 @@ def killed_run(tmp_path_factory) -> tuple[Path, Path]:
     first = out / "checkpoints" / f"rl_model_vecnormalize_{CHECKPOINT_FREQ}_steps.pkl"
     deadline = time.monotonic() + 90
     try:
-        while not first.is_file():
+        # the file appears when it is opened, its bytes when it is closed (a few kB, buffered): wait for the
+        # whole pickle (it ends with the STOP opcode), or the kill can leave an empty normaliser
+        while not (first.is_file() and first.read_bytes()[-1:] == b"."):
             assert proc.poll() is None, f"train.py exited early:\n{proc.communicate()[1][-3000:]}"
             assert time.monotonic() < deadline, "no checkpoint within 90 s"
             time.sleep(0.01)
@@ -111,12 +113,9 @@ def test_resume_after_kill_continues_from_the_checkpoint(killed_run, tmp_path):
     assert checkpoints(out)["model"] == [k for k in range(CHECKPOINT_FREQ, target + 1, CHECKPOINT_FREQ)]
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="GAP in baselines/train.py: _latest_checkpoint takes the newest rl_model_*_steps.zip even "
-                          "when the save was cut short (a SIGKILL during CheckpointCallback's three writes leaves a "
-                          "truncated zip and no normaliser), so --resume exits 2 ('has no normaliser') or fails "
-                          "loading, instead of falling back to the newest complete checkpoint")
 def test_resume_skips_a_checkpoint_cut_short_by_the_kill(killed_run, tmp_path):
+    """A kill in the middle of a save leaves a truncated zip and no normaliser: --resume skips that checkpoint
+    (with a note) and resumes from the newest complete one (it used to take the newest zip and exit 2)."""
     cfg, killed = killed_run
     out = tmp_path / "run"
     shutil.copytree(killed, out)
@@ -129,5 +128,26 @@ def test_resume_skips_a_checkpoint_cut_short_by_the_kill(killed_run, tmp_path):
     proc = subprocess.run(train_cmd(cfg, out, "--resume", "--n-timesteps", str(target)), cwd=REPO, env=script_env(),
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert f"rl_model_{latest}_steps.zip" in proc.stdout
+    assert f"resuming from {out / 'checkpoints' / f'rl_model_{latest}_steps.zip'}" in proc.stdout
+    assert f"skipping the checkpoint at {latest + CHECKPOINT_FREQ} steps, cut short" in proc.stderr
+    assert json.loads((out / "train_info.json").read_text())["resumed_from_steps"] == latest
+
+
+def test_resume_skips_a_checkpoint_with_a_truncated_normaliser(killed_run, tmp_path):
+    """A kill while the normaliser is written: the zip (and replay buffer) are whole, the normaliser is not."""
+    cfg, killed = killed_run
+    out = tmp_path / "run"
+    shutil.copytree(killed, out)
+    folder = out / "checkpoints"
+    latest = checkpoints(out)["model"][-1]
+    nxt = latest + CHECKPOINT_FREQ
+    for kind in ("", "replay_buffer_"):
+        shutil.copy(folder / f"rl_model_{kind}{latest}_steps.{'zip' if not kind else 'pkl'}",
+                    folder / f"rl_model_{kind}{nxt}_steps.{'zip' if not kind else 'pkl'}")
+    norm = (folder / f"rl_model_vecnormalize_{latest}_steps.pkl").read_bytes()
+    (folder / f"rl_model_vecnormalize_{nxt}_steps.pkl").write_bytes(norm[:-1])
+    proc = subprocess.run(train_cmd(cfg, out, "--resume", "--n-timesteps", str(latest + 50)), cwd=REPO,
+                          env=script_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"skipping the checkpoint at {nxt} steps, cut short" in proc.stderr
     assert json.loads((out / "train_info.json").read_text())["resumed_from_steps"] == latest

@@ -151,6 +151,12 @@ def test_bad_input_is_named():
     bad[1, 2] = np.nan
     with pytest.raises(ValueError, match=r"non-finite entries at \(env, index\) \[\[1, 2\]\]"):
         env.step(bad)
+    with pytest.raises(ValueError, match="real numbers"):
+        env.step([["0.5"] * 3] * 2)
+    with pytest.raises(ValueError, match="real numbers"):
+        env.step(np.zeros((2, 3)) + 1j)
+    with pytest.raises(ValueError, match="float64 range"):
+        env.step([[10**400, 0, 0], [0, 0, 0]])
     with pytest.raises(ValueError, match="num_envs"):
         YoubotBaseTrackingVectorEnv(num_envs=0)
     with pytest.raises(ValueError, match="autoreset_mode"):

@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from omni_gym.envs.youbot_env import YoubotEnv
+from omni_gym._checks import check_vector
+from omni_gym.envs.youbot_env import YoubotEnv, reward_weights
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 from omni_gym.tasks import BaseTrackingTask
 
@@ -96,18 +97,18 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     |---|---|---|
     | wheel_model | "rollers" | "rollers" (roller contacts) or "ideal" (F = J_b τ on planar joints) |
     | action_mode | "wrench" | "wrench" or "wheel_torque" |
-    | frame_skip | 5 | physics steps per control step (control period = frame_skip·physics_dt = 10 ms) |
-    | physics_dt | 0.002 | physics step (s) |
+    | frame_skip | 5 | physics steps per control step (control period = frame_skip·physics_dt = 10 ms); integer ≥ 1 |
+    | physics_dt | 0.002 | physics step (s), 1e-5 to 0.01 |
     | episode_duration | 45.0 | s of simulated time (4500 steps by default) |
-    | tracking_end | 25.0 | end of the lemniscate stage (s) |
-    | origin_tolerance | 0.005 | distance to the origin that starts the circle stage (m) |
-    | arm_q | candle | zero-at-candle angles of the welded arm (rad) |
-    | position_weight | 1.0 | per m of position error |
+    | tracking_end | 25.0 | end of the lemniscate stage (s), finite, ≥ 0 |
+    | origin_tolerance | 0.005 | distance to the origin that starts the circle stage (m), finite, > 0 |
+    | arm_q | candle | zero-at-candle angles of the welded arm (rad), 5 finite numbers |
+    | position_weight | 1.0 | per m of position error (finite, any sign, as every weight) |
     | orientation_weight | 0.5 | per rad of yaw error |
     | effort_weight | 0.01 | per unit mean squared normalised action |
     | tracking_reward_start | 0.0 | s; position and orientation terms count from then on |
-    | divergence_penalty | 100.0 | one-off penalty when the physics diverges |
-    | reset_noise_scale | 0.01 | half-width of the uniform noise on the initial x, y (m) and ψ (rad) |
+    | divergence_penalty | 100.0 | one-off penalty when the physics diverges (finite) |
+    | reset_noise_scale | 0.01 | half-width of the uniform noise on the initial x, y (m) and ψ (rad), 0 to 1 |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, floor_friction, wheel_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
 
@@ -147,6 +148,9 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
             camera_name,
             **mismatch,
         )
+        # task and reward arguments first: a bad one fails before the model is built
+        task = BaseTrackingTask(tracking_end, origin_tolerance)
+        weights = reward_weights(position_weight, orientation_weight, effort_weight, tracking_reward_start)
         if arm_q is not None:
             params = _with_home(params, arm_q)
         super().__init__(
@@ -157,13 +161,8 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
             camera_name=camera_name, **mismatch,
         )
         self._sensing = self.mismatch.obs_noise_std > 0 or self.mismatch.encoder_counts is not None
-        self.task = BaseTrackingTask(tracking_end, origin_tolerance)
-        self.position_weight = float(position_weight)
-        self.orientation_weight = float(orientation_weight)
-        self.effort_weight = float(effort_weight)
-        if not tracking_reward_start >= 0:
-            raise ValueError(f"tracking_reward_start must be ≥ 0, got {tracking_reward_start!r}")
-        self.tracking_reward_start = float(tracking_reward_start)
+        self.task = task
+        self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start = weights
         self.observation_structure = dict(BASE_OBSERVATION_STRUCTURE)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = self._observation_space(n_obs)
@@ -225,10 +224,8 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
         return [np.array([self._ref.position[0], self._ref.position[1], 0.01])]
 
 
-def _with_home(params: YoubotParams, arm_q: tuple[float, ...]) -> YoubotParams:
+def _with_home(params: YoubotParams, arm_q: Any) -> YoubotParams:
     import dataclasses
 
-    q = tuple(float(v) for v in arm_q)
-    if len(q) != params.arm.n_joints:
-        raise ValueError(f"arm_q must have {params.arm.n_joints} entries, got {len(q)}")
+    q = tuple(check_vector("arm_q", arm_q, params.arm.n_joints, unit="rad").tolist())
     return dataclasses.replace(params, arm=dataclasses.replace(params.arm, home_q=q))

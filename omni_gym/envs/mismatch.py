@@ -13,9 +13,13 @@ takes a value or a ``[low, high]`` range, drawn uniformly per episode from the e
 | wheel_friction | 0 | N·m | gearbox Coulomb friction at each wheel |
 | wheel_viscous_friction | 0 | N·m·s/rad | gearbox viscous friction at each wheel |
 | motor_strength | 1 | – | torque delivered / torque commanded, each wheel and arm motor |
-| obs_noise_std | 0 | SI | Gaussian noise on every measured state entry (pose, velocities, joints) |
+| obs_noise_std | 0 | SI | Gaussian noise on every measured state entry (pose, velocities, joints); ≤ 1 |
 | encoder_counts | None | counts/rev | quantise angles at the motor (paper: 400); rates by differencing |
-| action_delay | 0 | control steps | actions act this many control steps late |
+| action_delay | 0 | control steps | actions act this many control steps late; whole steps, 0 to 1000 |
+
+Bounds: ``obs_noise_std`` ≤ ``MAX_OBS_NOISE_STD`` (1 m, rad, m/s or rad/s: already far beyond any real
+sensor, and it keeps the observation inside its bound); ``action_delay`` ≤ ``MAX_ACTION_DELAY`` (1000
+control steps, 10 s at the default 10 ms: each delayed step holds one action in memory).
 """
 
 from __future__ import annotations
@@ -27,9 +31,16 @@ from typing import Any
 
 import numpy as np
 
+from omni_gym._checks import check_number
 from omni_gym.plant import PAYLOAD_LOCATIONS, YoubotPlant
 
-__all__ = ["MISMATCH_KEYS", "Mismatch", "Range"]
+__all__ = ["MAX_ACTION_DELAY", "MAX_OBS_NOISE_STD", "MISMATCH_KEYS", "Mismatch", "Range"]
+
+MAX_OBS_NOISE_STD = 1.0
+"""Largest ``obs_noise_std`` (SI units)."""
+
+MAX_ACTION_DELAY = 1000
+"""Largest ``action_delay`` (control steps)."""
 
 MISMATCH_KEYS = (
     "payload_mass", "payload_location", "payload_offset", "floor_friction", "wheel_friction",
@@ -45,22 +56,27 @@ class Range:
     high: float
 
     @classmethod
-    def parse(cls, name: str, value: Any, minimum: float = 0.0) -> Range:
-        if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
-            low = high = float(value)
-        elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2:
-            try:
-                low, high = float(value[0]), float(value[1])
-            except (TypeError, ValueError):
-                raise ValueError(f"{name} must be a number or [low, high]; got {value!r}") from None
-        else:
-            raise ValueError(f"{name} must be a number or [low, high]; got {value!r}")
+    def parse(cls, name: str, value: Any, minimum: float = 0.0, maximum: float = math.inf) -> Range:
+        try:
+            if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+                low = high = float(value)
+            elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2:
+                try:
+                    low, high = float(value[0]), float(value[1])
+                except (TypeError, ValueError):
+                    raise ValueError(f"{name} must be a number or [low, high]; got {value!r}") from None
+            else:
+                raise ValueError(f"{name} must be a number or [low, high]; got {value!r}")
+        except OverflowError:  # a Python int beyond the float range
+            raise ValueError(f"{name} must be finite; got an integer beyond the float range") from None
         if not (math.isfinite(low) and math.isfinite(high)):
             raise ValueError(f"{name} must be finite; got {value!r}")
         if low > high:
             raise ValueError(f"{name}: low {low} > high {high}")
         if low < minimum:
             raise ValueError(f"{name} must be ≥ {minimum}; got {value!r}")
+        if high > maximum:
+            raise ValueError(f"{name} must be ≤ {maximum:g}; got {value!r}")
         return cls(low, high)
 
     def draw(self, rng: np.random.Generator, size: int | None = None) -> Any:
@@ -115,18 +131,15 @@ class Mismatch:
             if key in kwargs:
                 setattr(out, key, Range.parse(key, kwargs[key]))
         if "obs_noise_std" in kwargs:
-            std = kwargs["obs_noise_std"]
-            if (isinstance(std, bool) or not isinstance(std, (int, float, np.integer, np.floating))
-                    or not (math.isfinite(std) and std >= 0)):
-                raise ValueError(f"obs_noise_std must be a finite number ≥ 0; got {std!r}")
-            out.obs_noise_std = float(std)
+            out.obs_noise_std = check_number("obs_noise_std", kwargs["obs_noise_std"], low=0.0,
+                                             high=MAX_OBS_NOISE_STD, unit="(SI)")
         if kwargs.get("encoder_counts") is not None:
             n = kwargs["encoder_counts"]
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
                 raise ValueError(f"encoder_counts must be a positive integer or None; got {n!r}")
             out.encoder_counts = int(n)
         if "action_delay" in kwargs:
-            r = Range.parse("action_delay", kwargs["action_delay"])
+            r = Range.parse("action_delay", kwargs["action_delay"], maximum=MAX_ACTION_DELAY)
             if r.low != int(r.low) or r.high != int(r.high):
                 raise ValueError(f"action_delay must be whole control steps; got {kwargs['action_delay']!r}")
             out.action_delay = (int(r.low), int(r.high))

@@ -38,6 +38,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from omni_gym._checks import as_real_array
 from omni_gym.envs.base_tracking_v0 import YoubotBaseTrackingEnv
 from omni_gym.envs.whole_body_tracking_v0 import YoubotWholeBodyTrackingEnv
 from omni_gym.envs.youbot_env import OBS_BOUND, YoubotEnv
@@ -376,13 +377,7 @@ class YoubotVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ action path (vectorised YoubotEnv)
     def _check_actions(self, actions: Any) -> np.ndarray:
-        shape = self.action_space.shape
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"actions must be numeric with shape {shape}: {err}") from None
-        if a.shape != shape:
-            raise ValueError(f"actions have shape {a.shape}; expected {shape}")
+        a = as_real_array(actions, "actions", self.action_space.shape)
         if not np.isfinite(a).all():
             bad = np.argwhere(~np.isfinite(a)).tolist()
             raise ValueError(f"actions have non-finite entries at (env, index) {bad}")

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from omni_gym.envs.youbot_env import YoubotEnv
+from omni_gym.envs.youbot_env import YoubotEnv, reward_weights
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 from omni_gym.tasks import WholeBodyTask, quat_error
 
@@ -98,18 +98,18 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     |---|---|---|
     | wheel_model | "rollers" | "rollers" or "ideal" |
     | action_mode | "wrench" | "wrench" or "wheel_torque" |
-    | frame_skip | 5 | physics steps per control step (10 ms) |
-    | physics_dt | 0.002 | physics step (s) |
+    | frame_skip | 5 | physics steps per control step (10 ms); integer ≥ 1 |
+    | physics_dt | 0.002 | physics step (s), 1e-5 to 0.01 |
     | episode_duration | 30.0 | s of simulated time |
-    | regulation_end | 15.0 | end of the setpoint stage (s) |
-    | setpoint, setpoint_quat | (5, 3, 0.4), (0.7065, 0, 0.7065, 0) | stage-1 target |
-    | tracking_height, tracking_quat | 0.4, (1, 0, 0, 0) | stage-2 height and orientation |
-    | position_weight | 1.0 | per m |
+    | regulation_end | 15.0 | end of the setpoint stage (s), finite |
+    | setpoint, setpoint_quat | (5, 3, 0.4), (0.7065, 0, 0.7065, 0) | stage-1 target (m, each ±1000 at most) |
+    | tracking_height, tracking_quat | 0.4, (1, 0, 0, 0) | stage-2 height (m, within ±1000) and orientation |
+    | position_weight | 1.0 | per m (finite, any sign, as every weight) |
     | orientation_weight | 0.2 | per rad |
     | effort_weight | 0.01 | per unit mean squared normalised action |
     | tracking_reward_start | 0.0 | s; position and orientation terms count from then on |
-    | divergence_penalty | 100.0 | one-off penalty |
-    | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad) |
+    | divergence_penalty | 100.0 | one-off penalty (finite) |
+    | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad), 0 to 1 |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, payload_location, floor_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
 
@@ -150,6 +150,9 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
             orientation_weight, effort_weight, divergence_penalty, tracking_reward_start, reset_noise_scale, params,
             render_mode, width, height, camera_name, **mismatch,
         )
+        # task and reward arguments first: a bad one fails before the model is built
+        task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
+        weights = reward_weights(position_weight, orientation_weight, effort_weight, tracking_reward_start)
         super().__init__(
             arm="joints", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
             physics_dt=physics_dt, episode_duration=episode_duration,
@@ -159,13 +162,8 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         )
         self._sensing = self.mismatch.obs_noise_std > 0 or self.mismatch.encoder_counts is not None
         self._scratch = mujoco.MjData(self.model) if self._sensing else None
-        self.task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
-        self.position_weight = float(position_weight)
-        self.orientation_weight = float(orientation_weight)
-        self.effort_weight = float(effort_weight)
-        if not tracking_reward_start >= 0:
-            raise ValueError(f"tracking_reward_start must be ≥ 0, got {tracking_reward_start!r}")
-        self.tracking_reward_start = float(tracking_reward_start)
+        self.task = task
+        self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start = weights
         self.observation_structure = dict(WHOLE_BODY_OBSERVATION_STRUCTURE)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = self._observation_space(n_obs)

@@ -29,12 +29,13 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from omni_gym._checks import as_real_array, check_number
 from omni_gym.envs.mismatch import Mismatch
 from omni_gym.plant import YoubotPlant
 from omni_gym.robot.mjcf import WHEEL_MODELS
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["ACTION_MODES", "YoubotEnv"]
+__all__ = ["ACTION_MODES", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE", "YoubotEnv", "reward_weights"]
 
 ACTION_MODES = ("wrench", "wheel_torque")
 
@@ -42,7 +43,26 @@ OBS_BOUND = 1.0e4
 """Every observation entry lies in [−OBS_BOUND, OBS_BOUND] (SI units); beyond it the state counts as
 diverged. Finite bounds keep Gymnasium's and SB3's checkers quiet; real values are far inside."""
 
+PHYSICS_DT_RANGE = (1.0e-5, 0.01)
+"""Accepted ``physics_dt`` (s); the default is 0.002 s. Up to 0.01 s the baseline tracks the vehicle's path
+on the rollers plant as at the default (mean position error over 5 s: 0.046 m at 0.002 s, 0.051 m at
+0.01 s), beyond it the roller contacts are resolved too coarsely (0.078 m at 0.02 s, 0.44 m at 0.04 s).
+Below 1e-5 s the rollers plant's settling at construction (0.2 s of simulated time) takes over 20 000
+steps (1e-300 never ended)."""
+
+MAX_RESET_NOISE_SCALE = 1.0
+"""Largest ``reset_noise_scale``: ±1 m on x, y and ±1 rad on ψ and the joints, far beyond any sensible
+start, and keeps the reset observation well inside ±OBS_BOUND."""
+
 DEFAULT_CAMERA_CONFIG = {"distance": 4.0, "elevation": -30.0, "azimuth": 135.0, "lookat": np.zeros(3)}
+
+
+def reward_weights(position_weight: Any, orientation_weight: Any, effort_weight: Any,
+                   tracking_reward_start: Any) -> tuple[float, float, float, float]:
+    """The reward arguments checked: finite weights (any sign), tracking_reward_start ≥ 0 (inf: never)."""
+    return (check_number("position_weight", position_weight), check_number("orientation_weight", orientation_weight),
+            check_number("effort_weight", effort_weight),
+            check_number("tracking_reward_start", tracking_reward_start, low=0.0, allow_inf=True, unit="s"))
 
 
 class YoubotEnv(gym.Env, abc.ABC):
@@ -77,14 +97,15 @@ class YoubotEnv(gym.Env, abc.ABC):
             raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; valid: {', '.join(ACTION_MODES)}")
-        if not (isinstance(frame_skip, (int, np.integer)) and frame_skip >= 1):
+        if isinstance(frame_skip, bool) or not (isinstance(frame_skip, (int, np.integer)) and frame_skip >= 1):
             raise ValueError(f"frame_skip must be an integer ≥ 1, got {frame_skip!r}")
-        if not physics_dt > 0:
-            raise ValueError(f"physics_dt must be positive, got {physics_dt!r}")
-        if not episode_duration > 0:
-            raise ValueError(f"episode_duration must be positive, got {episode_duration!r}")
-        if not reset_noise_scale >= 0:
-            raise ValueError(f"reset_noise_scale must be ≥ 0, got {reset_noise_scale!r}")
+        physics_dt = check_number("physics_dt", physics_dt, low=PHYSICS_DT_RANGE[0], high=PHYSICS_DT_RANGE[1],
+                                  unit="s")
+        episode_duration = check_number("episode_duration", episode_duration, low=0.0, low_open=True,
+                                        allow_inf=True, unit="s")
+        reset_noise_scale = check_number("reset_noise_scale", reset_noise_scale, low=0.0,
+                                         high=MAX_RESET_NOISE_SCALE)
+        divergence_penalty = check_number("divergence_penalty", divergence_penalty)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
         self.wheel_model = wheel_model
@@ -97,7 +118,8 @@ class YoubotEnv(gym.Env, abc.ABC):
         self.plant = YoubotPlant(self.params, wheel_model, arm, reference_markers=reference_markers)
         self.model, self.data = self.plant.model, self.plant.data
         self.dt = self.frame_skip * self.plant.dt
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        # at least 1: Gymnasium's render checker and video writers need a positive rate (dt > 0.67 s gives 1)
+        self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / self.dt)))}
 
         b = self.params.base
         tau_max = b.wheel_torque_limit
@@ -133,12 +155,7 @@ class YoubotEnv(gym.Env, abc.ABC):
 
     # ------------------------------------------------------------------ action path
     def _check_action(self, action: Any) -> np.ndarray:
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"action must be numeric with shape {self.action_space.shape}: {err}") from None
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
+        a = as_real_array(action, "action", self.action_space.shape)
         if not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"action has non-finite entries at indices {bad}: {a[bad].tolist()}")
