@@ -23,7 +23,7 @@ from baselines import evaluate
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 SHIPPED = {
-    "omni_gym/YoubotBaseTracking-v0": "base_residual_ppo",
+    "omni_gym/YoubotBaseTracking-v0": "base_residual_ppo_errors",
     "omni_gym/YoubotWholeBodyTracking-v0": "wholebody_residual_sac",
 }
 DEFAULT_SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]

@@ -1,13 +1,15 @@
-# PPO from scratch on the vehicle task: the same budget and interface as base_residual_ppo.yaml, no baseline.
-# On-policy with two envs in parallel: the most env steps per CPU second on this 2-core machine.
+# PPO from scratch on the vehicle task: the same budget (4M env steps) and batched envs as the shipped
+# residual (base_residual_ppo_errors.yaml, then _all.yaml), no baseline: the policy outputs the whole
+# normalised action (alpha = 1) from the whole observation, trained on scenario `all`.
 env_id: omni_gym/YoubotBaseTracking-v0
 algo: ppo
-n_timesteps: 300000
+n_timesteps: 4000000
 policy: MlpPolicy
 policy_kwargs: {net_arch: [64, 64]}
-hyperparams: {n_steps: 1024, batch_size: 256, n_epochs: 10, learning_rate: 0.0003, gamma: 0.98, gae_lambda: 0.95,
+hyperparams: {n_steps: 512, batch_size: 512, n_epochs: 10, learning_rate: 0.0003, gamma: 0.98, gae_lambda: 0.95,
               clip_range: 0.2, ent_coef: 0.0}
-n_envs: 2
+n_envs: 8
+vec_env: native
 normalize: true
 env_kwargs:
   wheel_model: rollers
@@ -21,6 +23,6 @@ residual: false
 wrapper_kwargs: {alpha: 1.0, append_baseline_action: false}
 initial_std: 0.3
 seed: 0
-eval_freq: 50000
+eval_freq: 250000
 eval_episodes: 2
-checkpoint_freq: 50000
+checkpoint_freq: 250000

@@ -1,21 +1,24 @@
 env_id: omni_gym/YoubotBaseTracking-v0
 algo: ppo
-n_timesteps: 300000
+n_timesteps: 4000000
 policy: MlpPolicy
 policy_kwargs:
   net_arch:
-  - 64
-  - 64
+    pi: []
+    vf:
+    - 64
+    - 64
 hyperparams:
-  n_steps: 1024
-  batch_size: 256
+  n_steps: 512
+  batch_size: 512
   n_epochs: 10
-  learning_rate: 0.0003
+  learning_rate: 0.001
   gamma: 0.98
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-n_envs: 2
+n_envs: 8
+vec_env: native
 normalize: true
 env_kwargs:
   wheel_model: rollers
@@ -27,11 +30,14 @@ env_kwargs:
 scenario: all
 residual: true
 wrapper_kwargs:
-  alpha: 0.2
+  alpha: 1.0
   append_baseline_action: true
-  residual_penalty: 0.1
-initial_std: 0.1
+  residual_penalty: 0.01
+  observation_keys:
+  - pose_error
+  - velocity_error
+initial_std: 0.05
 seed: 0
-eval_freq: 50000
+eval_freq: 250000
 eval_episodes: 2
-checkpoint_freq: 50000
+checkpoint_freq: 250000

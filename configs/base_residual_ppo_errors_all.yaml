@@ -1,0 +1,30 @@
+# Residual PPO, stage 2 of 2: resumes stage 1 (base_residual_ppo_errors.yaml, 1M steps on the nominal
+# robot) under scenario `all` (payload, friction, weak motors, delay, encoders and noise at once) up to
+# 4M env steps in all. Run with --resume in a folder holding stage 1's 1M-step checkpoint (see
+# baselines/pretrained/README.md for the exact commands).
+env_id: omni_gym/YoubotBaseTracking-v0
+algo: ppo
+n_timesteps: 4000000
+policy: MlpPolicy
+policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}}
+hyperparams: {n_steps: 512, batch_size: 512, n_epochs: 10, learning_rate: 0.001, gamma: 0.98, gae_lambda: 0.95,
+              clip_range: 0.2, ent_coef: 0.0}
+n_envs: 8
+vec_env: native
+normalize: true
+env_kwargs:
+  wheel_model: rollers
+  episode_duration: 20.0
+  position_weight: 100.0
+  orientation_weight: 20.0
+  effort_weight: 0.01
+  tracking_reward_start: 2.0
+scenario: all
+residual: true
+wrapper_kwargs: {alpha: 1.0, append_baseline_action: true, residual_penalty: 0.01,
+                 observation_keys: [pose_error, velocity_error]}
+initial_std: 0.05
+seed: 0
+eval_freq: 250000
+eval_episodes: 2
+checkpoint_freq: 250000

@@ -1,0 +1,28 @@
+"""Smoke test of the main job (baselines/demo.py): the shipped policies load and are evaluated."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import omni_gym
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_demo_evaluates_every_shipped_policy(tmp_path):
+    out = tmp_path / "demo"
+    cmd = [sys.executable, "-m", "baselines.demo", "--out", str(out), "--episodes", "1", "--scenarios", "nominal",
+           "--rollout-seconds", "0.5"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "no shipped policy" not in proc.stdout, proc.stdout
+    summary = (out / "summary.md").read_text()
+    for env_id in omni_gym.ENV_IDS:
+        assert env_id in summary
+    rows = [line for line in summary.splitlines() if line.startswith("| nominal | residual |")]
+    assert len(rows) == len(omni_gym.ENV_IDS), summary
+    assert (out / "rollout.png").stat().st_size > 10_000
