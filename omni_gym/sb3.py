@@ -72,8 +72,11 @@ class SB3VecEnv(VecEnv):
         dones = terminated | truncated
         infos = self._split(info)
         if dones.any():
-            final_obs = info["final_obs"]
+            # as SB3's DummyVecEnv: a finished sub-env's info is its last step's; the reset's goes to reset_infos
+            final_obs, final = info["final_obs"], self._split(info["final_info"])
             for i in np.flatnonzero(dones):
+                self.reset_infos[i] = infos[i]
+                infos[i] = final[i]
                 infos[i]["terminal_observation"] = final_obs[i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, reward.astype(np.float32), dones, infos
@@ -85,7 +88,8 @@ class SB3VecEnv(VecEnv):
                 raise KeyError(f"info has no {key!r}; it has {sorted(k for k in info if not k.startswith('_'))}")
             values, mask = info[key], info.get(f"_{key}", np.ones(self.num_envs, dtype=bool))
             for i in np.flatnonzero(mask):
-                out[i][key] = values[i].item() if hasattr(values[i], "item") else values[i]
+                v = values[i]
+                out[i][key] = v.item() if np.ndim(v) == 0 and hasattr(v, "item") else np.array(v, copy=True)
         return out
 
     def close(self) -> None:

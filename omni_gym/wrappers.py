@@ -168,6 +168,9 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
                                                    self.append_baseline_action, self._index)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, env.num_envs)
         self._base_action = np.zeros((env.num_envs, n_act))
+        self._next_step = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP) \
+            == gym.vector.AutoresetMode.NEXT_STEP
+        self._restarting = np.zeros(env.num_envs, dtype=bool)
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         if self.baseline is None:
@@ -181,6 +184,7 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
+        self._restarting = np.zeros(self.num_envs, dtype=bool)
         return self._augment(obs), info
 
     def step(self, actions: Any):
@@ -188,13 +192,20 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         base = self._base_action
         a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(a)
+        # with next-step autoreset, sub-envs that ended last step only restarted now: no residual acted
+        acted = ~self._restarting
         info = dict(info)
-        info["baseline_action"] = base
-        info["residual"] = r
+        info["baseline_action"], info["_baseline_action"] = base, acted.copy()
+        info["residual"], info["_residual"] = r, acted.copy()
         if self.residual_penalty:
-            penalty = -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1]
-            info["reward_residual"], info["_reward_residual"] = penalty, np.ones(self.num_envs, dtype=bool)
+            penalty = np.where(acted, -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1], 0.0)
+            info["reward_residual"], info["_reward_residual"] = penalty, acted.copy()
             reward = reward + penalty
+            if "final_info" in info:  # same-step autoreset: the finished episodes' terms still sum up
+                done = info["_final_info"]
+                info["final_info"] = {**info["final_info"], "reward_residual": penalty.copy(),
+                                      "_reward_residual": done.copy()}
+        self._restarting = (terminated | truncated) if self._next_step else np.zeros(self.num_envs, dtype=bool)
         if (self.append_baseline_action or self._index is not None) and "final_obs" in info:
             # same-step autoreset: the last observations of finished episodes, in this wrapper's space
             final = info["final_obs"].copy()

@@ -603,3 +603,11 @@ def test_batched_vehicle_law_equals_one_at_a_time(vehicle):
     batch[:, BS["pose_error"]] = rng.normal(0.0, 0.2, (16, 3))
     batch[4, 0] = np.inf
     np.testing.assert_allclose(policy(batch), np.stack([policy(r) for r in batch]), rtol=0, atol=1e-6)
+
+
+def test_batched_law_never_passes_nan_on(vehicle):
+    env, policy, obs = vehicle
+    o = obs.copy()
+    o[BS["pose_error"].start] = 1e306  # finite, but the law overflows
+    assert (policy(o) == 0).all()
+    assert (policy(np.stack([obs, o]))[1] == 0).all()

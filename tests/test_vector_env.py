@@ -258,3 +258,73 @@ def test_residual_vector_wrapper_and_sb3_adapter():
     model = PPO("MlpPolicy", VecNormalize(sb3_env), n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(64)
     assert model.num_timesteps == 64
+
+
+# ============================================================================ review regressions
+def test_sb3_infos_of_finished_episodes_are_their_last_step():
+    from omni_gym.sb3 import SB3VecEnv
+
+    venv = gym.make_vec(BASE_ID, num_envs=2, vectorization_mode="vector_entry_point", wheel_model="ideal",
+                        autoreset_mode="same_step", episode_duration=0.02)
+    env = SB3VecEnv(venv, info_keys=("time", "base_pose"))
+    env.reset()
+    env.step(np.zeros((2, 3)))
+    _, _, dones, infos = env.step(np.zeros((2, 3)))
+    assert dones.all()
+    assert infos[0]["time"] == pytest.approx(0.02) and env.reset_infos[0]["time"] == 0.0
+    assert infos[1]["base_pose"].shape == (3,)
+
+
+def test_max_episode_steps_as_sync():
+    native, sync = make_pair(BASE_ID, 2, wheel_model="ideal", max_episode_steps=3)
+    assert run_both(native, sync, steps=8) == 4
+
+
+def test_residual_penalty_not_charged_on_restart():
+    from omni_gym.wrappers import ResidualVectorWrapper
+
+    venv = gym.make_vec(BASE_ID, num_envs=2, vectorization_mode="vector_entry_point", wheel_model="ideal",
+                        episode_duration=0.02)
+    env = ResidualVectorWrapper(venv, residual_penalty=1.0)
+    env.reset(seed=0)
+    ones = np.ones((2, 3))
+    env.step(ones)
+    _, _, _, truncated, _ = env.step(ones)
+    assert truncated.all()
+    _, reward, _, _, info = env.step(ones)  # the restart step
+    assert (reward == 0.0).all() and not info["_reward_residual"].any()
+
+
+@pytest.mark.parametrize("wheel_model", ["rollers", "ideal"])
+def test_divergence_with_noise_stays_equivalent(wheel_model):
+    """A diverged sub-env draws no observation noise, as the single env, so the next episode matches."""
+    kw = dict(wheel_model=wheel_model, action_mode="wheel_torque", obs_noise_std=0.01, episode_duration=0.1)
+    native, sync = make_pair(WB_ID, 2, **kw)
+    native.reset(seed=3)
+    sync.reset(seed=3)
+    zero = np.zeros(native.action_space.shape)
+    native.step(zero)
+    sync.step(zero)
+    u = native.unwrapped
+    dof = u.model.joint(u.plant.params.arm.joints[0].name).dofadr[0]
+    u._qvel[0, dof] = 1e12
+    sync.envs[0].unwrapped.data.qvel[dof] = 1e12
+    for t in range(6):
+        out_n, out_s = native.step(zero), sync.step(zero)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out_n, out_s, strict=True):
+            assert_close_tree(x, y, f"step {t} {name}")
+    assert out_n[4]["time"][0] > 0  # sub-env 0 restarted and went on
+
+
+def test_returned_info_is_not_kept():
+    env = gym.make_vec(WB_ID, num_envs=2, vectorization_mode="vector_entry_point", wheel_model="ideal",
+                       action_mode="wheel_torque")
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape)
+    _, _, _, _, info = env.step(zero)
+    truth = info["base_pose"][1].copy()
+    info["base_pose"][:] = 999.0
+    u = env.unwrapped
+    u._qvel[1, u.model.joint(u.plant.params.arm.joints[0].name).dofadr[0]] = 1e12
+    _, _, terminated, _, info2 = env.step(zero)
+    assert terminated[1] and np.array_equal(info2["base_pose"][1], truth)

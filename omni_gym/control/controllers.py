@@ -96,6 +96,7 @@ class BaselinePolicy(abc.ABC):
         a = cmd / self.action_scale
         self.last_info["saturated"] = np.abs(a).max(axis=1) > 1.0
         self.last_info["invalid_observation"] = ~ok
+        ok = ok & np.isfinite(a).all(axis=1)  # as _safe: never pass a NaN on (e.g. from a 1e306 error)
         a = np.clip(a, -1.0, 1.0)
         a[~ok] = 0.0
         return a
@@ -109,7 +110,8 @@ class BaselinePolicy(abc.ABC):
                 return np.zeros((0, self.n_act), dtype=np.float32)
             if obs.shape[1] != self.n_obs:
                 raise ValueError(f"observations have shape {obs.shape}; expected (N, {self.n_obs}) or ({self.n_obs},)")
-            return self._act_batch(obs).astype(np.float32)
+            with np.errstate(all="ignore"):  # a row that overflows is zeroed in _to_actions
+                return self._act_batch(obs).astype(np.float32)
         raise ValueError(f"observation must have shape ({self.n_obs},) or (N, {self.n_obs}); got {obs.shape}")
 
     def _act_batch(self, obs: np.ndarray) -> np.ndarray:
@@ -122,7 +124,8 @@ class BaselinePolicy(abc.ABC):
         if not np.isfinite(obs).all():
             self.last_info = {"invalid_observation": True}
             return np.zeros(self.n_act)
-        act = self._act_one(obs)
+        with np.errstate(all="ignore"):  # an overflow gives inf, zeroed below
+            act = self._act_one(obs)
         if not np.isfinite(act).all():  # cannot happen with damped inverses; never pass NaN on
             self.last_info["invalid_action"] = True
             return np.zeros(self.n_act)

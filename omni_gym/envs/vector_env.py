@@ -80,7 +80,11 @@ class YoubotVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be an integer ≥ 1, got {num_envs!r}")
         if kwargs.get("render_mode") == "human":
             raise ValueError("the batched vector env renders 'rgb_array' or 'depth_array', not 'human'")
-        kwargs.pop("max_episode_steps", None)  # make_vec passes the spec's (None): episodes end by time
+        max_steps = kwargs.pop("max_episode_steps", None)  # as gymnasium.make's TimeLimit, on top of the time
+        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                      or max_steps < 1):
+            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_steps!r}")
+        self._max_steps = None if max_steps is None else int(max_steps)
         if nthread is None:
             nthread = min(os.cpu_count() or 1, int(num_envs))
         if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1:
@@ -203,29 +207,36 @@ class YoubotVectorEnv(VectorEnv):
         self._elapsed[ids] += self.dt
         truncated = self._elapsed >= self.env.episode_duration - 1e-9
 
-        sub = ids if not all_ids else slice(None)
+        if self._max_steps is not None:
+            truncated |= self._steps >= self._max_steps
+        # as the single env: a sub-env whose physics step failed is not observed (no noise drawn, no
+        # task state advanced); one observed beyond the observation bound diverged too
+        seen = ids[healthy[ids]]
+        sub = seen if seen.size < n else slice(None)
         with np.errstate(all="ignore"):
-            obs = self._observe(ids)
-        healthy_ids = healthy[ids] & (np.abs(obs).max(axis=1) <= OBS_BOUND)
-        rewards_ids, info = self._step_info(ids, obs, {k: v[sub] for k, v in applied.items()})
+            obs = self._observe(seen)
+        in_bound = np.abs(obs).max(axis=1, initial=0.0) <= OBS_BOUND
+        rewards_seen, info = self._step_info(seen, obs, {k: v[sub] for k, v in applied.items()})
         reward = np.zeros(n)
-        reward[ids] = rewards_ids
+        reward[seen] = rewards_seen
         terminated = np.zeros(n, dtype=bool)
         obs_all = self._last_obs.copy()
 
-        diverged = ids[~healthy_ids]
-        good = ids[healthy_ids]
-        obs_all[good] = obs[healthy_ids]
-        infos = self._blank_info(info, ids)
+        good = seen[in_bound]
+        diverged = np.union1d(ids[~healthy[ids]], seen[~in_bound])
+        obs_all[good] = obs[in_bound]
+        infos = self._blank_info(info, seen)
         if diverged.size:
             # keep the last finite observation and info; the episode ends here
-            pos = np.flatnonzero(~healthy_ids)
             for key, arr in infos.items():
-                if not key.startswith("_") and key in self._last_info:
-                    arr[diverged] = self._last_info[key][diverged]
-            for key in ("wheel_torques", "arm_torques", "action_clipped", "torque_scale", "clipped_action",
-                        "generalized_force"):
-                infos[key][diverged] = info[key][pos]
+                if not key.startswith("_"):
+                    if key in self._last_info:
+                        arr[diverged] = self._last_info[key][diverged]
+                    infos[f"_{key}"][diverged] = True
+            for key in ("wheel_torques", "arm_torques", "action_clipped", "torque_scale", "clipped_action"):
+                infos[key][diverged] = applied[key][diverged]
+            infos["generalized_force"][diverged] = np.concatenate(
+                [applied["wheel_torques"][diverged] @ self._jb.T, applied["arm_torques"][diverged]], axis=1)
             for key in self.env._reward_keys:
                 infos[key][diverged] = 0.0
             infos["diverged"][diverged] = True
@@ -254,7 +265,9 @@ class YoubotVectorEnv(VectorEnv):
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
         self._autoreset = done.copy()
         # each row is that sub-env's latest healthy (or reset) info: what a divergence next step reports
-        self._last_info = infos
+        # (a copy: the user may change the returned arrays)
+        self._last_info = {k: v.copy() for k, v in infos.items() if not k.startswith("_") and isinstance(v, np.ndarray)
+                           and v.dtype != object}
         return obs_all, reward, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -277,6 +290,10 @@ class YoubotVectorEnv(VectorEnv):
             for mocap, pos in zip(env._mocap, [self._marker_position(i)], strict=False):
                 d.mocap_pos[mocap] = pos
             mujoco.mj_kinematics(self.model, d)
+            if env.render_geoms:  # e.g. the reference path of omni_gym.video.show_reference_path
+                viewer = self._renderer._get_viewer(self.render_mode)
+                for geom in env.render_geoms:
+                    viewer.add_marker(**geom)
             frames.append(self._renderer.render(self.render_mode))
         return tuple(frames)
 

@@ -230,7 +230,7 @@ class YoubotEnv(gym.Env, abc.ABC):
     def step(self, action: Any):
         a = self._check_action(action)
         if self._delay_buffer:
-            self._delay_buffer.append(a)
+            self._delay_buffer.append(a.copy())  # the caller may reuse its array
             a = self._delay_buffer.pop(0)
         applied = self._apply_action(a)
         healthy = self.plant.step(self.frame_skip)
@@ -241,7 +241,7 @@ class YoubotEnv(gym.Env, abc.ABC):
             healthy = bool(np.abs(obs).max() <= OBS_BOUND)
         if not healthy:
             # keep the last finite observation and info; the episode ends here
-            info = dict(self._last_info)
+            info = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._last_info.items()}
             info.update(applied)
             info["generalized_force"] = np.concatenate([self._jb @ applied["wheel_torques"], applied["arm_torques"]])
             info.update({k: 0.0 for k in self._reward_keys})
