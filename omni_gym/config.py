@@ -60,6 +60,7 @@ def _check_keys(mapping: dict[Any, Any], path: Path, where: str) -> None:
 
 
 def scenario_names(config_dir: Path = CONFIG_DIR) -> list[str]:
+    """Names of the scenario files in configs/scenarios."""
     return sorted(p.stem for p in (config_dir / "scenarios").glob("*.yaml"))
 
 
@@ -158,6 +159,7 @@ class TrainConfig:
         return cfg
 
     def validate(self, source: str = "<config>") -> None:
+        """Check every field; raise ConfigError naming the file and the key."""
         import omni_gym
 
         if self.env_id not in omni_gym.ENV_IDS:
@@ -230,6 +232,7 @@ class TrainConfig:
                               f"valid: {', '.join(sorted(valid))}")
 
     def to_dict(self) -> dict[str, Any]:
+        """The config as a plain dict (what config.yaml holds)."""
         return dataclasses.asdict(self)
 
 

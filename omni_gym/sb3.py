@@ -51,6 +51,7 @@ class SB3VecEnv(VecEnv):
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
+        """Reset every sub-env (with the seeds and options SB3 set), return the observations."""
         seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
         options = self._options[0] if self._options and self._options[0] else None
         if any(o != self._options[0] for o in self._options):
@@ -62,9 +63,11 @@ class SB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Keep the actions for :meth:`step_wait`."""
         self._actions = np.asarray(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
+        """Step the vector env: observations, float32 rewards, dones and one info dict per sub-env."""
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
@@ -93,27 +96,34 @@ class SB3VecEnv(VecEnv):
         return out
 
     def close(self) -> None:
+        """Close the vector env."""
         self.venv.close()
 
     def render(self, mode: str | None = None) -> np.ndarray | None:
+        """The first sub-env's frame (or None without a render_mode)."""
         frames = self.venv.render()
         return None if frames is None else np.asarray(frames[0])
 
     def get_images(self) -> Sequence[np.ndarray | None]:
+        """One frame per sub-env."""
         frames = self.venv.render()
         return [None] * self.num_envs if frames is None else list(frames)
 
     # every sub-env is built from the same arguments: attributes come from the vector env's template
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """An attribute of the template env, once per requested sub-env."""
         template = getattr(self.venv.unwrapped, "env", self.venv.unwrapped)
         return [getattr(template, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Not supported: the sub-envs share one template."""
         raise NotImplementedError("the batched env's sub-environments share one template: set_attr is not supported")
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
                    **method_kwargs: Any) -> list[Any]:
+        """Not supported: there are no per-sub-env objects."""
         raise NotImplementedError("the batched env has no per-sub-env objects to call methods on")
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        """Always False: the batched env has no per-sub-env Gymnasium wrappers."""
         return [False for _ in self._get_indices(indices)]

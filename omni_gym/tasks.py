@@ -44,6 +44,7 @@ def wrap_angle(a: float) -> float:
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
+    """Conjugate (inverse for unit quaternions) of q = (w, x, y, z)."""
     return np.array([q[0], -q[1], -q[2], -q[3]])
 
 
@@ -112,6 +113,7 @@ class BaseTrackingTask:
         self.stage = 1
 
     def reset(self) -> None:
+        """Back to stage 1 (the lemniscate)."""
         self.stage = 1
 
     def reference(self, t: float, position: Sequence[float] | None = None) -> BaseReference:
@@ -219,9 +221,11 @@ class WholeBodyTask:
         return a / np.linalg.norm(a)
 
     def reset(self) -> None:
+        """Nothing to reset: the reference depends on time alone."""
         pass
 
     def reference(self, t: float) -> EEReference:
+        """The end-effector reference at time t (s): the setpoint, then the lemniscate."""
         if t <= self.regulation_end:
             return EEReference(self.setpoint.copy(), self.setpoint_quat.copy(), np.zeros(6), np.zeros(6), 1)
         s2, c2, s, c = math.sin(t / 2), math.cos(t / 2), math.sin(t), math.cos(t)

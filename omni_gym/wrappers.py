@@ -122,10 +122,12 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return seen
 
     def reset(self, **kwargs: Any):
+        """Reset the env; the observation carries the baseline's action when asked."""
         obs, info = self.env.reset(**kwargs)
         return self._augment(obs), info
 
     def step(self, action: Any):
+        """Act with clip(baseline + α·residual, −1, 1); the info reports both parts."""
         r = _check_residual(action, self.action_space.shape)
         base = self._base_action
         a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
@@ -183,11 +185,13 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         return seen
 
     def reset(self, **kwargs: Any):
+        """Reset the vector env; observations carry the baseline's actions when asked."""
         obs, info = self.env.reset(**kwargs)
         self._restarting = np.zeros(self.num_envs, dtype=bool)
         return self._augment(obs), info
 
     def step(self, actions: Any):
+        """Act with clip(baseline + α·residual, −1, 1) for every sub-env."""
         r = _check_residual(actions, self.action_space.shape, "residual actions")
         base = self._base_action
         a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)

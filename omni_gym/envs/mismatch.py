@@ -80,6 +80,7 @@ class Range:
         return cls(low, high)
 
     def draw(self, rng: np.random.Generator, size: int | None = None) -> Any:
+        """One value (or ``size`` values) drawn uniformly from the range."""
         if self.low == self.high:
             return self.low if size is None else np.full(size, self.low)
         return rng.uniform(self.low, self.high, size)

@@ -147,6 +147,7 @@ class YoubotVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ gym.vector API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset all sub-envs (or those in ``options['reset_mask']``); sub-env i gets seed s + i."""
         n = self.num_envs
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
@@ -176,6 +177,7 @@ class YoubotVectorEnv(VectorEnv):
         return obs, info
 
     def step(self, actions: Any):
+        """Step all sub-envs with a batch of actions; autoreset as ``autoreset_mode`` says."""
         if self._needs_reset:
             raise gym.error.ResetNeeded("call reset() before step()")
         n = self.num_envs
@@ -298,6 +300,7 @@ class YoubotVectorEnv(VectorEnv):
         return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
+        """Close the renderer and the template env."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

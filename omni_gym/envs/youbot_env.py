@@ -192,6 +192,7 @@ class YoubotEnv(gym.Env, abc.ABC):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode: robot near the start pose, a new scenario draw, the task's first reference."""
         super().reset(seed=seed)
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}; this environment takes none")
@@ -228,6 +229,7 @@ class YoubotEnv(gym.Env, abc.ABC):
         return float(sum(rewards.values())), info
 
     def step(self, action: Any):
+        """Apply one normalised action for ``frame_skip`` physics steps; see the class docstring."""
         a = self._check_action(action)
         if self._delay_buffer:
             self._delay_buffer.append(a.copy())  # the caller may reuse its array
@@ -324,6 +326,7 @@ class YoubotEnv(gym.Env, abc.ABC):
         return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n,), dtype=np.float64)
 
     def render(self):
+        """A frame of ``render_mode`` (rgb_array, depth_array or a window for human)."""
         if self.render_mode == "human" and sys.platform.startswith("linux") and not os.environ.get("DISPLAY") \
                 and not os.environ.get("WAYLAND_DISPLAY"):
             raise RuntimeError("render_mode='human' needs a display (DISPLAY is not set); on a headless "
@@ -345,6 +348,7 @@ class YoubotEnv(gym.Env, abc.ABC):
         return self._renderer.render(self.render_mode)
 
     def close(self) -> None:
+        """Close the renderer."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
