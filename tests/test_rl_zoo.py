@@ -27,6 +27,19 @@ from omni_gym.config import load_scenario, load_train_config
 from omni_gym.wrappers import ResidualWrapper
 
 ROOT = Path(__file__).resolve().parents[1]
+
+_GYM_TIME_LIMIT = (gym.wrappers.TimeLimit, gym.wrappers.common.TimeLimit)
+
+
+@pytest.fixture(autouse=True)
+def _undo_rl_zoo3_time_limit_patch():
+    """Importing rl_zoo3 replaces Gymnasium's TimeLimit process-wide (rl_zoo3/gym_patches.py adds
+    ``info["TimeLimit.truncated"]``); put Gymnasium's own back, so that the other tests run in this
+    process (pytest-xdist workers) see Gymnasium as it is."""
+    yield
+    gym.wrappers.TimeLimit, gym.wrappers.common.TimeLimit = _GYM_TIME_LIMIT
+    if hasattr(gym.envs.registration, "TimeLimit"):  # rl_zoo3 adds it there too
+        del gym.envs.registration.TimeLimit
 ZOO = ROOT / "configs" / "zoo"
 BASE, WHOLE_BODY = omni_gym.ENV_IDS
 RUN = f"{BASE.replace('/', '-')}"  # the Zoo's folder and file name for an env id with a namespace

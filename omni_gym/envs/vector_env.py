@@ -26,6 +26,7 @@ of arrays with ``_key`` masks; ``single_observation_space`` and ``single_action_
 
 from __future__ import annotations
 
+import abc
 import copy
 import os
 from typing import Any
@@ -41,8 +42,7 @@ from gymnasium.vector.utils import batch_space
 from omni_gym._checks import as_real_array
 from omni_gym.envs.base_tracking_v0 import YoubotBaseTrackingEnv
 from omni_gym.envs.whole_body_tracking_v0 import YoubotWholeBodyTrackingEnv
-from omni_gym.envs.youbot_env import OBS_BOUND, YoubotEnv
-from omni_gym.plant import PAYLOAD_LOCATIONS
+from omni_gym.envs.youbot_env import OBS_BOUND, YoubotEnv, add_render_geoms
 from omni_gym.tasks import quat_errors
 
 __all__ = ["YoubotVectorEnv", "YoubotBaseTrackingVectorEnv", "YoubotWholeBodyTrackingVectorEnv"]
@@ -53,6 +53,12 @@ _AUTORESET = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.S
               "disabled": AutoresetMode.DISABLED}
 
 
+def _body_twists(planar: np.ndarray) -> np.ndarray:
+    """(vx, vy, ωz) in the body frame of planar states (N, 6) = (x, y, ψ, ẋ, ẏ, ψ̇), as YoubotPlant.base_twist."""
+    c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
+    return np.stack([c * planar[:, 3] + s * planar[:, 4], -s * planar[:, 3] + c * planar[:, 4], planar[:, 5]], axis=1)
+
+
 def _autoreset_mode(mode: Any) -> AutoresetMode:
     if isinstance(mode, AutoresetMode):
         return mode
@@ -61,7 +67,7 @@ def _autoreset_mode(mode: Any) -> AutoresetMode:
     raise ValueError(f"unknown autoreset_mode {mode!r}; valid: {', '.join(_AUTORESET)} or a gymnasium AutoresetMode")
 
 
-class YoubotVectorEnv(VectorEnv):
+class YoubotVectorEnv(VectorEnv, abc.ABC):
     """N sub-environments of one omni_gym env class, stepped as a batch (see the module docstring).
 
     Args:
@@ -116,13 +122,12 @@ class YoubotVectorEnv(VectorEnv):
         # per-simulation model fields, only where the scenario can change them
         self._payload_body = p.model.body(f"payload_{mm.payload_location}").id
         self._payload_fields = None
-        if mm.payload_mass != type(mm.payload_mass)(0.0, 0.0) or any(mm.payload_offset):
+        if mm.payload_mass.high > 0 or any(mm.payload_offset):
             self._payload_fields = (b.expand("body_mass"), b.expand("body_ipos"), b.expand("body_inertia"))
         self._friction = b.expand("geom_friction") if (mm.floor_friction is not None and not p.ideal) else None
         self._dof_friction = None
         if not p.ideal and (mm.wheel_friction.high > 0 or mm.wheel_viscous_friction.high > 0):
             self._dof_friction = (b.expand("dof_frictionloss"), b.expand("dof_damping"))
-        assert mm.payload_location in PAYLOAD_LOCATIONS
         self._wheel_strength = np.ones((n, 4))
         self._arm_strength = np.ones((n, self.n_arm))
         self._wheel_coulomb = np.zeros(n)
@@ -292,10 +297,7 @@ class YoubotVectorEnv(VectorEnv):
             for mocap, pos in zip(env._mocap, [self._marker_position(i)], strict=False):
                 d.mocap_pos[mocap] = pos
             mujoco.mj_kinematics(self.model, d)
-            if env.render_geoms:  # e.g. the reference path of omni_gym.video.show_reference_path
-                viewer = self._renderer._get_viewer(self.render_mode)
-                for geom in env.render_geoms:
-                    viewer.add_marker(**geom)
+            add_render_geoms(self._renderer, self.render_mode, env.render_geoms)  # e.g. the reference path
             frames.append(self._renderer.render(self.render_mode))
         return tuple(frames)
 
@@ -406,10 +408,7 @@ class YoubotVectorEnv(VectorEnv):
     def _wheel_speeds(self, planar: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         p = self.plant
         if p.ideal:
-            c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
-            twist = np.stack([c * planar[:, 3] + s * planar[:, 4], -s * planar[:, 3] + c * planar[:, 4],
-                              planar[:, 5]], axis=1)
-            return twist @ self._jb
+            return _body_twists(planar) @ self._jb
         return qvel[:, p._wheel_dof]
 
     def _apply_actions(self, action: np.ndarray) -> dict[str, np.ndarray]:
@@ -504,19 +503,33 @@ class YoubotVectorEnv(VectorEnv):
     def _reset_task(self, ids: np.ndarray) -> None:
         """Reset the task state of sub-envs ``ids``."""
 
+    @abc.abstractmethod
     def _observe(self, ids: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """As the single env's hook, for sub-envs ``ids``."""
 
+    @abc.abstractmethod
     def _step_info(self, ids: np.ndarray, obs: np.ndarray,
                    applied: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        raise NotImplementedError
+        """As the single env's hook, for sub-envs ``ids``."""
 
+    @abc.abstractmethod
     def _marker_position(self, i: int) -> np.ndarray:
-        raise NotImplementedError
+        """As the single env's hook, for sub-envs ``ids``."""
 
-    def _common_info(self, ids: np.ndarray, rewards: dict[str, np.ndarray], applied: dict[str, np.ndarray],
-                     info: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Reward terms, divergence flags, the applied action and the generalized force, as YoubotEnv."""
+    def _common_info(self, ids: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray, planar: np.ndarray,
+                     applied: dict[str, np.ndarray], task_info: dict[str, np.ndarray]
+                     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The reward terms (as each env's ``_task_step``) and the info every task reports: the true base
+        pose and twist, the errors, the time, divergence flags, the applied action and generalized force."""
+        env, a = self.env, applied["clipped_action"]
+        gate = (self._time[ids] >= env.tracking_reward_start).astype(float)
+        rewards = {
+            "reward_position": -env.position_weight * pos_err * gate,
+            "reward_orientation": -env.orientation_weight * ori_err * gate,
+            "reward_effort": -env.effort_weight * (a * a).sum(axis=1) / a.shape[1],
+        }
+        info = {"base_pose": planar[:, :3].copy(), "base_twist": _body_twists(planar), **task_info,
+                "position_error": pos_err, "orientation_error": ori_err, "time": self._time[ids].copy()}
         info.update(rewards)
         info["reward_divergence"] = np.zeros(ids.size)
         info["diverged"] = np.zeros(ids.size, dtype=bool)
@@ -524,9 +537,6 @@ class YoubotVectorEnv(VectorEnv):
         info["generalized_force"] = np.concatenate([applied["wheel_torques"] @ self._jb.T, applied["arm_torques"]],
                                                    axis=1)
         return sum(rewards.values()), info
-
-    def _tracking_gate(self, ids: np.ndarray) -> np.ndarray:
-        return (self._time[ids] >= self.env.tracking_reward_start).astype(float)
 
 
 class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
@@ -558,10 +568,7 @@ class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
         e = self._errors(planar, ref)
         obs = np.empty((ids.size, 28))
         obs[:, 0:6] = planar
-        c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
-        obs[:, 6] = c * planar[:, 3] + s * planar[:, 4]
-        obs[:, 7] = -s * planar[:, 3] + c * planar[:, 4]
-        obs[:, 8] = planar[:, 5]
+        obs[:, 6:9] = _body_twists(planar)
         obs[:, 9:13] = wheel_rates
         obs[:, 13:22] = ref
         obs[:, 22:25] = e
@@ -578,29 +585,9 @@ class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
         return e
 
     def _step_info(self, ids, obs, applied):
-        env = self.env
         e = self._err
-        pos_err = np.hypot(e[:, 0], e[:, 1])
-        ori_err = np.abs(e[:, 2])
-        a = applied["clipped_action"]
-        gate = self._tracking_gate(ids)
-        rewards = {
-            "reward_position": -env.position_weight * pos_err * gate,
-            "reward_orientation": -env.orientation_weight * ori_err * gate,
-            "reward_effort": -env.effort_weight * (a * a).sum(axis=1) / a.shape[1],
-        }
-        t = self._true
-        c, s = np.cos(t[:, 2]), np.sin(t[:, 2])
-        info = {
-            "base_pose": t[:, :3].copy(),
-            "base_twist": np.stack([c * t[:, 3] + s * t[:, 4], -s * t[:, 3] + c * t[:, 4], t[:, 5]], axis=1),
-            "reference": self._ref[ids, :3].copy(),
-            "stage": self._stage[ids].copy(),
-            "position_error": pos_err,
-            "orientation_error": ori_err,
-            "time": self._time[ids].copy(),
-        }
-        return self._common_info(ids, rewards, applied, info)
+        task_info = {"reference": self._ref[ids, :3].copy(), "stage": self._stage[ids].copy()}
+        return self._common_info(ids, np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2]), self._true, applied, task_info)
 
     def _marker_position(self, i: int) -> np.ndarray:
         return np.array([self._ref[i, 0], self._ref[i, 1], 0.01])
@@ -682,10 +669,7 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         o[:, 3:8] = joints
         o[:, 8:11] = planar[:, 3:6]
         o[:, 11:16] = joint_rates
-        c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
-        o[:, 16] = c * planar[:, 3] + s * planar[:, 4]
-        o[:, 17] = -s * planar[:, 3] + c * planar[:, 4]
-        o[:, 18] = planar[:, 5]
+        o[:, 16:19] = _body_twists(planar)
         o[:, 19:23] = wheel_rates
         o[:, 23:26] = ee_pos
         o[:, 26:30] = ee_quat
@@ -709,30 +693,11 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         return o
 
     def _step_info(self, ids, obs, applied):
-        env = self.env
         pos_err = np.sqrt((self._e_pos * self._e_pos).sum(axis=1))
         ori_err = np.sqrt((self._e_ori * self._e_ori).sum(axis=1))
-        a = applied["clipped_action"]
-        gate = self._tracking_gate(ids)
-        rewards = {
-            "reward_position": -env.position_weight * pos_err * gate,
-            "reward_orientation": -env.orientation_weight * ori_err * gate,
-            "reward_effort": -env.effort_weight * (a * a).sum(axis=1) / a.shape[1],
-        }
-        t = self._true_planar
-        c, s = np.cos(t[:, 2]), np.sin(t[:, 2])
-        info = {
-            "base_pose": t[:, :3].copy(),
-            "base_twist": np.stack([c * t[:, 3] + s * t[:, 4], -s * t[:, 3] + c * t[:, 4], t[:, 5]], axis=1),
-            "ee_position": self._ee[0].copy(),
-            "ee_quat": self._ee[1].copy(),
-            "reference": self._ref_pos[ids].copy(),
-            "stage": self._stage_now.copy(),
-            "position_error": pos_err,
-            "orientation_error": ori_err,
-            "time": self._time[ids].copy(),
-        }
-        return self._common_info(ids, rewards, applied, info)
+        task_info = {"ee_position": self._ee[0].copy(), "ee_quat": self._ee[1].copy(),
+                     "reference": self._ref_pos[ids].copy(), "stage": self._stage_now.copy()}
+        return self._common_info(ids, pos_err, ori_err, self._true_planar, applied, task_info)
 
     def _marker_position(self, i: int) -> np.ndarray:
         return self._ref_pos[i].copy()

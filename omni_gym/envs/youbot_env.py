@@ -65,6 +65,15 @@ def reward_weights(position_weight: Any, orientation_weight: Any, effort_weight:
             check_number("tracking_reward_start", tracking_reward_start, low=0.0, allow_inf=True, unit="s"))
 
 
+def add_render_geoms(renderer: Any, render_mode: str, geoms: Sequence[dict[str, Any]]) -> None:
+    """Add visual-only geoms to the next frame of a Gymnasium ``MujocoRenderer`` (its viewer drops its
+    markers after each frame, so this goes before every render)."""
+    if geoms:
+        viewer = renderer._get_viewer(render_mode)
+        for geom in geoms:
+            viewer.add_marker(**geom)
+
+
 class YoubotEnv(gym.Env, abc.ABC):
     """Base class: a :class:`YoubotPlant`, the action path above, rendering and input checks.
 
@@ -341,10 +350,7 @@ class YoubotEnv(gym.Env, abc.ABC):
                                             self.height, camera_name=self.camera_name)
         self._update_markers()
         mujoco.mj_kinematics(self.model, self.data)  # place the reference markers just moved
-        if self.render_geoms:  # the viewer drops its markers after each frame: add them every time
-            viewer = self._renderer._get_viewer(self.render_mode)
-            for geom in self.render_geoms:
-                viewer.add_marker(**geom)
+        add_render_geoms(self._renderer, self.render_mode, self.render_geoms)
         return self._renderer.render(self.render_mode)
 
     def close(self) -> None:
