@@ -311,10 +311,11 @@ class YoubotPlant:
         a, b = self._base_qpos, self._base_dof
         out = np.empty((qpos.shape[0], 6))
         if self.ideal:
-            out[:, :2] = qpos[:, a: a + 2]
-            yaw = qpos[:, a + 2]
-            out[:, 2] = yaw - 2 * np.pi * np.round(yaw / (2 * np.pi))  # math.remainder: ties to even
+            out[:, :3] = qpos[:, a: a + 3]
             out[:, 3:] = qvel[:, b: b + 3]
+            yaw = out[:, 2]
+            if np.abs(yaw).max(initial=0.0) > np.pi:  # (within ±π the wrap changes nothing)
+                out[:, 2] = yaw - 2 * np.pi * np.round(yaw / (2 * np.pi))  # math.remainder: ties to even
             return out
         qw, qx, qy, qz = qpos[:, a + 3], qpos[:, a + 4], qpos[:, a + 5], qpos[:, a + 6]
         wx, wy, wz = qvel[:, b + 3], qvel[:, b + 4], qvel[:, b + 5]

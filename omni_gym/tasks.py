@@ -74,11 +74,14 @@ def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     w2, x2, y2, z2 = q_d[:, 0], q_d[:, 1], q_d[:, 2], q_d[:, 3]
     w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    v = np.stack([-w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2,
-                  -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2,
-                  -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2], axis=1)
-    sign = np.where(w < 0.0, -1.0, 1.0)
-    w, v = w * sign, v * sign[:, None]
+    v = np.empty((q.shape[0], 3))
+    v[:, 0] = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
+    v[:, 1] = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
+    v[:, 2] = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
+    negative = w < 0.0
+    if negative.any():
+        sign = np.where(negative, -1.0, 1.0)
+        w, v = w * sign, v * sign[:, None]
     s = np.sqrt((v * v).sum(axis=1))
     small = s < 1e-12
     k = np.where(small, 2.0, 2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
@@ -142,9 +145,20 @@ class BaseTrackingTask:
         Returns (N, 9): position, velocity and acceleration of the reference.
         """
         stage[(stage == 1) & (t >= self.tracking_end)] = 2
-        home = np.hypot(position[:, 0], position[:, 1]) < self.origin_tolerance
-        stage[(stage == 2) & home] = 3
+        two = stage == 2
+        if two.any():
+            stage[two & (np.hypot(position[:, 0], position[:, 1]) < self.origin_tolerance)] = 3
         out = np.zeros((t.shape[0], 9))
+        first = stage[0] if stage.size else 0
+        if (stage == first).all():  # one stage for every robot (the usual case): no selection
+            if first == 1:
+                s2 = np.sin(t / 2)
+                out[:, 0], out[:, 1], out[:, 3], out[:, 4] = 2 * s2, np.sin(t), np.cos(t / 2), np.cos(t)
+                out[:, 6], out[:, 7] = -s2 / 2, -out[:, 1]
+            elif first == 3:
+                out[:, 0], out[:, 1] = np.cos(t), np.sin(t)
+                out[:, 3], out[:, 4], out[:, 6], out[:, 7] = -out[:, 1], out[:, 0], -out[:, 0], -out[:, 1]
+            return out
         s2, c2, s, c = np.sin(t / 2), np.cos(t / 2), np.sin(t), np.cos(t)
         one, three = stage == 1, stage == 3
         out[:, 0] = np.where(one, 2 * s2, np.where(three, c, 0.0))
@@ -239,11 +253,21 @@ class WholeBodyTask:
         acceleration (N, 6) and stage (N,)."""
         n = t.shape[0]
         regulating = t <= self.regulation_end
+        vel, acc = np.zeros((n, 6)), np.zeros((n, 6))
+        if regulating.all():  # one stage for every robot (the usual case): no selection
+            return (np.broadcast_to(self.setpoint, (n, 3)).copy(), np.broadcast_to(self.setpoint_quat, (n, 4)).copy(),
+                    vel, acc, np.ones(n, dtype=int))
+        if not regulating.any():
+            pos = np.empty((n, 3))
+            s2, s = np.sin(t / 2), np.sin(t)
+            pos[:, 0], pos[:, 1], pos[:, 2] = 4 + 2 * s2, 4 + s, self.tracking_height
+            vel[:, 0], vel[:, 1] = np.cos(t / 2), np.cos(t)
+            acc[:, 0], acc[:, 1] = -s2 / 2, -s
+            return pos, np.broadcast_to(self.tracking_quat, (n, 4)).copy(), vel, acc, np.full(n, 2)
         s2, c2, s, c = np.sin(t / 2), np.cos(t / 2), np.sin(t), np.cos(t)
         track = np.stack([4 + 2 * s2, 4 + s, np.full(n, self.tracking_height)], axis=1)
         pos = np.where(regulating[:, None], self.setpoint, track)
         quat = np.where(regulating[:, None], self.setpoint_quat, self.tracking_quat)
-        vel, acc = np.zeros((n, 6)), np.zeros((n, 6))
         vel[:, 0], vel[:, 1] = np.where(regulating, 0.0, c2), np.where(regulating, 0.0, c)
         acc[:, 0], acc[:, 1] = np.where(regulating, 0.0, -s2 / 2), np.where(regulating, 0.0, -s)
         return pos, quat, vel, acc, np.where(regulating, 1, 2)

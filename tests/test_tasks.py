@@ -107,3 +107,60 @@ def test_tracking_stage_of_section5_is_infeasible_within_the_joint_limits():
     # without the q4 limit the height is reachable
     pos, _ = model.ee_pose(np.array([0, 0, 0, 0, math.pi / 2, 0.5, -math.pi / 2 - 0.5, 0.0]))
     assert pos[2] < 0.4
+
+
+# ------------------------------------------------------------ batched versions (the vector envs use them)
+def _base_scalar(task: BaseTrackingTask, t: float, stage: int, position) -> tuple[np.ndarray, int]:
+    task.stage = stage
+    ref = task.reference(t, position)
+    return np.array([*ref.position, *ref.velocity, *ref.acceleration]), task.stage
+
+
+@pytest.mark.parametrize("tracking_end", [1.0, 100.0])
+@pytest.mark.parametrize("stages", [[1] * 6, [2] * 6, [3] * 6, [1, 2, 3, 1, 2, 3], [2, 2, 2, 2, 2, 3]])
+def test_batched_base_references_match_the_scalar_ones(stages, tracking_end):
+    """Every stage, every robot in one stage (the fast path) and mixed batches; switches included."""
+    task = BaseTrackingTask(tracking_end=tracking_end, origin_tolerance=0.1)
+    t = np.array([0.3, 0.9, 1.0, 4.2, 7.7, 12.5])
+    position = np.array([[0.5, 0.2], [0.01, 0.02], [0.0, 0.3], [0.05, -0.05], [1.0, 1.0], [0.0, 0.0]])
+    stage = np.array(stages)
+    got = task.references(t, stage, position)
+    for i in range(t.size):
+        want, want_stage = _base_scalar(BaseTrackingTask(tracking_end, 0.1), float(t[i]), stages[i], position[i])
+        np.testing.assert_allclose(got[i], want, rtol=0, atol=1e-12, err_msg=f"robot {i}")
+        assert stage[i] == want_stage, f"robot {i}"
+    empty = np.zeros(0, dtype=int)
+    assert task.references(np.zeros(0), empty, np.zeros((0, 2))).shape == (0, 9)
+
+
+@pytest.mark.parametrize("times", [[0.0, 3.0, 15.0], [15.01, 20.0, 31.4], [1.0, 15.0, 15.5, 29.0]])
+def test_batched_whole_body_references_match_the_scalar_ones(times):
+    """All regulating, all tracking (the fast paths) and a batch across the switch at 15 s."""
+    task = WholeBodyTask()
+    t = np.array(times)
+    pos, quat, vel, acc, stage = task.references(t)
+    assert stage.dtype == np.array([1]).dtype
+    for i, ti in enumerate(times):
+        ref = task.reference(ti)
+        for name, got, want in (("position", pos[i], ref.position), ("quat", quat[i], ref.quat),
+                                ("velocity", vel[i], ref.velocity), ("acceleration", acc[i], ref.acceleration)):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, err_msg=f"{name} at t = {ti}")
+        assert stage[i] == ref.stage
+    pos[0, 0] = 99.0  # the returned arrays are the caller's own
+    assert task.references(t)[0][0, 0] != 99.0
+
+
+def test_batched_quat_errors_match_the_scalar_ones():
+    from omni_gym.tasks import quat_errors
+
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(50, 4))
+    q_d = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q_d /= np.linalg.norm(q_d, axis=1, keepdims=True)
+    q_d[0] = q[0]  # zero error
+    q_d[1] = -q[1]  # the same rotation, the other sign
+    got = quat_errors(q, q_d)
+    for i in range(q.shape[0]):
+        np.testing.assert_allclose(got[i], quat_error(q[i], q_d[i]), rtol=0, atol=1e-12, err_msg=f"pair {i}")
+    assert np.abs(got[:2]).max() < 1e-12

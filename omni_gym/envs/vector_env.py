@@ -49,6 +49,9 @@ __all__ = ["YoubotVectorEnv", "YoubotBaseTrackingVectorEnv", "YoubotWholeBodyTra
 
 _BAD_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
                  int(mujoco.mjtWarning.mjWARN_BADQACC)]
+# the three are consecutive: a basic slice, so that one view of the batch's warning counters serves every step
+_BAD_SLICE = slice(min(_BAD_WARNINGS), max(_BAD_WARNINGS) + 1)
+assert list(range(_BAD_SLICE.start, _BAD_SLICE.stop)) == sorted(_BAD_WARNINGS)
 _AUTORESET = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
               "disabled": AutoresetMode.DISABLED}
 
@@ -56,7 +59,12 @@ _AUTORESET = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.S
 def _body_twists(planar: np.ndarray) -> np.ndarray:
     """(vx, vy, ωz) in the body frame of planar states (N, 6) = (x, y, ψ, ẋ, ẏ, ψ̇), as YoubotPlant.base_twist."""
     c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
-    return np.stack([c * planar[:, 3] + s * planar[:, 4], -s * planar[:, 3] + c * planar[:, 4], planar[:, 5]], axis=1)
+    vx, vy = planar[:, 3], planar[:, 4]
+    out = np.empty((planar.shape[0], 3))
+    out[:, 0] = c * vx + s * vy
+    out[:, 1] = c * vy - s * vx
+    out[:, 2] = planar[:, 5]
+    return out
 
 
 def _autoreset_mode(mode: Any) -> AutoresetMode:
@@ -113,6 +121,11 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
         b = self.batch
         self._qpos, self._qvel, self._ctrl, self._time = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("time")
         self._warning = b.warning
+        self._bad_warnings = b.warning[:, _BAD_SLICE, 1]  # a view: it sees every step's counts
+        self._all_ids = np.arange(n)
+        self._no_restart = np.zeros(n, dtype=bool)
+        self._time_tol = 1e-6 * p.dt + 1e-12
+        self._jb_t, self._jb_pinv_t = np.ascontiguousarray(p.mapping.J_b.T), np.ascontiguousarray(p.mapping.J_b_pinv.T)
         self.dt = env.dt
         self.n_arm = p.n_arm
         self._jb, self._jb_pinv = p.mapping.J_b, p.mapping.J_b_pinv
@@ -131,6 +144,8 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
         self._wheel_strength = np.ones((n, 4))
         self._arm_strength = np.ones((n, self.n_arm))
         self._wheel_coulomb = np.zeros(n)
+        self._twist_now = np.zeros((n, 3))  # true body twist at the last observation of each sub-env
+        self._any_coulomb = False
         self._wheel_damping = np.full(n, p.params.base.wheel_damping)
 
         # per-episode state, one row per sub-env
@@ -145,6 +160,7 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
             self._ideal_wheel_angles = np.zeros((n, 4))
         self._last_obs = np.zeros((n, *env.observation_space.shape))
         self._last_info: dict[str, np.ndarray] = {}
+        self._mask_names: dict[str, str] = {}
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
         self._renderer = None
@@ -190,9 +206,10 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
             raise gym.error.ResetNeeded(f"sub-environments {np.flatnonzero(self._autoreset).tolist()} are done: "
                                         "with autoreset_mode='disabled', reset them (options={'reset_mask': ...})")
-        restart = self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, dtype=bool)
-        ids = np.flatnonzero(~restart)
-        all_ids = ids.size == n
+        restart = self._autoreset if self.autoreset_mode == AutoresetMode.NEXT_STEP else self._no_restart
+        any_restart = bool(restart.any())
+        ids = np.flatnonzero(~restart) if any_restart else self._all_ids
+        all_ids = not any_restart
 
         # delayed actions: sub-env i acts on the action of delay_i steps ago (zeros before that)
         if self._delay_len > 1:
@@ -202,36 +219,46 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
             delayed = np.where((self._steps[ids] >= self._delay[ids])[:, None], self._delay_buf[ids, back], 0.0)
             a = a.copy()
             a[ids] = delayed
-        self._steps[ids] += 1
+        if all_ids:
+            self._steps += 1
+            self._elapsed += self.dt
+        else:
+            self._steps[ids] += 1
+            self._elapsed[ids] += self.dt
 
         applied = self._apply_actions(a)
         t_end = self._time + self.dt
-        bad0 = self._warning[:, _BAD_WARNINGS, 1].sum(axis=1)
+        bad0 = self._bad_warnings.sum(axis=1)
         if ids.size:
             self.batch.step(ids=None if all_ids else ids, nstep=self.env.frame_skip, stage=self._step_stage)
-        bad = self._warning[:, _BAD_WARNINGS, 1].sum(axis=1)
-        healthy = (bad == bad0) & (np.abs(self._time - t_end) < 1e-6 * self.plant.dt + 1e-12)
-        self._elapsed[ids] += self.dt
+        healthy = (self._bad_warnings.sum(axis=1) == bad0) & (np.abs(self._time - t_end) < self._time_tol)
         truncated = self._elapsed >= self.env.episode_duration - 1e-9
 
         if self._max_steps is not None:
             truncated |= self._steps >= self._max_steps
         # as the single env: a sub-env whose physics step failed is not observed (no noise drawn, no
         # task state advanced); one observed beyond the observation bound diverged too
-        seen = ids[healthy[ids]]
-        sub = seen if seen.size < n else slice(None)
+        everyone = all_ids and bool(healthy.all())
+        seen = ids if everyone else ids[healthy[ids]]
         with np.errstate(all="ignore"):
             obs = self._observe(seen)
         in_bound = np.abs(obs).max(axis=1, initial=0.0) <= OBS_BOUND
-        rewards_seen, info = self._step_info(seen, obs, {k: v[sub] for k, v in applied.items()})
-        reward = np.zeros(n)
-        reward[seen] = rewards_seen
         terminated = np.zeros(n, dtype=bool)
-        obs_all = self._last_obs.copy()
-
-        good = seen[in_bound]
-        diverged = np.union1d(ids[~healthy[ids]], seen[~in_bound])
-        obs_all[good] = obs[in_bound]
+        if everyone:
+            rewards_seen, info = self._step_info(seen, obs, applied)
+        else:
+            rewards_seen, info = self._step_info(seen, obs, {k: v[seen] for k, v in applied.items()})
+        if everyone and in_bound.all():  # the usual step: every sub-env stepped and observed
+            reward, obs_all, diverged = rewards_seen, obs, seen[:0]
+            self._last_obs[:] = obs
+        else:
+            reward = np.zeros(n)
+            reward[seen] = rewards_seen
+            obs_all = self._last_obs.copy()
+            good = seen[in_bound]
+            diverged = np.union1d(ids[~healthy[ids]], seen[~in_bound])
+            obs_all[good] = obs[in_bound]
+            self._last_obs[good] = obs_all[good]
         infos = self._blank_info(info, seen)
         if diverged.size:
             # keep the last finite observation and info; the episode ends here
@@ -243,7 +270,7 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
             for key in ("wheel_torques", "arm_torques", "action_clipped", "torque_scale", "clipped_action"):
                 infos[key][diverged] = applied[key][diverged]
             infos["generalized_force"][diverged] = np.concatenate(
-                [applied["wheel_torques"][diverged] @ self._jb.T, applied["arm_torques"][diverged]], axis=1)
+                [applied["wheel_torques"][diverged] @ self._jb_t, applied["arm_torques"][diverged]], axis=1)
             for key in self.env._reward_keys:
                 infos[key][diverged] = 0.0
             infos["diverged"][diverged] = True
@@ -251,12 +278,12 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
             infos["time"][diverged] = self._elapsed[diverged]
             reward[diverged] = -self.env.divergence_penalty
             terminated[diverged] = True
-        truncated = truncated & ~terminated
-        truncated[restart] = False
-        self._last_obs[good] = obs_all[good]
+        truncated &= ~terminated
+        if any_restart:
+            truncated[restart] = False
 
         done = terminated | truncated
-        if restart.any():  # next-step autoreset: these sub-envs start over instead of stepping
+        if any_restart:  # next-step autoreset: these sub-envs start over instead of stepping
             r = np.flatnonzero(restart)
             self._merge_reset(r, obs_all, infos)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
@@ -273,8 +300,7 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
         self._autoreset = done.copy()
         # each row is that sub-env's latest healthy (or reset) info: what a divergence next step reports
         # (a copy: the user may change the returned arrays)
-        self._last_info = {k: v.copy() for k, v in infos.items() if not k.startswith("_") and isinstance(v, np.ndarray)
-                           and v.dtype != object}
+        self._last_info = {k: infos[k].copy() for k in info}
         return obs_all, reward, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -393,53 +419,62 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
             self._dof_friction[0][i, p._wheel_dof] = sc["wheel_friction"]
             self._dof_friction[1][i, p._wheel_dof] = viscous
         self._wheel_coulomb[i], self._wheel_damping[i] = sc["wheel_friction"], viscous
+        self._any_coulomb = bool(self._wheel_coulomb.any())
         s = sc["motor_strength"]
         self._wheel_strength[i], self._arm_strength[i] = s[:4], s[4:]
         return changed
 
     # ------------------------------------------------------------------ action path (vectorised YoubotEnv)
     def _check_actions(self, actions: Any) -> np.ndarray:
-        a = as_real_array(actions, "actions", self.action_space.shape)
+        if isinstance(actions, np.ndarray) and actions.dtype in (np.float64, np.float32) \
+                and actions.shape == self.action_space.shape:  # the usual input: no conversion checks needed
+            a = np.asarray(actions, dtype=np.float64)
+        else:
+            a = as_real_array(actions, "actions", self.action_space.shape)
         if not np.isfinite(a).all():
             bad = np.argwhere(~np.isfinite(a)).tolist()
             raise ValueError(f"actions have non-finite entries at (env, index) {bad}")
         return a
 
-    def _wheel_speeds(self, planar: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        p = self.plant
-        if p.ideal:
-            return _body_twists(planar) @ self._jb
-        return qvel[:, p._wheel_dof]
+    def _wheel_speeds(self, qvel: np.ndarray, twist: np.ndarray | None) -> np.ndarray:
+        """Wheel speeds (N, 4): J_bᵀ ν of the body twists on the ideal plant, the hinge rates with rollers."""
+        if self.plant.ideal:
+            return twist @ self._jb
+        return qvel[:, self.plant._wheel_dof]
 
     def _apply_actions(self, action: np.ndarray) -> dict[str, np.ndarray]:
         env, p = self.env, self.plant
-        a = np.minimum(np.maximum(action, -1.0), 1.0)
+        a = np.clip(action, -1.0, 1.0)
         clipped = (a != action).any(axis=1)
         cmd = a * env.action_scale
-        planar = p.planar_states(self._qpos, self._qvel)
-        speeds = self._wheel_speeds(planar, self._qvel)
+        # the ideal plant's wheel speeds come from the body twist of the current state, which is the one
+        # observed last (every sub-env is observed after each step or reset that it goes through)
+        speeds = self._wheel_speeds(self._qvel, self._twist_now)
         lo, hi = p.wheel_torque_envelope(speeds)
-        scale = np.ones(self.num_envs)
         if env.action_mode == "wrench":
-            tau = cmd[:, :3] @ self._jb_pinv.T
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(tau > hi, hi / tau, np.where(tau < lo, lo / tau, 1.0))
-            scale = np.minimum(1.0, ratio.min(axis=1))
+            tau = cmd[:, :3] @ self._jb_pinv_t
+            # the largest s ≤ 1 with s·τ inside [lo, hi] (hi ≥ 0 ≥ lo: each ratio divides by a nonzero τ)
+            ratio = np.divide(hi, tau, out=np.ones_like(tau), where=tau > hi)
+            np.divide(lo, tau, out=ratio, where=tau < lo)
+            scale = ratio.min(axis=1)
             cut = scale < 1.0
-            tau = np.where(cut[:, None], tau * scale[:, None], tau)
-            clipped |= cut
+            if cut.any():
+                tau = np.where(cut[:, None], tau * scale[:, None], tau)
+                clipped |= cut
             arm = cmd[:, 3:]
         else:
+            scale = np.ones(self.num_envs)
             tau = cmd[:, :4]
             arm = cmd[:, 4:]
         delivered = tau * self._wheel_strength
-        tau = np.minimum(np.maximum(delivered, lo), hi)
+        tau = np.clip(delivered, lo, hi)
         clipped |= (tau != delivered).any(axis=1)
         ctrl = self._ctrl
         if p.ideal:
-            drive = tau - self._wheel_damping[:, None] * speeds \
-                - self._wheel_coulomb[:, None] * np.tanh(speeds / 0.01)
-            ctrl[:, p._wrench_act] = drive @ self._jb.T
+            drive = tau - self._wheel_damping[:, None] * speeds
+            if self._any_coulomb:
+                drive -= self._wheel_coulomb[:, None] * np.tanh(speeds / 0.01)
+            ctrl[:, p._wrench_act] = drive @ self._jb_t
         else:
             ctrl[:, p._wheel_act] = tau
         if self.n_arm:
@@ -484,9 +519,14 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
         n = self.num_envs
         out: dict[str, Any] = {}
         if ids.size == n:  # every row: the arrays as they are (fresh, owned by this step)
-            for key, val in info.items():
+            masks = np.ones((len(info), n), dtype=bool)  # one allocation; each mask is a row of it
+            names = self._mask_names
+            for row, (key, val) in enumerate(info.items()):
                 out[key] = val
-                out[f"_{key}"] = np.ones(n, dtype=bool)
+                mask_key = names.get(key)
+                if mask_key is None:
+                    mask_key = names[key] = f"_{key}"
+                out[mask_key] = masks[row]
             return out
         mask = np.zeros(n, dtype=bool)
         mask[ids] = True
@@ -496,6 +536,10 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
             out[key] = arr
             out[f"_{key}"] = mask.copy()
         return out
+
+    def _rows(self, arr: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """``arr[ids]``, or ``arr`` itself (no copy) when ``ids`` is every sub-env; read it, do not write."""
+        return arr if ids is self._all_ids else arr[ids]
 
     # ------------------------------------------------------------------ task hooks
     _step_stage = int(mujoco.mjtStage.mjSTAGE_NONE)
@@ -517,26 +561,32 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
         """As the single env's hook, for sub-envs ``ids``."""
 
     def _common_info(self, ids: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray, planar: np.ndarray,
-                     applied: dict[str, np.ndarray], task_info: dict[str, np.ndarray]
+                     twist: np.ndarray, applied: dict[str, np.ndarray], task_info: dict[str, np.ndarray]
                      ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The reward terms (as each env's ``_task_step``) and the info every task reports: the true base
         pose and twist, the errors, the time, divergence flags, the applied action and generalized force."""
         env, a = self.env, applied["clipped_action"]
-        gate = (self._time[ids] >= env.tracking_reward_start).astype(float)
-        rewards = {
-            "reward_position": -env.position_weight * pos_err * gate,
-            "reward_orientation": -env.orientation_weight * ori_err * gate,
-            "reward_effort": -env.effort_weight * (a * a).sum(axis=1) / a.shape[1],
-        }
-        info = {"base_pose": planar[:, :3].copy(), "base_twist": _body_twists(planar), **task_info,
-                "position_error": pos_err, "orientation_error": ori_err, "time": self._time[ids].copy()}
-        info.update(rewards)
-        info["reward_divergence"] = np.zeros(ids.size)
-        info["diverged"] = np.zeros(ids.size, dtype=bool)
+        time = self._time[ids]  # a copy (fancy index) or, for every row, copied below
+        if ids is self._all_ids:
+            time = time.copy()
+        w_pos, w_ori = -env.position_weight, -env.orientation_weight
+        if env.tracking_reward_start > 0:
+            gate = (time >= env.tracking_reward_start).astype(float)
+            w_pos, w_ori = w_pos * gate, w_ori * gate
+        r_pos, r_ori = w_pos * pos_err, w_ori * ori_err
+        r_eff = (a * a).sum(axis=1) * (-env.effort_weight / a.shape[1])
+        info = {"base_pose": planar[:, :3].copy(), "base_twist": twist, **task_info,
+                "position_error": pos_err, "orientation_error": ori_err, "time": time,
+                "reward_position": r_pos, "reward_orientation": r_ori, "reward_effort": r_eff,
+                "reward_divergence": np.zeros(ids.size), "diverged": np.zeros(ids.size, dtype=bool)}
         info.update(applied)
-        info["generalized_force"] = np.concatenate([applied["wheel_torques"] @ self._jb.T, applied["arm_torques"]],
-                                                   axis=1)
-        return sum(rewards.values()), info
+        force = np.empty((ids.size, 3 + self.n_arm))
+        np.matmul(applied["wheel_torques"], self._jb_t, out=force[:, :3])
+        force[:, 3:] = applied["arm_torques"]
+        info["generalized_force"] = force
+        reward = r_pos + r_ori
+        reward += r_eff
+        return reward, info
 
 
 class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
@@ -554,13 +604,15 @@ class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
 
     def _observe(self, ids: np.ndarray) -> np.ndarray:
         env = self.env
-        qvel = self._qvel[ids]
-        true = self.plant.planar_states(self._qpos[ids], qvel)
-        wheel_rates = self._wheel_speeds(true, qvel)
-        planar = true
+        qvel = self._rows(self._qvel, ids)
+        true = self.plant.planar_states(self._rows(self._qpos, ids), qvel)
+        twist = _body_twists(true)
+        wheel_rates = self._wheel_speeds(qvel, twist)
+        planar, obs_twist = true, twist
         if env._sensing:
             planar, _, _, wheel_rates = self._measure(ids, true, np.zeros((ids.size, 0)), np.zeros((ids.size, 0)),
                                                       wheel_rates)
+            obs_twist = _body_twists(planar)
         stage = self._stage[ids]
         ref = env.task.references(self._time[ids], stage, planar[:, :2])  # the switch sees the measurement
         self._stage[ids] = stage
@@ -568,12 +620,13 @@ class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
         e = self._errors(planar, ref)
         obs = np.empty((ids.size, 28))
         obs[:, 0:6] = planar
-        obs[:, 6:9] = _body_twists(planar)
+        obs[:, 6:9] = obs_twist
         obs[:, 9:13] = wheel_rates
         obs[:, 13:22] = ref
         obs[:, 22:25] = e
         obs[:, 25:28] = planar[:, 3:6] - ref[:, 3:6]
-        self._true = true
+        self._true, self._true_twist = true, twist
+        self._twist_now[ids] = twist
         self._err = self._errors(true, ref) if env._sensing else e
         return obs
 
@@ -587,7 +640,8 @@ class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
     def _step_info(self, ids, obs, applied):
         e = self._err
         task_info = {"reference": self._ref[ids, :3].copy(), "stage": self._stage[ids].copy()}
-        return self._common_info(ids, np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2]), self._true, applied, task_info)
+        return self._common_info(ids, np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2]), self._true, self._true_twist,
+                                 applied, task_info)
 
     def _marker_position(self, i: int) -> np.ndarray:
         return np.array([self._ref[i, 0], self._ref[i, 1], 0.01])
@@ -621,11 +675,19 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
     def _ee_state(self, ids: np.ndarray, site_xpos, site_xquat, cvel, subtree_com):
         """End-effector position, quaternion (w ≥ 0) and velocity (linear, angular; world frame)."""
         pos = site_xpos[ids, self._site]
-        quat = site_xquat[ids, self._site].copy()
-        quat[quat[:, 0] < 0] *= -1.0
+        quat = site_xquat[ids, self._site]  # (a copy: fancy index)
+        flip = quat[:, 0] < 0
+        if flip.any():
+            quat[flip] *= -1.0
         v = cvel[ids, self._site_body]  # (angular, linear) at the subtree centre of mass of the root
-        ang, lin = v[:, :3], v[:, 3:]
-        vel = np.concatenate([lin + np.cross(ang, pos - subtree_com[ids, self._site_root]), ang], axis=1)
+        r = pos - subtree_com[ids, self._site_root]
+        vel = np.empty((ids.size, 6))
+        vel[:, 3:] = v[:, :3]
+        wx, wy, wz, rx, ry, rz = v[:, 0], v[:, 1], v[:, 2], r[:, 0], r[:, 1], r[:, 2]
+        vel[:, 0] = wy * rz - wz * ry  # ω × r (np.cross costs ~10× these six lines on small batches)
+        vel[:, 1] = wz * rx - wx * rz
+        vel[:, 2] = wx * ry - wy * rx
+        vel[:, :3] += v[:, 3:]
         return pos, quat, vel
 
     def _measured_ee(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray):
@@ -651,14 +713,16 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
 
     def _observe(self, ids: np.ndarray) -> np.ndarray:
         env, p = self.env, self.plant
-        qvel = self._qvel[ids]
-        true_planar = p.planar_states(self._qpos[ids], qvel)
-        joints, joint_rates = self._qpos[ids][:, p._arm_qpos], qvel[:, p._arm_dof]
-        wheel_rates = self._wheel_speeds(true_planar, qvel)
-        planar = true_planar
+        qpos, qvel = self._rows(self._qpos, ids), self._rows(self._qvel, ids)
+        true_planar = p.planar_states(qpos, qvel)
+        true_twist = _body_twists(true_planar)
+        joints, joint_rates = qpos[:, p._arm_qpos], qvel[:, p._arm_dof]
+        wheel_rates = self._wheel_speeds(qvel, true_twist)
+        planar, twist = true_planar, true_twist
         if env._sensing:
             planar, joints, joint_rates, wheel_rates = self._measure(ids, true_planar, joints, joint_rates,
                                                                      wheel_rates)
+            twist = _body_twists(planar)
         true_ee = self._ee_state(ids, self._site_xpos, self._site_xquat, self._cvel, self._subtree_com)
         ee_pos, ee_quat, ee_vel = self._measured_ee(ids, planar, joints, joint_rates) if env._sensing else true_ee
         ref_pos, ref_quat, ref_vel, ref_acc, stage = env.task.references(self._time[ids])
@@ -669,7 +733,7 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         o[:, 3:8] = joints
         o[:, 8:11] = planar[:, 3:6]
         o[:, 11:16] = joint_rates
-        o[:, 16:19] = _body_twists(planar)
+        o[:, 16:19] = twist
         o[:, 19:23] = wheel_rates
         o[:, 23:26] = ee_pos
         o[:, 26:30] = ee_quat
@@ -683,7 +747,8 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         o[:, 61:67] = ee_vel - ref_vel
         self._ref_pos[ids] = ref_pos
         self._stage_now = stage
-        self._true_planar = true_planar
+        self._true_planar, self._true_twist = true_planar, true_twist
+        self._twist_now[ids] = true_twist
         if env._sensing:
             self._ee = (true_ee[0], true_ee[1])
             self._e_pos, self._e_ori = true_ee[0] - ref_pos, quat_errors(true_ee[1], ref_quat)
@@ -697,7 +762,7 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         ori_err = np.sqrt((self._e_ori * self._e_ori).sum(axis=1))
         task_info = {"ee_position": self._ee[0].copy(), "ee_quat": self._ee[1].copy(),
                      "reference": self._ref_pos[ids].copy(), "stage": self._stage_now.copy()}
-        return self._common_info(ids, pos_err, ori_err, self._true_planar, applied, task_info)
+        return self._common_info(ids, pos_err, ori_err, self._true_planar, self._true_twist, applied, task_info)
 
     def _marker_position(self, i: int) -> np.ndarray:
         return self._ref_pos[i].copy()
