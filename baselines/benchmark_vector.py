@@ -12,7 +12,7 @@ control step of one sub-env = ``frame_skip`` physics steps):
 - kept = native / raw; native/async;
 - baseline: µs per sub-env of one batched call of the paper's controller on the N observations.
 
-Then thread scaling at N = 32: native and raw with one thread and with ``--threads``.
+Then thread scaling at N = 32 and 128 (``--scaling-n``): native and raw with one thread and with ``--threads``.
 
 Every sub-env gets the same fixed action (a 30 % forward push and small arm torques), as in
 ``benchmark_speed``. Each figure is the best of ``--repeats`` timed runs of at least ``--min-time`` s.
@@ -46,10 +46,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--async-max", type=int, default=32, help="largest N run with AsyncVectorEnv")
     p.add_argument("--min-time", type=float, default=0.5, help="seconds per timed run")
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--scaling-n", nargs="+", type=int, default=[32, 128], help="N of the thread-scaling table")
     p.add_argument("--quick", action="store_true", help="N = 1, 4; short runs (a smoke test)")
     args = p.parse_args(argv)
     if args.quick:
-        args.num_envs, args.min_time, args.repeats, args.async_max = [1, 4], 0.05, 1, 2
+        args.num_envs, args.min_time, args.repeats, args.async_max, args.scaling_n = [1, 4], 0.05, 1, 2, [4]
     return args
 
 
@@ -155,18 +156,18 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"| {short} | {wm} | {n} | {r_sync:,.0f} | {a_txt} | {r_native:,.0f} | {r_raw:,.0f} "
                       f"| {r_native / r_raw:.0%} | {ratio} | {base_us:.1f} |", flush=True)
 
-    n = 32 if not args.quick else 4
-    print(f"\nThread scaling at N = {n} (env steps/s):\n")
-    print(f"| env | wheels | native 1 thread | native {args.threads} threads | ×  | raw 1 thread "
+    print("\nThread scaling (env steps/s):\n")
+    print(f"| env | wheels | N | native 1 thread | native {args.threads} threads | ×  | raw 1 thread "
           f"| raw {args.threads} threads | × |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
         short = env_id.split("/")[-1].replace("Youbot", "").replace("-v0", "")
         for wm in args.wheel_models:
-            n1, r1 = time_native_and_raw(env_id, wm, n, 1, args)
-            n2, r2 = time_native_and_raw(env_id, wm, n, args.threads, args)
-            print(f"| {short} | {wm} | {n1:,.0f} | {n2:,.0f} | {n2 / n1:.2f} | {r1:,.0f} | {r2:,.0f} "
-                  f"| {r2 / r1:.2f} |", flush=True)
+            for n in args.scaling_n:
+                n1, r1 = time_native_and_raw(env_id, wm, n, 1, args)
+                n2, r2 = time_native_and_raw(env_id, wm, n, args.threads, args)
+                print(f"| {short} | {wm} | {n} | {n1:,.0f} | {n2:,.0f} | {n2 / n1:.2f} | {r1:,.0f} | {r2:,.0f} "
+                      f"| {r2 / r1:.2f} |", flush=True)
     return 0
 
 

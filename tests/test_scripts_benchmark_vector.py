@@ -32,7 +32,7 @@ def test_benchmark_vector_prints_every_row():
     for r in rows:
         assert all(c and "nan" not in c.lower() for c in r), r
         assert r[7].endswith("%"), r  # kept
-    assert len(_rows(out.stdout, "| env | wheels | native 1 thread |")) == len(omni_gym.ENV_IDS) * 2
+    assert len(_rows(out.stdout, "| env | wheels | N | native 1 thread |")) == len(omni_gym.ENV_IDS) * 2
 
 
 def test_benchmark_training_quick():
