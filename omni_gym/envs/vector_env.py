@@ -120,15 +120,14 @@ class YoubotVectorEnv(VectorEnv, abc.ABC):
         self.batch = mujoco.batch.Batch(p.model, n, nthread=int(nthread), persistent=True)
         b = self.batch
         self._qpos, self._qvel, self._ctrl, self._time = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("time")
-        self._warning = b.warning
         self._bad_warnings = b.warning[:, _BAD_SLICE, 1]  # a view: it sees every step's counts
         self._all_ids = np.arange(n)
         self._no_restart = np.zeros(n, dtype=bool)
         self._time_tol = 1e-6 * p.dt + 1e-12
-        self._jb_t, self._jb_pinv_t = np.ascontiguousarray(p.mapping.J_b.T), np.ascontiguousarray(p.mapping.J_b_pinv.T)
         self.dt = env.dt
         self.n_arm = p.n_arm
-        self._jb, self._jb_pinv = p.mapping.J_b, p.mapping.J_b_pinv
+        self._jb = p.mapping.J_b
+        self._jb_t, self._jb_pinv_t = np.ascontiguousarray(p.mapping.J_b.T), np.ascontiguousarray(p.mapping.J_b_pinv.T)
         self._mm = mm = env.mismatch
         self._rngs: list[np.random.Generator | None] = [None] * n
 
