@@ -280,11 +280,15 @@ def plot(records: list[dict[str, Any]], policies: list[str], scenarios: list[str
         plt.close(fig)
     fig, ax = plt.subplots(figsize=(8, 3.5))
     width = 0.8 / max(len(policies), 1)
+    means = []
     for k, p in enumerate(policies):
         stats = [mean_ci([r["rms_position_error"] for r in records if r["scenario"] == s and r["policy"] == p])
                  for s in scenarios]
+        means += [m for m, _ in stats if math.isfinite(m) and m > 0]
         ax.bar(np.arange(len(scenarios)) + k * width, [m for m, _ in stats], width,
                yerr=[c if math.isfinite(c) else 0 for _, c in stats], label=p, capsize=3)
+    if means and max(means) > 20 * min(means):  # e.g. a from-scratch policy metres off: keep the others visible
+        ax.set_yscale("log")
     ax.set_xticks(np.arange(len(scenarios)) + width * (len(policies) - 1) / 2, scenarios)
     ax.set_ylabel("RMS position error (m)")
     ax.legend()

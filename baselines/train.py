@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import shlex
 import signal
 import sys
@@ -67,6 +68,46 @@ def zero_init_actor(model, algo: str, initial_std: float) -> None:
             model.policy.action_net.bias.zero_()
 
 
+def init_from_trained(model, algo_cls, path: Path, algo: str, initial_std: float) -> None:
+    """Copy the policy of the trained model at ``path`` into the fresh ``model`` (config ``init_from``).
+
+    The weights and the step count come from the source; the optimiser state does not (the new run's
+    hyperparameters apply). PPO's exploration std restarts at ``initial_std``: a trained PPO policy's std
+    has usually shrunk, and PPO's clipped update moves the mean by a fraction of the std per update.
+    Raises ConfigError for a model of another algorithm or architecture.
+    """
+    try:
+        src = algo_cls.load(path, device="cpu")
+    except Exception as err:  # SB3 raises many types for a bad archive
+        raise ConfigError(f"{path}: cannot load as a {algo.upper()} model: {err}") from None
+    try:
+        model.policy.load_state_dict(src.policy.state_dict())
+    except RuntimeError as err:
+        raise ConfigError(f"{path}: its policy does not fit this config's ({err})") from None
+    model.num_timesteps = int(src.num_timesteps)
+    if algo == "ppo":
+        with torch.no_grad():
+            model.policy.log_std.fill_(math.log(initial_std))
+
+
+def _init_source(path: Path, normalize: bool) -> tuple[Path, Path | None]:
+    """The model file and normaliser of an ``init_from`` path: a run folder (``model.zip``,
+    ``vecnormalize.pkl``) or a model ``.zip``, whose normaliser is a checkpoint's
+    ``rl_model_vecnormalize_<N>_steps.pkl`` or the ``vecnormalize.pkl`` beside it."""
+    model = path / "model.zip" if path.is_dir() else path
+    if not model.is_file():
+        raise ConfigError(f"no trained model at {model}")
+    if not _whole_model_zip(model):
+        raise ConfigError(f"{model} is not a complete SB3 model archive")
+    if not normalize:
+        return model, None
+    m = re.fullmatch(r"rl_model_(\d+)_steps\.zip", model.name)
+    stats = model.parent / (f"rl_model_vecnormalize_{m.group(1)}_steps.pkl" if m else "vecnormalize.pkl")
+    if not stats.is_file():
+        raise ConfigError(f"{model} has no normaliser {stats.name} beside it (the config says normalize: true)")
+    return model, stats
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -96,6 +137,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: seed {cfg.seed} reaches into the evaluation seeds (≥ {TRAIN_SEED_LIMIT})", file=sys.stderr)
         return 2
     latest = _latest_checkpoint(out) if args.resume else None
+    source = None
+    if cfg.init_from is not None and latest is None:
+        try:
+            source = _init_source(Path(cfg.init_from), cfg.normalize)
+        except ConfigError as err:
+            print(f"error: {args.config}: init_from: {err}", file=sys.stderr)
+            return 2
     if args.resume and latest is None:
         print(f"error: --resume: no complete checkpoint in {out / 'checkpoints'}", file=sys.stderr)
         return 2
@@ -136,8 +184,9 @@ def main(argv: list[str] | None = None) -> int:
         eval_venv = DummyVecEnv([thunk(0)])
     eval_venv.seed(TRAIN_SEED_LIMIT - 1 - cfg.seed)  # a separate env, still below the evaluation seeds
     if cfg.normalize:
-        if latest and latest[1].is_file():
-            venv = VecNormalize.load(str(latest[1]), venv)
+        stats = latest[1] if latest else (source[1] if source else None)
+        if stats is not None and stats.is_file():
+            venv = VecNormalize.load(str(stats), venv)
         else:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
         eval_venv = VecNormalize(eval_venv, norm_obs=True, norm_reward=False, clip_obs=10.0, training=False)
@@ -163,8 +212,20 @@ def main(argv: list[str] | None = None) -> int:
     else:
         model = algo_cls(cfg.policy, venv, seed=env_seed, verbose=0, device="cpu",
                          tensorboard_log=str(out / "tb"), policy_kwargs=policy_kwargs, **hp)
-        if cfg.residual:
+        if source:
+            print(f"starting from {source[0]}")
+            try:
+                init_from_trained(model, algo_cls, source[0], cfg.algo, cfg.initial_std)
+            except ConfigError as err:
+                print(f"error: {args.config}: init_from: {err}", file=sys.stderr)
+                return 2
+        elif cfg.residual:
             zero_init_actor(model, cfg.algo, cfg.initial_std)
+
+    if cfg.fixed_std:
+        with torch.no_grad():  # also after --resume: a loaded policy learns its std again otherwise
+            model.policy.log_std.fill_(math.log(cfg.initial_std))
+        model.policy.log_std.requires_grad_(False)
 
     # --- callbacks ------------------------------------------------------------------------------
     callbacks = [
@@ -185,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         model.learn(remaining, callback=CallbackList(callbacks), progress_bar=not args.no_progress,
-                    reset_num_timesteps=latest is None,
+                    reset_num_timesteps=latest is None and source is None,
                     tb_log_name=f"{cfg.algo}_{'residual' if cfg.residual else 'scratch'}")
     except KeyboardInterrupt:
         interrupted = True
@@ -205,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         "env_steps": int(model.num_timesteps),
         "wall_time_s": round(wall, 1),
         "resumed_from_steps": int(done_steps),
+        "init_from": str(source[0]) if source else None,
         "interrupted": interrupted,
         "torch_threads": args.threads,
         "vec_env": kind,

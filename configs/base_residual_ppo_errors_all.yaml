@@ -1,10 +1,14 @@
-# Residual PPO, stage 2 of 2: resumes stage 1 (base_residual_ppo_errors.yaml, 1M steps on the nominal
-# robot) under scenario `all` (payload, friction, weak motors, delay, encoders and noise at once) up to
-# 4M env steps in all. Run with --resume in a folder holding stage 1's 1M-step checkpoint (see
-# baselines/pretrained/README.md for the exact commands).
+# Residual PPO on the vehicle task, stage 2 of 2: from stage 1's 1M-step model
+# (base_residual_ppo_errors.yaml, 1M steps on the nominal robot, in runs/err_nominal) under every mismatch
+# at once (scenario `all`: payload, friction, weak motors, delay, encoders and noise) to 2.5M env steps in
+# all, the budget of the from-scratch comparison (base_scratch_ppo.yaml). The exploration std is held at
+# initial_std (fixed_std): learned, it shrank to 0.01-0.02 in the first version of this stage (the
+# policy shipped before, which resumed stage 1 with --resume), where PPO's clipped updates barely move the mean,
+# and that policy got a third of the way to what the same linear policy class can reach
+# (baselines.residual_ceiling). The final model is the shipped one.
 env_id: omni_gym/YoubotBaseTracking-v0
 algo: ppo
-n_timesteps: 4000000
+n_timesteps: 2500000
 policy: MlpPolicy
 policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}}
 hyperparams: {n_steps: 512, batch_size: 512, n_epochs: 10, learning_rate: 0.001, gamma: 0.98, gae_lambda: 0.95,
@@ -24,7 +28,9 @@ residual: true
 wrapper_kwargs: {alpha: 1.0, append_baseline_action: true, residual_penalty: 0.01,
                  observation_keys: [pose_error, velocity_error]}
 initial_std: 0.05
-seed: 0
+fixed_std: true
+init_from: runs/err_nominal/checkpoints/rl_model_1000000_steps.zip
+seed: 1
 eval_freq: 250000
 eval_episodes: 2
 checkpoint_freq: 250000

@@ -1,6 +1,7 @@
-# PPO from scratch on the vehicle task: the same budget (4M env steps) and batched envs as the shipped
-# residual (base_residual_ppo_errors.yaml, then _all.yaml), no baseline: the policy outputs the whole
-# normalised action (alpha = 1) from the whole observation, trained on scenario `all`.
+# PPO from scratch on the vehicle task, with the batched envs of the shipped residual
+# (base_residual_ppo_errors.yaml, then _all.yaml), no baseline: the policy outputs the whole normalised
+# action (alpha = 1) from the whole observation, trained on scenario `all`. The README's comparison uses
+# its 2.5M-step checkpoint, the residual's budget (2.5M env steps).
 env_id: omni_gym/YoubotBaseTracking-v0
 algo: ppo
 n_timesteps: 4000000

@@ -141,10 +141,20 @@ class TrainConfig:
     """ResidualWrapper arguments: alpha, append_baseline_action, residual_penalty."""
     initial_std: float = 0.05
     """Exploration noise at the start (std of the Gaussian policy / action noise), normalised units."""
+    fixed_std: bool = False
+    """PPO only: hold the exploration std at ``initial_std`` instead of learning it. A learned std
+    shrinks as the policy improves, and PPO's clipped update moves the mean by a fraction of the std
+    per update, so learning slows to a crawl."""
     seed: int = 0
     eval_freq: int = 10_000
     eval_episodes: int = 2
     checkpoint_freq: int = 20_000
+    init_from: str | None = None
+    """Start from a trained policy instead of from zero (RL Zoo's ``--trained-agent``): a run folder
+    (its ``model.zip``) or a checkpoint ``.zip`` of the same algorithm and policy architecture. Its
+    weights, normaliser statistics and step count are taken; this config's hyperparameters, envs and
+    scenario are used, and PPO's exploration std restarts at ``initial_std``. ``n_timesteps`` counts
+    the source's steps too. Relative paths are from the working directory."""
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> TrainConfig:
@@ -187,13 +197,20 @@ class TrainConfig:
             v = self.wrapper_kwargs.get(key, 0.0)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
                 raise ConfigError(f"{source}: wrapper_kwargs.{key} must be a number ≥ 0, got {v!r}")
-        for key in ("normalize", "residual"):
+        if self.fixed_std and self.algo != "ppo":
+            raise ConfigError(f"{source}: fixed_std is for PPO (SAC's std is part of its actor, TD3 has "
+                              f"fixed action noise already); algo is {self.algo!r}")
+        for key in ("normalize", "residual", "fixed_std"):
             if not isinstance(getattr(self, key), bool):
                 raise ConfigError(f"{source}: {key} must be true or false, got {getattr(self, key)!r}")
         if not isinstance(self.wrapper_kwargs.get("append_baseline_action", True), bool):
             raise ConfigError(f"{source}: wrapper_kwargs.append_baseline_action must be true or false")
         if not (isinstance(self.initial_std, (int, float)) and self.initial_std > 0):
             raise ConfigError(f"{source}: initial_std must be a positive number")
+        if self.init_from is not None:
+            if not isinstance(self.init_from, str) or not self.init_from:
+                raise ConfigError(f"{source}: init_from must be a path (a run folder or a model .zip), "
+                                  f"got {self.init_from!r}")
         try:
             scenario = load_scenario(self.scenario, self.env_id)
         except ConfigError as err:

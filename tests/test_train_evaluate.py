@@ -363,6 +363,111 @@ def test_resume_without_checkpoint_normaliser_is_an_error(trained, tmp_path, cap
     assert rc != 0, "resumed with a fresh VecNormalize"
 
 
+# ==================================================================== init_from (a later stage)
+@pytest.fixture(scope="module")
+def ppo_trained(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("ppo")
+    cfg = tiny_config(tmp, "base_residual_ppo_errors.yaml", n_timesteps=128, eval_freq=0, checkpoint_freq=64,
+                      n_envs=2, hyperparams={"n_steps": 32, "batch_size": 32, "n_epochs": 2, "learning_rate": 0.01},
+                      policy_kwargs={"net_arch": {"pi": [], "vf": [16]}})
+    out = tmp / "run"
+    assert train.main(["--config", str(cfg), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("source", ["folder", "checkpoint"])
+def test_init_from_takes_weights_stats_and_steps(ppo_trained, tmp_path, capsys, source):
+    import torch
+    from stable_baselines3 import PPO
+
+    path = ppo_trained if source == "folder" else ppo_trained / "checkpoints" / "rl_model_128_steps.zip"
+    src = PPO.load(ppo_trained / "model.zip" if source == "folder" else path, device="cpu")
+    w = src.policy.action_net.weight.detach().clone()
+    assert w.abs().max() > 0, "the source run did not move off zero; the test would prove nothing"
+    cfg = load_train_config(ppo_trained / "config.yaml").to_dict()
+    cfg.update(init_from=str(path), n_timesteps=int(src.num_timesteps), initial_std=0.3, n_envs=4, scenario="all")
+    cfg_file = tmp_path / "stage2.yaml"
+    cfg_file.write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "stage2"
+    # n_timesteps = the source's steps: nothing left to learn, so the saved model is the initialised one
+    assert train.main(["--config", str(cfg_file), "--out", str(out), "--no-progress"]) == 0, capsys.readouterr().err
+    run = load_run(out)
+    assert torch.equal(run.model.policy.action_net.weight, w)
+    assert run.model.num_timesteps == src.num_timesteps
+    assert torch.allclose(run.model.policy.log_std.exp(), torch.full((3,), 0.3))  # exploration restarted
+    stats = "vecnormalize.pkl" if source == "folder" else "rl_model_vecnormalize_128_steps.pkl"
+    with open(ppo_trained / ("" if source == "folder" else "checkpoints") / stats, "rb") as f:
+        import pickle
+        expected = pickle.load(f).obs_rms
+    # carried over, not fresh: the reset observations of the new envs are added to the source's count
+    assert expected.count > 100 and run.obs_rms.count == pytest.approx(expected.count + 4)
+    np.testing.assert_allclose(run.obs_rms.mean, expected.mean, atol=0.2)
+    assert info_of(out)["init_from"] == str(path / "model.zip" if source == "folder" else path)
+
+
+@pytest.mark.parametrize("case,pattern", [
+    ("missing", "no trained model"),
+    ("truncated", "not a complete SB3 model"),
+    ("no_normaliser", "no normaliser"),
+    ("other_architecture", "does not fit"),
+])
+def test_init_from_errors(ppo_trained, tmp_path, capsys, case, pattern):
+    path = tmp_path / "src"
+    shutil.copytree(ppo_trained, path)
+    cfg = load_train_config(ppo_trained / "config.yaml").to_dict()
+    if case == "missing":
+        path = tmp_path / "nowhere"
+    elif case == "truncated":
+        data = (path / "model.zip").read_bytes()
+        (path / "model.zip").write_bytes(data[: len(data) // 2])
+    elif case == "no_normaliser":
+        (path / "vecnormalize.pkl").unlink()
+    else:
+        cfg["policy_kwargs"] = {"net_arch": {"pi": [8], "vf": [16]}}
+    cfg["init_from"] = str(path)
+    cfg_file = tmp_path / "stage2.yaml"
+    cfg_file.write_text(yaml.safe_dump(cfg))
+    assert train.main(["--config", str(cfg_file), "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "init_from" in err and pattern in err, err
+
+
+def test_fixed_std_holds_the_exploration_std(ppo_trained, tmp_path, capsys):
+    import torch
+
+    cfg = load_train_config(ppo_trained / "config.yaml").to_dict()
+    cfg.update(fixed_std=True, initial_std=0.2, init_from=str(ppo_trained), n_timesteps=256)
+    cfg_file = tmp_path / "fixed.yaml"
+    cfg_file.write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "fixed"
+    assert train.main(["--config", str(cfg_file), "--out", str(out), "--no-progress"]) == 0, capsys.readouterr().err
+    model = load_run(out).model
+    assert model.num_timesteps == 256
+    assert torch.equal(model.policy.log_std, torch.full((3,), np.log(0.2), dtype=torch.float32))
+    # the same run with the std learned moves it (so the check above can fail)
+    cfg.update(fixed_std=False)
+    cfg_file.write_text(yaml.safe_dump(cfg))
+    assert train.main(["--config", str(cfg_file), "--out", str(tmp_path / "learned"), "--no-progress"]) == 0
+    assert not torch.equal(load_run(tmp_path / "learned").model.policy.log_std,
+                           torch.full((3,), np.log(0.2), dtype=torch.float32))
+
+
+def test_fixed_std_is_for_ppo(tmp_path):
+    cfg = yaml.safe_load(tiny_config(tmp_path).read_text())  # SAC
+    cfg["fixed_std"] = True
+    (tmp_path / "sac.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError, match="sac.yaml.*fixed_std is for PPO"):
+        load_train_config(tmp_path / "sac.yaml")
+
+
+def test_init_from_must_be_a_path(tmp_path):
+    cfg = yaml.safe_load(tiny_config(tmp_path).read_text())
+    cfg["init_from"] = 3
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError, match="bad.yaml.*init_from"):
+        load_train_config(tmp_path / "bad.yaml")
+
+
 def test_plot_learning_curves(trained, tmp_path):
     """The learning-curve script reads a run's TensorBoard log and evaluations and writes a PNG."""
     from baselines import plot_learning_curves

@@ -1,6 +1,6 @@
 env_id: omni_gym/YoubotBaseTracking-v0
 algo: ppo
-n_timesteps: 4000000
+n_timesteps: 2500000
 policy: MlpPolicy
 policy_kwargs:
   net_arch:
@@ -37,7 +37,9 @@ wrapper_kwargs:
   - pose_error
   - velocity_error
 initial_std: 0.05
-seed: 0
+fixed_std: true
+seed: 1
 eval_freq: 250000
 eval_episodes: 2
 checkpoint_freq: 250000
+init_from: runs/err_nominal/checkpoints/rl_model_1000000_steps.zip
