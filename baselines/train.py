@@ -11,6 +11,8 @@ env steps), ``checkpoints/``, ``eval/`` (periodic evaluation on a separate env) 
 Residual-learning practice built in: the actor's output layer starts at zero, so the first policy is
 exactly the baseline; exploration starts small (``initial_std``); there is no phase of uniformly random
 actions before learning starts (SAC/TD3 ``learning_starts`` is forced to 0 for residual runs).
+A later stage starts from a trained run with the config's ``init_from`` (``--resume`` continues one
+run as saved); ``fixed_std`` holds PPO's exploration std at ``initial_std``.
 """
 
 from __future__ import annotations
@@ -186,7 +188,12 @@ def main(argv: list[str] | None = None) -> int:
     if cfg.normalize:
         stats = latest[1] if latest else (source[1] if source else None)
         if stats is not None and stats.is_file():
-            venv = VecNormalize.load(str(stats), venv)
+            try:
+                venv = VecNormalize.load(str(stats), venv)
+            except (ValueError, AssertionError) as err:  # another observation space
+                print(f"error: {args.config}: {'init_from: ' if source else ''}{stats}: its observation "
+                      f"statistics do not fit this config's observations ({err})", file=sys.stderr)
+                return 2
         else:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
         eval_venv = VecNormalize(eval_venv, norm_obs=True, norm_reward=False, clip_obs=10.0, training=False)

@@ -410,6 +410,7 @@ def test_init_from_takes_weights_stats_and_steps(ppo_trained, tmp_path, capsys, 
     ("truncated", "not a complete SB3 model"),
     ("no_normaliser", "no normaliser"),
     ("other_architecture", "does not fit"),
+    ("other_observation", "do not fit this config's observations"),
 ])
 def test_init_from_errors(ppo_trained, tmp_path, capsys, case, pattern):
     path = tmp_path / "src"
@@ -422,8 +423,10 @@ def test_init_from_errors(ppo_trained, tmp_path, capsys, case, pattern):
         (path / "model.zip").write_bytes(data[: len(data) // 2])
     elif case == "no_normaliser":
         (path / "vecnormalize.pkl").unlink()
-    else:
+    elif case == "other_architecture":
         cfg["policy_kwargs"] = {"net_arch": {"pi": [8], "vf": [16]}}
+    else:
+        cfg["wrapper_kwargs"] = {**cfg["wrapper_kwargs"], "observation_keys": ["pose_error"]}
     cfg["init_from"] = str(path)
     cfg_file = tmp_path / "stage2.yaml"
     cfg_file.write_text(yaml.safe_dump(cfg))
