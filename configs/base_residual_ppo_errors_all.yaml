@@ -2,10 +2,10 @@
 # (base_residual_ppo_errors.yaml, 1M steps on the nominal robot, in runs/err_nominal) under every mismatch
 # at once (scenario `all`: payload, friction, weak motors, delay, encoders and noise) to 2.5M env steps in
 # all, the budget of the from-scratch comparison (base_scratch_ppo.yaml). The exploration std is held at
-# initial_std (fixed_std): learned, it shrank to 0.01-0.02 in the first version of this stage (the
-# policy shipped before, which resumed stage 1 with --resume), where PPO's clipped updates barely move the mean,
-# and that policy got a third of the way to what the same linear policy class can reach
-# (baselines.residual_ceiling). The final model is the shipped one.
+# initial_std = 0.1 (fixed_std): learned, it shrank to 0.01-0.02 in the policy shipped before (which
+# resumed stage 1 with --resume and a learned std), where PPO's clipped updates barely move the mean.
+# The shipped policy is this run's 2.0M-step checkpoint, picked on the selection seeds
+# (baselines/pretrained/README.md).
 env_id: omni_gym/YoubotBaseTracking-v0
 algo: ppo
 n_timesteps: 2500000
@@ -27,7 +27,7 @@ scenario: all
 residual: true
 wrapper_kwargs: {alpha: 1.0, append_baseline_action: true, residual_penalty: 0.01,
                  observation_keys: [pose_error, velocity_error]}
-initial_std: 0.05
+initial_std: 0.1
 fixed_std: true
 init_from: runs/err_nominal/checkpoints/rl_model_1000000_steps.zip
 seed: 1

@@ -36,7 +36,7 @@ wrapper_kwargs:
   observation_keys:
   - pose_error
   - velocity_error
-initial_std: 0.05
+initial_std: 0.1
 fixed_std: true
 seed: 1
 eval_freq: 250000
