@@ -60,6 +60,9 @@ def rollout(env, residual, seed: int, skip: float, record: list | None = None) -
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.episodes < 1:
+        print(f"error: --episodes must be at least 1, got {args.episodes}", file=sys.stderr)
+        return 2
     try:
         cfg = load_train_config(args.config)
         if not cfg.residual:

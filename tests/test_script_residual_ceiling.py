@@ -53,3 +53,10 @@ def test_stiffer_oracle_and_its_fit_beat_the_baseline(tiny, capsys):
 def test_bad_gains(tiny, capsys, gains, pattern):
     assert residual_ceiling.main(["--config", str(tiny), "--gains", gains, "--episodes", "1"]) == 2
     assert pattern in capsys.readouterr().err
+
+
+def test_bad_episodes_and_scenario(tiny, capsys):
+    assert residual_ceiling.main(["--config", str(tiny), "--episodes", "0"]) == 2
+    assert "--episodes" in capsys.readouterr().err
+    assert residual_ceiling.main(["--config", str(tiny), "--episodes", "1", "--scenarios", "nosuch"]) == 2
+    assert "nosuch" in capsys.readouterr().err
