@@ -21,11 +21,12 @@ import argparse
 import json
 import sys
 
+import gymnasium as gym
 import numpy as np
 
 import omni_gym
-from baselines.common import make_env
-from omni_gym.config import ConfigError, load_train_config
+from omni_gym.config import ConfigError, load_scenario, load_train_config
+from omni_gym.wrappers import ResidualWrapper
 
 FIT_SEED, TEST_SEED = 4000, 3000
 
@@ -40,18 +41,33 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def rollout(env, residual, seed: int, skip: float, record: list | None = None) -> float:
-    """One episode of ``env`` (a ResidualWrapper) with ``residual(raw_obs, learner_obs)``; the RMS error."""
-    raw, _ = env.env.reset(seed=seed)
-    seen = env._augment(raw)
+class _LastObservation(gym.Wrapper):
+    """Keeps the env's last (raw) observation, which the oracle needs and the learner does not see."""
+
+    def reset(self, **kwargs):
+        self.last, info = self.env.reset(**kwargs)
+        return self.last, info
+
+    def step(self, action):
+        self.last, *rest = self.env.step(action)
+        return (self.last, *rest)
+
+
+def make_ceiling_env(cfg, scenario: str) -> ResidualWrapper:
+    """The config's env and scenario under its ResidualWrapper, with the raw observation kept."""
+    env = gym.make(cfg.env_id, **cfg.env_kwargs, **load_scenario(scenario, cfg.env_id))
+    return ResidualWrapper(_LastObservation(env), **cfg.wrapper_kwargs)
+
+
+def rollout(env: ResidualWrapper, residual, seed: int, skip: float, record: list | None = None) -> float:
+    """One episode with ``residual(raw_obs, learner_obs)``; the RMS position error after ``skip`` s."""
+    seen, _ = env.reset(seed=seed)
     errors, done = [], False
     while not done:
-        r = residual(raw, seen)
+        r = residual(env.env.last, seen)
         if record is not None:
             record.append((seen.copy(), r))
-        raw, _, terminated, truncated, info = env.env.step(
-            np.clip(env._base_action + env.alpha * r, -1.0, 1.0).astype(np.float32))
-        seen = env._augment(raw)
+        seen, _, terminated, truncated, info = env.step(r)
         done = terminated or truncated
         if info["time"] > skip:
             errors.append(info["position_error"])
@@ -73,10 +89,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--gains is not JSON: {err}") from None
         if not isinstance(gains, dict):
             raise ConfigError(f"--gains must be a JSON object of make_baseline keyword arguments, got {args.gains}")
-        envs = {s: make_env(cfg.env_id, cfg.env_kwargs, s, True, cfg.wrapper_kwargs, monitor=False)
-                for s in args.scenarios}
+        envs = {s: make_ceiling_env(cfg, s) for s in args.scenarios}
         first = next(iter(envs.values()))
-        omni_gym.make_baseline(first.env, **gains)
+        omni_gym.make_baseline(first, **gains)
     except (ConfigError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -86,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     samples: list = []
     oracle_rms = {}
     for scenario, env in envs.items():
-        base, oracle = omni_gym.make_baseline(env.env), omni_gym.make_baseline(env.env, **gains)
+        base, oracle = env.baseline, omni_gym.make_baseline(env, **gains)
         alpha = max(env.alpha, 1e-12)
 
         def to_oracle(raw, seen, base=base, oracle=oracle, alpha=alpha):

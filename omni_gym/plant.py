@@ -339,6 +339,17 @@ class YoubotPlant:
         c, s = math.cos(yaw), math.sin(yaw)
         return np.array([c * vx + s * vy, -s * vx + c * vy, wz])
 
+    @staticmethod
+    def body_twists(planar: np.ndarray) -> np.ndarray:
+        """:meth:`base_twist` of many planar states (N, 6) = (x, y, ψ, ẋ, ẏ, ψ̇) → (N, 3)."""
+        c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
+        vx, vy = planar[:, 3], planar[:, 4]
+        out = np.empty((planar.shape[0], 3))
+        out[:, 0] = c * vx + s * vy
+        out[:, 1] = c * vy - s * vx
+        out[:, 2] = planar[:, 5]
+        return out
+
     def wheel_speeds(self) -> np.ndarray:
         """Wheel angular velocities (rad/s, FL, FR, RL, RR); ideal model: J_bᵀ·ν."""
         if self.ideal:

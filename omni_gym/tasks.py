@@ -148,26 +148,30 @@ class BaseTrackingTask:
         two = stage == 2
         if two.any():
             stage[two & (np.hypot(position[:, 0], position[:, 1]) < self.origin_tolerance)] = 3
-        out = np.zeros((t.shape[0], 9))
-        first = stage[0] if stage.size else 0
-        if (stage == first).all():  # one stage for every robot (the usual case): no selection
-            if first == 1:
-                s2 = np.sin(t / 2)
-                out[:, 0], out[:, 1], out[:, 3], out[:, 4] = 2 * s2, np.sin(t), np.cos(t / 2), np.cos(t)
-                out[:, 6], out[:, 7] = -s2 / 2, -out[:, 1]
-            elif first == 3:
-                out[:, 0], out[:, 1] = np.cos(t), np.sin(t)
-                out[:, 3], out[:, 4], out[:, 6], out[:, 7] = -out[:, 1], out[:, 0], -out[:, 0], -out[:, 1]
-            return out
-        s2, c2, s, c = np.sin(t / 2), np.cos(t / 2), np.sin(t), np.cos(t)
-        one, three = stage == 1, stage == 3
-        out[:, 0] = np.where(one, 2 * s2, np.where(three, c, 0.0))
-        out[:, 1] = np.where(one | three, s, 0.0)
-        out[:, 3] = np.where(one, c2, np.where(three, -s, 0.0))
-        out[:, 4] = np.where(one | three, c, 0.0)
-        out[:, 6] = np.where(one, -s2 / 2, np.where(three, -c, 0.0))
-        out[:, 7] = np.where(one | three, -s, 0.0)
+        out = np.zeros((t.shape[0], 9))  # stage 2 (back to the origin): all zeros
+        for value, curve in ((1, self._lemniscate_into), (3, self._circle_into)):
+            rows = stage == value
+            if rows.all():  # one stage for every robot (the usual case): no selection
+                curve(out, t, slice(None))
+                break
+            if rows.any():
+                curve(out, t, rows)
         return out
+
+    @staticmethod
+    def _lemniscate_into(out: np.ndarray, t: np.ndarray, rows: slice | np.ndarray) -> None:
+        """Stage 1's reference at times ``t[rows]`` into ``out[rows]`` (columns as :meth:`references`)."""
+        t = t[rows]
+        s2, s = np.sin(t / 2), np.sin(t)
+        out[rows, 0], out[rows, 1], out[rows, 3], out[rows, 4] = 2 * s2, s, np.cos(t / 2), np.cos(t)
+        out[rows, 6], out[rows, 7] = -s2 / 2, -s
+
+    @staticmethod
+    def _circle_into(out: np.ndarray, t: np.ndarray, rows: slice | np.ndarray) -> None:
+        """Stage 3's reference at times ``t[rows]`` into ``out[rows]``."""
+        t = t[rows]
+        c, s = np.cos(t), np.sin(t)
+        out[rows, 0], out[rows, 1], out[rows, 3], out[rows, 4], out[rows, 6], out[rows, 7] = c, s, -s, c, -c, -s
 
     @staticmethod
     def errors(
@@ -253,21 +257,16 @@ class WholeBodyTask:
         acceleration (N, 6) and stage (N,)."""
         n = t.shape[0]
         regulating = t <= self.regulation_end
-        vel, acc = np.zeros((n, 6)), np.zeros((n, 6))
-        if regulating.all():  # one stage for every robot (the usual case): no selection
-            return (np.broadcast_to(self.setpoint, (n, 3)).copy(), np.broadcast_to(self.setpoint_quat, (n, 4)).copy(),
-                    vel, acc, np.ones(n, dtype=int))
-        if not regulating.any():
-            pos = np.empty((n, 3))
-            s2, s = np.sin(t / 2), np.sin(t)
-            pos[:, 0], pos[:, 1], pos[:, 2] = 4 + 2 * s2, 4 + s, self.tracking_height
-            vel[:, 0], vel[:, 1] = np.cos(t / 2), np.cos(t)
-            acc[:, 0], acc[:, 1] = -s2 / 2, -s
-            return pos, np.broadcast_to(self.tracking_quat, (n, 4)).copy(), vel, acc, np.full(n, 2)
-        s2, c2, s, c = np.sin(t / 2), np.cos(t / 2), np.sin(t), np.cos(t)
-        track = np.stack([4 + 2 * s2, 4 + s, np.full(n, self.tracking_height)], axis=1)
-        pos = np.where(regulating[:, None], self.setpoint, track)
-        quat = np.where(regulating[:, None], self.setpoint_quat, self.tracking_quat)
-        vel[:, 0], vel[:, 1] = np.where(regulating, 0.0, c2), np.where(regulating, 0.0, c)
-        acc[:, 0], acc[:, 1] = np.where(regulating, 0.0, -s2 / 2), np.where(regulating, 0.0, -s)
-        return pos, quat, vel, acc, np.where(regulating, 1, 2)
+        pos, quat = np.broadcast_to(self.setpoint, (n, 3)).copy(), np.broadcast_to(self.setpoint_quat, (n, 4)).copy()
+        vel, acc, stage = np.zeros((n, 6)), np.zeros((n, 6)), np.ones(n, dtype=int)
+        if regulating.all():  # one stage for every robot (the usual case): nothing to fill in
+            return pos, quat, vel, acc, stage
+        rows = slice(None) if not regulating.any() else ~regulating
+        tt = t[rows]
+        s2, s = np.sin(tt / 2), np.sin(tt)
+        pos[rows, 0], pos[rows, 1], pos[rows, 2] = 4 + 2 * s2, 4 + s, self.tracking_height
+        quat[rows] = self.tracking_quat
+        vel[rows, 0], vel[rows, 1] = np.cos(tt / 2), np.cos(tt)
+        acc[rows, 0], acc[rows, 1] = -s2 / 2, -s
+        stage[rows] = 2
+        return pos, quat, vel, acc, stage

@@ -333,3 +333,23 @@ def test_bad_arguments(kwargs, valid):
 def test_bad_arm_q_length():
     with pytest.raises(ValueError, match="arm_q"):
         build_mjcf(P, "ideal", "fixed", arm_q=(0.0, 0.0))
+
+
+@pytest.mark.parametrize("wheel_model", WHEEL_MODELS)
+def test_batched_planar_states_and_twists_match_the_scalar_ones(wheel_model):
+    """planar_states and body_twists (the batched env's) against planar_state and base_twist, yaw past ±π."""
+    plant = YoubotPlant(P, wheel_model=wheel_model, arm="fixed")
+    rng = np.random.default_rng(0)
+    qpos, qvel, expected_planar, expected_twist = [], [], [], []
+    for yaw in (0.3, -2.9, 3.5, -7.0):
+        plant.reset(base_pose=(1.0, -2.0, yaw))
+        nv = 3 if plant.ideal else 6
+        plant.data.qvel[plant._base_dof: plant._base_dof + nv] = rng.normal(size=nv)
+        mujoco.mj_forward(plant.model, plant.data)
+        qpos.append(plant.data.qpos.copy())
+        qvel.append(plant.data.qvel.copy())
+        expected_planar.append(plant.planar_state())
+        expected_twist.append(plant.base_twist())
+    planar = plant.planar_states(np.array(qpos), np.array(qvel))
+    np.testing.assert_allclose(planar, np.array(expected_planar), atol=1e-12)
+    np.testing.assert_allclose(YoubotPlant.body_twists(planar), np.array(expected_twist), atol=1e-12)

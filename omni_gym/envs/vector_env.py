@@ -43,6 +43,7 @@ from omni_gym._checks import as_real_array
 from omni_gym.envs.base_tracking_v0 import YoubotBaseTrackingEnv
 from omni_gym.envs.whole_body_tracking_v0 import YoubotWholeBodyTrackingEnv
 from omni_gym.envs.youbot_env import OBS_BOUND, YoubotEnv, add_render_geoms
+from omni_gym.plant import YoubotPlant
 from omni_gym.tasks import quat_errors
 
 __all__ = ["YoubotVectorEnv", "YoubotBaseTrackingVectorEnv", "YoubotWholeBodyTrackingVectorEnv"]
@@ -54,17 +55,6 @@ _BAD_SLICE = slice(min(_BAD_WARNINGS), max(_BAD_WARNINGS) + 1)
 assert list(range(_BAD_SLICE.start, _BAD_SLICE.stop)) == sorted(_BAD_WARNINGS)
 _AUTORESET = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
               "disabled": AutoresetMode.DISABLED}
-
-
-def _body_twists(planar: np.ndarray) -> np.ndarray:
-    """(vx, vy, ωz) in the body frame of planar states (N, 6) = (x, y, ψ, ẋ, ẏ, ψ̇), as YoubotPlant.base_twist."""
-    c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
-    vx, vy = planar[:, 3], planar[:, 4]
-    out = np.empty((planar.shape[0], 3))
-    out[:, 0] = c * vx + s * vy
-    out[:, 1] = c * vy - s * vx
-    out[:, 2] = planar[:, 5]
-    return out
 
 
 def _autoreset_mode(mode: Any) -> AutoresetMode:
@@ -605,13 +595,13 @@ class YoubotBaseTrackingVectorEnv(YoubotVectorEnv):
         env = self.env
         qvel = self._rows(self._qvel, ids)
         true = self.plant.planar_states(self._rows(self._qpos, ids), qvel)
-        twist = _body_twists(true)
+        twist = YoubotPlant.body_twists(true)
         wheel_rates = self._wheel_speeds(qvel, twist)
         planar, obs_twist = true, twist
         if env._sensing:
             planar, _, _, wheel_rates = self._measure(ids, true, np.zeros((ids.size, 0)), np.zeros((ids.size, 0)),
                                                       wheel_rates)
-            obs_twist = _body_twists(planar)
+            obs_twist = YoubotPlant.body_twists(planar)
         stage = self._stage[ids]
         ref = env.task.references(self._time[ids], stage, planar[:, :2])  # the switch sees the measurement
         self._stage[ids] = stage
@@ -714,14 +704,14 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         env, p = self.env, self.plant
         qpos, qvel = self._rows(self._qpos, ids), self._rows(self._qvel, ids)
         true_planar = p.planar_states(qpos, qvel)
-        true_twist = _body_twists(true_planar)
+        true_twist = YoubotPlant.body_twists(true_planar)
         joints, joint_rates = qpos[:, p._arm_qpos], qvel[:, p._arm_dof]
         wheel_rates = self._wheel_speeds(qvel, true_twist)
         planar, twist = true_planar, true_twist
         if env._sensing:
             planar, joints, joint_rates, wheel_rates = self._measure(ids, true_planar, joints, joint_rates,
                                                                      wheel_rates)
-            twist = _body_twists(planar)
+            twist = YoubotPlant.body_twists(planar)
         true_ee = self._ee_state(ids, self._site_xpos, self._site_xquat, self._cvel, self._subtree_com)
         ee_pos, ee_quat, ee_vel = self._measured_ee(ids, planar, joints, joint_rates) if env._sensing else true_ee
         ref_pos, ref_quat, ref_vel, ref_acc, stage = env.task.references(self._time[ids])
