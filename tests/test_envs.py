@@ -816,3 +816,50 @@ def test_lateral_and_turning_push(make, wheel_model):
     info = _push(make, wheel_model, (0.0, 0.0, 0.1))
     x, y, yaw = info["base_pose"]
     assert yaw > 0.1 and info["base_twist"][2] > 1.0 and math.hypot(x, y) < 0.05 * yaw
+
+
+def _rz(psi: float) -> np.ndarray:
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@wheel_models
+@pytest.mark.parametrize("sensing", [{}, {"obs_noise_std": 0.01, "encoder_counts": 400}], ids=["true", "sensed"])
+def test_whole_body_base_frame_errors(make, wheel_model, sensing):
+    """include_base_frame_errors appends the three errors turned by −ψ; the rest is unchanged."""
+    plain = make(WB_ID, wheel_model=wheel_model, **sensing)
+    env = make(WB_ID, wheel_model=wheel_model, include_base_frame_errors=True, **sensing)
+    structure = env.unwrapped.observation_structure
+    assert list(structure)[-3:] == ["position_error_base", "orientation_error_base", "velocity_error_base"]
+    assert env.observation_space.shape == (79,) == (sum(structure.values()),)
+    baseline = omni_gym.make_baseline(env)
+    o_plain, _ = plain.reset(seed=4)
+    obs, _ = env.reset(seed=4)
+    sl = obs_slices(env)
+    turned = 0.0
+    for _ in range(400):  # the base turns while it heads for the setpoint
+        np.testing.assert_array_equal(obs[:67], o_plain)
+        assert env.observation_space.contains(obs)
+        psi = obs[sl["q"]][2]
+        R = _rz(psi)
+        np.testing.assert_allclose(R @ obs[sl["position_error_base"]], obs[sl["position_error"]], atol=1e-12)
+        np.testing.assert_allclose(R @ obs[sl["orientation_error_base"]], obs[sl["orientation_error"]], atol=1e-12)
+        v, vb = obs[sl["velocity_error"]], obs[sl["velocity_error_base"]]
+        np.testing.assert_allclose(R @ vb[:3], v[:3], atol=1e-12)
+        np.testing.assert_allclose(R @ vb[3:], v[3:], atol=1e-12)
+        turned = max(turned, abs(psi))
+        a = baseline(obs)
+        np.testing.assert_array_equal(a, omni_gym.make_baseline(plain)(o_plain))  # the baseline ignores them
+        obs, *_ = env.step(a)
+        o_plain, *_ = plain.step(a)
+    assert turned > 0.3  # the rotation was exercised
+
+
+def test_whole_body_base_frame_errors_validated():
+    env_cls = load_env_creator(gym.spec(WB_ID).entry_point)
+    env = pickle.loads(pickle.dumps(env_cls(wheel_model="ideal", include_base_frame_errors=True, reset_noise_scale=0.02)))
+    assert env.observation_space.shape == (79,) and env.reset_noise_scale == 0.02  # EzPickle keeps the order
+    with pytest.raises(TypeError, match="include_base_frame_errors"):
+        env_cls(wheel_model="ideal", include_base_frame_errors="yes")
+    with pytest.raises(ValueError, match="observation_size"):
+        omni_gym.control.WholeBodyComputedTorque(np.ones(8), observation_size=60)

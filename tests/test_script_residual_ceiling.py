@@ -60,3 +60,21 @@ def test_bad_episodes_and_scenario(tiny, capsys):
     assert "--episodes" in capsys.readouterr().err
     assert residual_ceiling.main(["--config", str(tiny), "--episodes", "1", "--scenarios", "nosuch"]) == 2
     assert "nosuch" in capsys.readouterr().err
+
+
+def test_mlp_fit_represents_the_stiffer_oracle(tiny, capsys):
+    """--fit mlp: a 64-64 tanh MLP fitted to the same residual also beats the baseline."""
+    args = ["--config", str(tiny), "--episodes", "1", "--scenarios", "nominal", "--fit", "mlp", "--epochs", "300"]
+    assert residual_ceiling.main(args) == 0
+    out = capsys.readouterr().out
+    assert "MLP [64, 64] (torch seed 0)" in out
+    r2 = [float(x) for x in re.search(r"R² per action \[([^\]]+)\]", out).group(1).split(",")]
+    assert len(r2) == 3 and min(r2) > 0.95  # (one epoch: R² < 0.6, from −3.5)
+    baseline, oracle, fitted = rows(out)["nominal"]
+    assert oracle < 0.5 * baseline and fitted < 0.8 * baseline
+
+
+@pytest.mark.parametrize("extra", [["--epochs", "0"], ["--hidden", "0"]])
+def test_bad_mlp_arguments(tiny, capsys, extra):
+    assert residual_ceiling.main(["--config", str(tiny), "--fit", "mlp", *extra]) == 2
+    assert "at least 1" in capsys.readouterr().err

@@ -77,6 +77,16 @@ def test_equivalent_to_sync_vector_env(env_id, wheel_model, scenario):
     assert run_both(native, sync, steps=60) == 6  # every sub-env finished twice
 
 
+@pytest.mark.parametrize("scenario", ["nominal", "all"])
+def test_base_frame_errors_equivalent(scenario):
+    """The whole body's include_base_frame_errors entries match the single env's (79 entries)."""
+    kw = dict(wheel_model="rollers", episode_duration=0.25, include_base_frame_errors=True,
+              **load_scenario(scenario, WB_ID))
+    native, sync = make_pair(WB_ID, 3, **kw)
+    assert native.single_observation_space.shape == (79,)
+    assert run_both(native, sync, steps=60) == 6
+
+
 @pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
 def test_same_step_autoreset_equivalent(env_id):
     kw = dict(wheel_model="ideal", episode_duration=0.1, **load_scenario("delay_noise", env_id))

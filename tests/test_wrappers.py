@@ -325,6 +325,24 @@ def test_observation_keys_vector_wrapper_and_final_obs():
     assert truncated.all() and all(f.shape == (6,) for f in info["final_obs"])
 
 
+def test_observation_keys_base_frame_errors_batched():
+    """The learner's base-frame errors come through the batched whole-body env; the baseline still acts."""
+    kw = dict(wheel_model="ideal", include_base_frame_errors=True)
+    keys = ["position_error_base", "velocity_error_base"]
+    venv = gym.make_vec("omni_gym/YoubotWholeBodyTracking-v0", num_envs=2,
+                        vectorization_mode="vector_entry_point", **kw)
+    env = ResidualVectorWrapper(venv, observation_keys=keys)
+    single = ResidualWrapper(gym.make("omni_gym/YoubotWholeBodyTracking-v0", **kw), observation_keys=keys)
+    obs, _ = env.reset(seed=3)
+    o, _ = single.reset(seed=3)
+    assert obs.shape == (2, 17) and o.shape == (17,)
+    for _ in range(20):
+        obs, *_ = env.step(np.zeros((2, 8)))
+        o, *_ = single.step(np.zeros(8))
+    np.testing.assert_allclose(obs[0], o, atol=1e-6)
+    assert np.abs(o[9:]).max() > 0  # the baseline's action, not zeros
+
+
 @pytest.mark.parametrize("keys, match", [(["pose"], "unknown observation_keys"), ("pose_error", "list of names"),
                                          ([], "list of names")])
 def test_observation_keys_bad_names(keys, match):

@@ -223,6 +223,10 @@ class WholeBodyComputedTorque(BaselinePolicy):
       limits inside ``limit_margin``, and damping −D_n q̇ on the base; it is projected with the
       dynamically consistent null space (I − Jᵀ J̄ᵀ), J̄ = H⁻¹ Jᵀ Λ, so it does not disturb the task;
     - the base part of τ, world-frame (Q_x, Q_y, Q_ψ), becomes the body wrench the env maps through J_b⁺.
+
+    ``observation_size`` is the length of the env's observation: 67, or 79 with the env's
+    ``include_base_frame_errors`` (:func:`make_baseline` reads it from the env); the controller reads
+    the first 67 entries only.
     """
 
     n_obs = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values())
@@ -246,8 +250,14 @@ class WholeBodyComputedTorque(BaselinePolicy):
         damping: float = 0.05,
         singular_threshold: float = 0.01,
         include_wheel_inertia: bool = True,
+        observation_size: int = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values()),
     ) -> None:
         super().__init__(action_scale, action_mode, params)
+        n_min = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values())
+        if isinstance(observation_size, bool) or not isinstance(observation_size, (int, np.integer)) \
+                or observation_size < n_min:
+            raise ValueError(f"observation_size must be an integer ≥ {n_min}; got {observation_size!r}")
+        self.n_obs = int(observation_size)  # entries past the first n_min (e.g. base-frame errors) unused
         self.kp = np.array([kp_position] * 3 + [kp_orientation] * 3, dtype=float)
         self.kd = np.array([kd_position] * 3 + [kd_orientation] * 3, dtype=float)
         self.max_position_error = float(max_position_error)

@@ -651,6 +651,7 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         self._site_body = int(m.site_bodyid[self._site])
         self._site_root = int(m.body_rootid[self._site_body])
         self._ref_pos = np.zeros((self.num_envs, 3))
+        self._n_obs = self.single_observation_space.shape[0]
         self._scratch = None
         if self.env._sensing:
             # forward kinematics of the measured state, on a copy of the model without contacts
@@ -717,7 +718,7 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         ref_pos, ref_quat, ref_vel, ref_acc, stage = env.task.references(self._time[ids])
         e_pos = ee_pos - ref_pos
         e_ori = quat_errors(ee_quat, ref_quat)
-        o = np.empty((ids.size, 67))
+        o = np.empty((ids.size, self._n_obs))
         o[:, 0:3] = planar[:, :3]
         o[:, 3:8] = joints
         o[:, 8:11] = planar[:, 3:6]
@@ -734,6 +735,13 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         o[:, 55:58] = e_pos
         o[:, 58:61] = e_ori
         o[:, 61:67] = ee_vel - ref_vel
+        if env.include_base_frame_errors:  # R_z(ψ)ᵀ on each 3-vector, as the single env
+            c, s = np.cos(planar[:, 2:3]), np.sin(planar[:, 2:3])
+            v = o[:, 55:67].reshape(-1, 4, 3)
+            w = o[:, 67:79].reshape(-1, 4, 3)
+            w[:, :, 0] = c * v[:, :, 0] + s * v[:, :, 1]
+            w[:, :, 1] = -s * v[:, :, 0] + c * v[:, :, 1]
+            w[:, :, 2] = v[:, :, 2]
         self._ref_pos[ids] = ref_pos
         self._stage_now = stage
         self._true_planar, self._true_twist = true_planar, true_twist

@@ -13,7 +13,7 @@ from omni_gym.envs.youbot_env import YoubotEnv, reward_weights
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 from omni_gym.tasks import WholeBodyTask, quat_error
 
-__all__ = ["YoubotWholeBodyTrackingEnv", "WHOLE_BODY_OBSERVATION_STRUCTURE"]
+__all__ = ["YoubotWholeBodyTrackingEnv", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE"]
 
 WHOLE_BODY_OBSERVATION_STRUCTURE: dict[str, int] = {
     "q": 8,
@@ -30,6 +30,14 @@ WHOLE_BODY_OBSERVATION_STRUCTURE: dict[str, int] = {
     "position_error": 3,
     "orientation_error": 3,
     "velocity_error": 6,
+}
+
+#: Appended to the observation with ``include_base_frame_errors=True``: the three error entries
+#: rotated into the base's heading frame (by −ψ about z; x forward, y left, z up).
+BASE_FRAME_ERROR_STRUCTURE: dict[str, int] = {
+    "position_error_base": 3,
+    "orientation_error_base": 3,
+    "velocity_error_base": 6,
 }
 
 
@@ -76,6 +84,20 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | orientation_error | 3 | log(θ ⊗ θ_d⁻¹), world | rad |
     | velocity_error | 6 | ee_velocity − reference_velocity | m/s, rad/s |
 
+    With ``include_base_frame_errors=True`` (``Box(-1e4, 1e4, (79,))``) three entries follow: the same
+    errors in the base's heading frame, each 3-vector rotated by −ψ about z.
+
+    | name | size | content | unit |
+    |---|---|---|---|
+    | position_error_base | 3 | R_z(ψ)ᵀ (p − p_d) | m |
+    | orientation_error_base | 3 | R_z(ψ)ᵀ · orientation_error | rad |
+    | velocity_error_base | 6 | R_z(ψ)ᵀ applied to its linear and its angular half | m/s, rad/s |
+
+    The base turns through several radians while it tracks, so a fixed map of world-frame errors to
+    the base wrench (which acts in the base frame) changes meaning along the path; these entries let a
+    learner (``ResidualWrapper(observation_keys=...)``) see the errors as the base does. ψ is the
+    measured yaw when the sensors are noisy, as every other entry.
+
     With ``obs_noise_std`` or ``encoder_counts`` the end-effector entries (and the errors built on
     them) come from forward kinematics of the measured joints, not from the simulator; rewards and
     ``info`` keep the true state.
@@ -110,11 +132,13 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | tracking_reward_start | 0.0 | s; position and orientation terms count from then on |
     | divergence_penalty | 100.0 | one-off penalty (finite) |
     | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad), 0 to 1 |
+    | include_base_frame_errors | False | append the errors in the base frame to the observation (bool) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, payload_location, floor_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
 
     ## Version history
-    - v0: initial release (omni_gym 0.1.0).
+    - v0: initial release (omni_gym 0.1.0). Since then: the ``include_base_frame_errors`` kwarg (default
+      off, which leaves the observation as it was).
     """
 
     _reward_keys = ("reward_position", "reward_orientation", "reward_effort")
@@ -137,6 +161,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         divergence_penalty: float = 100.0,
         tracking_reward_start: float = 0.0,
         reset_noise_scale: float = 0.01,
+        include_base_frame_errors: bool = False,
         params: YoubotParams = DEFAULT_PARAMS,
         render_mode: str | None = None,
         width: int = 640,
@@ -147,12 +172,14 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         EzPickle.__init__(
             self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, regulation_end,
             setpoint, setpoint_quat, tracking_height, tracking_quat, position_weight,
-            orientation_weight, effort_weight, divergence_penalty, tracking_reward_start, reset_noise_scale, params,
-            render_mode, width, height, camera_name, **mismatch,
+            orientation_weight, effort_weight, divergence_penalty, tracking_reward_start, reset_noise_scale,
+            include_base_frame_errors, params, render_mode, width, height, camera_name, **mismatch,
         )
         # task and reward arguments first: a bad one fails before the model is built
         task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
         weights = reward_weights(position_weight, orientation_weight, effort_weight, tracking_reward_start)
+        if not isinstance(include_base_frame_errors, (bool, np.bool_)):
+            raise TypeError(f"include_base_frame_errors must be True or False; got {include_base_frame_errors!r}")
         super().__init__(
             arm="joints", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
             physics_dt=physics_dt, episode_duration=episode_duration,
@@ -164,7 +191,10 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         self._scratch = mujoco.MjData(self.model) if self._sensing else None
         self.task = task
         self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start = weights
+        self.include_base_frame_errors = bool(include_base_frame_errors)
         self.observation_structure = dict(WHOLE_BODY_OBSERVATION_STRUCTURE)
+        if self.include_base_frame_errors:
+            self.observation_structure.update(BASE_FRAME_ERROR_STRUCTURE)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = self._observation_space(n_obs)
         self._obs = np.zeros(n_obs)
@@ -214,6 +244,13 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         o[55:58] = e_pos
         o[58:61] = e_ori
         o[61:67] = ee_vel - ref.velocity
+        if self.include_base_frame_errors:
+            # R_z(ψ)ᵀ on each 3-vector: x, y turn by −ψ, z is kept
+            v = o[55:67].reshape(4, 3)
+            w = o[67:79].reshape(4, 3)
+            w[:, 0] = c * v[:, 0] + s * v[:, 1]
+            w[:, 1] = -s * v[:, 0] + c * v[:, 1]
+            w[:, 2] = v[:, 2]
         # rewards and info report the true state; the observation holds the measured one
         self._ref, self._pose = ref, true_pose
         if self._sensing:
