@@ -9,7 +9,9 @@
 # Measured, NOT shipped: it did not learn (841 s for 1.3M steps; selection seeds --seed 500000, 4 episodes,
 # --skip 10): +1.4 / −5.6 / +14.1 % RMS position error against the baseline on nominal / payload / all at
 # 300k steps, +8.9 / +8.1 / +41.8 % at 1.3M. The same with tracking_reward_start: 0.0 (a reward on the
-# whole approach too): +5.9 / +17.4 / +6.4 % at 300k, +27.8 / +15.2 / +52.5 % at 1.3M. The README's
+# whole approach too): +5.9 / +17.4 / +6.4 % at 300k, +27.8 / +15.2 / +52.5 % at 1.3M. With gSDE
+# (use_sde: true, sde_sample_freq: -1, initial_std: 0.02): −8.2 / −0.5 / −11.3 % at 1.0M, +3.6 / +5.1 /
+# +29.4 % at 1.3M. The README's
 # whole-body results section has the rest.
 env_id: omni_gym/YoubotWholeBodyTracking-v0
 algo: ppo
