@@ -44,11 +44,13 @@ def test_soak_script_prints_full_table():
 
 
 def test_rss_measurement_sees_an_allocation():
-    before = soak.rss_mb()
-    block = np.ones(50 * 2**20, dtype=np.uint8)  # 50 MB, touched
-    after = soak.rss_mb()
+    """In a fresh interpreter: in a pytest worker, freed memory of earlier tests can hold the block."""
+    code = ("import numpy as np; from baselines import soak; before = soak.rss_mb(); "
+            "block = np.ones(50 * 2**20, dtype=np.uint8); print(before, soak.rss_mb())")  # 50 MB, touched
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1]).stdout
+    before, after = (float(x) for x in out.split())
     assert 10 < before and 40 < after - before < 70, (before, after)
-    del block
 
 
 class _Corrupt(gym.Wrapper):
