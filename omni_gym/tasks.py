@@ -30,6 +30,7 @@ __all__ = [
     "quat_conj",
     "quat_error",
     "quat_errors",
+    "to_heading_frame",
     "wrap_angle",
 ]
 
@@ -86,6 +87,19 @@ def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     small = s < 1e-12
     k = np.where(small, 2.0, 2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
     return v * k[:, None]
+
+
+def to_heading_frame(v: np.ndarray, yaw: np.ndarray | float) -> np.ndarray:
+    """World-frame 3-vectors ``v`` (..., 3) in the base's heading frame: R_z(yaw)ᵀ v.
+
+    x and y turn by −yaw, z is kept; ``yaw`` broadcasts against ``v[..., 0]``.
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.empty(np.shape(v))
+    out[..., 0] = c * v[..., 0] + s * v[..., 1]
+    out[..., 1] = c * v[..., 1] - s * v[..., 0]
+    out[..., 2] = v[..., 2]
+    return out
 
 
 # ----------------------------------------------------------------------------- vehicle task (§6)

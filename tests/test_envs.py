@@ -832,7 +832,7 @@ def test_whole_body_base_frame_errors(make, wheel_model, sensing):
     structure = env.unwrapped.observation_structure
     assert list(structure)[-3:] == ["position_error_base", "orientation_error_base", "velocity_error_base"]
     assert env.observation_space.shape == (79,) == (sum(structure.values()),)
-    baseline = omni_gym.make_baseline(env)
+    baseline, plain_baseline = omni_gym.make_baseline(env), omni_gym.make_baseline(plain)
     o_plain, _ = plain.reset(seed=4)
     obs, _ = env.reset(seed=4)
     sl = obs_slices(env)
@@ -849,7 +849,7 @@ def test_whole_body_base_frame_errors(make, wheel_model, sensing):
         np.testing.assert_allclose(R @ vb[3:], v[3:], atol=1e-12)
         turned = max(turned, abs(psi))
         a = baseline(obs)
-        np.testing.assert_array_equal(a, omni_gym.make_baseline(plain)(o_plain))  # the baseline ignores them
+        np.testing.assert_array_equal(a, plain_baseline(o_plain))  # the baseline ignores them
         obs, *_ = env.step(a)
         o_plain, *_ = plain.step(a)
     assert turned > 0.3  # the rotation was exercised
@@ -857,7 +857,8 @@ def test_whole_body_base_frame_errors(make, wheel_model, sensing):
 
 def test_whole_body_base_frame_errors_validated():
     env_cls = load_env_creator(gym.spec(WB_ID).entry_point)
-    env = pickle.loads(pickle.dumps(env_cls(wheel_model="ideal", include_base_frame_errors=True, reset_noise_scale=0.02)))
+    env = env_cls(wheel_model="ideal", include_base_frame_errors=True, reset_noise_scale=0.02)
+    env = pickle.loads(pickle.dumps(env))
     assert env.observation_space.shape == (79,) and env.reset_noise_scale == 0.02  # EzPickle keeps the order
     with pytest.raises(TypeError, match="include_base_frame_errors"):
         env_cls(wheel_model="ideal", include_base_frame_errors="yes")

@@ -9,7 +9,7 @@ import pytest
 
 from omni_gym.control.nominal import NominalModel
 from omni_gym.robot.params import DEFAULT_PARAMS as P
-from omni_gym.tasks import BaseTrackingTask, WholeBodyTask, quat_error, quat_mul, wrap_angle
+from omni_gym.tasks import BaseTrackingTask, WholeBodyTask, quat_error, quat_mul, to_heading_frame, wrap_angle
 
 
 def _fd(f, t, h=1e-5):
@@ -164,3 +164,14 @@ def test_batched_quat_errors_match_the_scalar_ones():
     for i in range(q.shape[0]):
         np.testing.assert_allclose(got[i], quat_error(q[i], q_d[i]), rtol=0, atol=1e-12, err_msg=f"pair {i}")
     assert np.abs(got[:2]).max() < 1e-12
+
+
+def test_to_heading_frame_is_the_inverse_yaw_rotation():
+    rng = np.random.default_rng(2)
+    v, yaw = rng.normal(size=(5, 4, 3)), rng.uniform(-4.0, 4.0, size=(5, 1))
+    out = to_heading_frame(v, yaw)
+    for i in range(5):
+        c, s = np.cos(yaw[i, 0]), np.sin(yaw[i, 0])
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # R_z(yaw)
+        np.testing.assert_allclose(out[i], v[i] @ R, atol=1e-12)  # rows: R_z(yaw)ᵀ v
+    np.testing.assert_allclose(to_heading_frame(np.array([1.0, 0.0, 0.5]), np.pi / 2), [0.0, -1.0, 0.5], atol=1e-15)

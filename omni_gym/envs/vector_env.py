@@ -44,7 +44,7 @@ from omni_gym.envs.base_tracking_v0 import YoubotBaseTrackingEnv
 from omni_gym.envs.whole_body_tracking_v0 import YoubotWholeBodyTrackingEnv
 from omni_gym.envs.youbot_env import OBS_BOUND, YoubotEnv, add_render_geoms
 from omni_gym.plant import YoubotPlant
-from omni_gym.tasks import quat_errors
+from omni_gym.tasks import quat_errors, to_heading_frame
 
 __all__ = ["YoubotVectorEnv", "YoubotBaseTrackingVectorEnv", "YoubotWholeBodyTrackingVectorEnv"]
 
@@ -735,13 +735,8 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         o[:, 55:58] = e_pos
         o[:, 58:61] = e_ori
         o[:, 61:67] = ee_vel - ref_vel
-        if env.include_base_frame_errors:  # R_z(ψ)ᵀ on each 3-vector, as the single env
-            c, s = np.cos(planar[:, 2:3]), np.sin(planar[:, 2:3])
-            v = o[:, 55:67].reshape(-1, 4, 3)
-            w = o[:, 67:79].reshape(-1, 4, 3)
-            w[:, :, 0] = c * v[:, :, 0] + s * v[:, :, 1]
-            w[:, :, 1] = -s * v[:, :, 0] + c * v[:, :, 1]
-            w[:, :, 2] = v[:, :, 2]
+        if env.include_base_frame_errors:  # the four error 3-vectors, turned by −ψ, as the single env
+            o[:, 67:79] = to_heading_frame(o[:, 55:67].reshape(-1, 4, 3), planar[:, 2:3]).reshape(-1, 12)
         self._ref_pos[ids] = ref_pos
         self._stage_now = stage
         self._true_planar, self._true_twist = true_planar, true_twist

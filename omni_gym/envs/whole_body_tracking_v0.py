@@ -11,7 +11,7 @@ from gymnasium.utils import EzPickle
 
 from omni_gym.envs.youbot_env import YoubotEnv, reward_weights
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import WholeBodyTask, quat_error
+from omni_gym.tasks import WholeBodyTask, quat_error, to_heading_frame
 
 __all__ = ["YoubotWholeBodyTrackingEnv", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE"]
 
@@ -244,13 +244,8 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         o[55:58] = e_pos
         o[58:61] = e_ori
         o[61:67] = ee_vel - ref.velocity
-        if self.include_base_frame_errors:
-            # R_z(ψ)ᵀ on each 3-vector: x, y turn by −ψ, z is kept
-            v = o[55:67].reshape(4, 3)
-            w = o[67:79].reshape(4, 3)
-            w[:, 0] = c * v[:, 0] + s * v[:, 1]
-            w[:, 1] = -s * v[:, 0] + c * v[:, 1]
-            w[:, 2] = v[:, 2]
+        if self.include_base_frame_errors:  # the four error 3-vectors, turned by −ψ
+            o[67:79] = to_heading_frame(o[55:67].reshape(4, 3), pose[2]).ravel()
         # rewards and info report the true state; the observation holds the measured one
         self._ref, self._pose = ref, true_pose
         if self._sensing:
