@@ -26,6 +26,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import omni_gym
+from omni_gym.tasks import quat_error
 
 pytestmark = pytest.mark.filterwarnings("error")
 
@@ -853,6 +854,68 @@ def test_whole_body_base_frame_errors(make, wheel_model, sensing):
         obs, *_ = env.step(a)
         o_plain, *_ = plain.step(a)
     assert turned > 0.3  # the rotation was exercised
+
+
+@wheel_models
+@pytest.mark.parametrize("base_frame", [False, True], ids=["world", "world+base"])
+@pytest.mark.parametrize("sensing", [{}, {"obs_noise_std": 0.01, "encoder_counts": 400}], ids=["true", "sensed"])
+def test_whole_body_reference_preview(make, wheel_model, base_frame, sensing):
+    """reference_preview=h appends the pose errors against the reference h s ahead; the rest is unchanged.
+
+    The reference's switch (at regulation_end) shows in the preview h s before it shows in the errors.
+    """
+    h, switch = 0.2, 0.5
+    kw = dict(wheel_model=wheel_model, regulation_end=switch, include_base_frame_errors=base_frame, **sensing)
+    plain = make(WB_ID, **kw)
+    env = make(WB_ID, reference_preview=h, **kw)
+    n_plain = plain.observation_space.shape[0]
+    structure = env.unwrapped.observation_structure
+    names = ["preview_position_error", "preview_orientation_error"]
+    if base_frame:
+        names += ["preview_position_error_base", "preview_orientation_error_base"]
+    assert list(structure)[-len(names):] == names
+    assert env.observation_space.shape == (n_plain + 3 * len(names),) == (sum(structure.values()),)
+    baseline, plain_baseline = omni_gym.make_baseline(env), omni_gym.make_baseline(plain)
+    task = env.unwrapped.task
+    obs, _ = env.reset(seed=4)
+    o_plain, _ = plain.reset(seed=4)
+    sl = obs_slices(env)
+    ahead_only = after = False
+    for _ in range(90):
+        np.testing.assert_array_equal(obs[:n_plain], o_plain)
+        assert env.observation_space.contains(obs)
+        t = env.unwrapped.plant.time
+        ahead = task.reference(t + h)
+        np.testing.assert_allclose(obs[sl["preview_position_error"]], obs[sl["ee_position"]] - ahead.position,
+                                   atol=1e-12)
+        np.testing.assert_allclose(obs[sl["preview_orientation_error"]],
+                                   quat_error(obs[sl["ee_quat"]], ahead.quat), atol=1e-12)
+        if base_frame:
+            R = _rz(obs[sl["q"]][2])
+            np.testing.assert_allclose(R @ obs[sl["preview_position_error_base"]],
+                                       obs[sl["preview_position_error"]], atol=1e-12)
+            np.testing.assert_allclose(R @ obs[sl["preview_orientation_error_base"]],
+                                       obs[sl["preview_orientation_error"]], atol=1e-12)
+        differs = not np.allclose(obs[sl["preview_position_error"]], obs[sl["position_error"]], atol=1e-9)
+        assert differs == (t + h > switch)  # equal on the setpoint only
+        ahead_only |= differs and t <= switch
+        after |= t > switch
+        a = baseline(obs)
+        np.testing.assert_array_equal(a, plain_baseline(o_plain))  # the baseline ignores them
+        obs, *_ = env.step(a)
+        o_plain, *_ = plain.step(a)
+    assert ahead_only and after  # the switch was previewed, then passed
+
+
+def test_whole_body_reference_preview_validated():
+    env_cls = load_env_creator(gym.spec(WB_ID).entry_point)
+    env = env_cls(wheel_model="ideal", reference_preview=0.5, reset_noise_scale=0.02)
+    env = pickle.loads(pickle.dumps(env))  # EzPickle keeps the order
+    assert env.observation_space.shape == (73,) and env.reference_preview == 0.5 and env.reset_noise_scale == 0.02
+    assert env_cls(wheel_model="ideal", reference_preview=0).observation_space.shape == (67,)  # 0: off
+    for bad in (-0.1, 10.5, float("nan"), "1 s", None):
+        with pytest.raises((ValueError, TypeError), match="reference_preview"):
+            env_cls(wheel_model="ideal", reference_preview=bad)
 
 
 def test_whole_body_base_frame_errors_validated():

@@ -87,6 +87,17 @@ def test_base_frame_errors_equivalent(scenario):
     assert run_both(native, sync, steps=60) == 6
 
 
+@pytest.mark.parametrize("base_frame", [False, True], ids=["world", "world+base"])
+@pytest.mark.parametrize("scenario", ["nominal", "all"])
+def test_reference_preview_equivalent(scenario, base_frame):
+    """The preview entries match the single env's through the switch at regulation_end and autoresets."""
+    kw = dict(wheel_model="rollers", episode_duration=0.25, regulation_end=0.12, reference_preview=0.05,
+              include_base_frame_errors=base_frame, **load_scenario(scenario, WB_ID))
+    native, sync = make_pair(WB_ID, 3, **kw)
+    assert native.single_observation_space.shape == ((91,) if base_frame else (73,))
+    assert run_both(native, sync, steps=60) == 6
+
+
 @pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
 def test_same_step_autoreset_equivalent(env_id):
     kw = dict(wheel_model="ideal", episode_duration=0.1, **load_scenario("delay_noise", env_id))

@@ -43,6 +43,6 @@ def make_baseline(env: Any, **gains: Any) -> BaselinePolicy:
     if issubclass(kind, YoubotBaseTrackingEnv):
         return VehicleComputedTorque(scale, mode, params, arm_q=params.arm.home_q, **gains)
     if issubclass(kind, YoubotWholeBodyTrackingEnv):
-        gains.setdefault("observation_size", base.observation_space.shape[0])  # 79 with base-frame errors
+        gains.setdefault("observation_size", base.observation_space.shape[0])  # more with base-frame or preview errors
         return WholeBodyComputedTorque(scale, mode, params, **gains)
     raise TypeError(f"no baseline for {kind.__name__}; expected an omni_gym youBot environment")

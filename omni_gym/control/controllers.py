@@ -224,9 +224,9 @@ class WholeBodyComputedTorque(BaselinePolicy):
       dynamically consistent null space (I − Jᵀ J̄ᵀ), J̄ = H⁻¹ Jᵀ Λ, so it does not disturb the task;
     - the base part of τ, world-frame (Q_x, Q_y, Q_ψ), becomes the body wrench the env maps through J_b⁺.
 
-    ``observation_size`` is the length of the env's observation: 67, or 79 with the env's
-    ``include_base_frame_errors`` (:func:`make_baseline` reads it from the env); the controller reads
-    the first 67 entries only.
+    ``observation_size`` is the length of the env's observation: 67, or more with the env's
+    ``include_base_frame_errors`` or ``reference_preview`` (:func:`make_baseline` reads it from the
+    env); the controller reads the first 67 entries only.
     """
 
     n_obs = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values())

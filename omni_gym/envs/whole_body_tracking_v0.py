@@ -9,11 +9,18 @@ import mujoco
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from omni_gym._checks import check_number
 from omni_gym.envs.youbot_env import YoubotEnv, reward_weights
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 from omni_gym.tasks import WholeBodyTask, quat_error, to_heading_frame
 
-__all__ = ["YoubotWholeBodyTrackingEnv", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE"]
+__all__ = [
+    "YoubotWholeBodyTrackingEnv", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE",
+    "PREVIEW_ERROR_STRUCTURE", "PREVIEW_BASE_FRAME_ERROR_STRUCTURE", "whole_body_observation_structure",
+]
+
+#: The longest ``reference_preview`` (s).
+MAX_REFERENCE_PREVIEW = 10.0
 
 WHOLE_BODY_OBSERVATION_STRUCTURE: dict[str, int] = {
     "q": 8,
@@ -39,6 +46,31 @@ BASE_FRAME_ERROR_STRUCTURE: dict[str, int] = {
     "orientation_error_base": 3,
     "velocity_error_base": 6,
 }
+
+#: Appended with ``reference_preview=h > 0``: the pose errors against the reference h s ahead, world frame.
+PREVIEW_ERROR_STRUCTURE: dict[str, int] = {
+    "preview_position_error": 3,
+    "preview_orientation_error": 3,
+}
+
+#: Appended after those when ``include_base_frame_errors`` is on too: the same turned by −ψ about z.
+PREVIEW_BASE_FRAME_ERROR_STRUCTURE: dict[str, int] = {
+    "preview_position_error_base": 3,
+    "preview_orientation_error_base": 3,
+}
+
+
+def whole_body_observation_structure(include_base_frame_errors: bool = False,
+                                     reference_preview: float = 0.0) -> dict[str, int]:
+    """The observation's entries, in order, for the two optional blocks (67, 73, 79 or 91 entries)."""
+    structure = dict(WHOLE_BODY_OBSERVATION_STRUCTURE)
+    if include_base_frame_errors:
+        structure.update(BASE_FRAME_ERROR_STRUCTURE)
+    if reference_preview > 0:
+        structure.update(PREVIEW_ERROR_STRUCTURE)
+        if include_base_frame_errors:
+            structure.update(PREVIEW_BASE_FRAME_ERROR_STRUCTURE)
+    return structure
 
 
 class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
@@ -98,6 +130,21 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     learner (``ResidualWrapper(observation_keys=...)``) see the errors as the base does. ψ is the
     measured yaw when the sensors are noisy, as every other entry.
 
+    With ``reference_preview=h`` (0 < h ≤ 10 s) the pose errors against the reference h s ahead follow
+    (``Box(-1e4, 1e4, (73,))``; 91 with the base-frame entries too, which then come last):
+
+    | name | size | content | unit |
+    |---|---|---|---|
+    | preview_position_error | 3 | p − p_d(t + h) | m |
+    | preview_orientation_error | 3 | log(θ ⊗ θ_d(t + h)⁻¹), world | rad |
+    | preview_position_error_base | 3 | R_z(ψ)ᵀ (p − p_d(t + h)), with ``include_base_frame_errors`` | m |
+    | preview_orientation_error_base | 3 | R_z(ψ)ᵀ · preview_orientation_error, likewise | rad |
+
+    The reference is a known function of time, so this is a preview of it, as in preview control: the
+    observation otherwise holds neither the time nor what comes next, so no policy can see the switch
+    at ``regulation_end`` coming (the reference jumps 1.87 m there). The computed-torque baseline does
+    not read these entries.
+
     With ``obs_noise_std`` or ``encoder_counts`` the end-effector entries (and the errors built on
     them) come from forward kinematics of the measured joints, not from the simulator; rewards and
     ``info`` keep the true state.
@@ -133,12 +180,13 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | divergence_penalty | 100.0 | one-off penalty (finite) |
     | reset_noise_scale | 0.01 | uniform noise on initial base pose (m, rad) and joints (rad), 0 to 1 |
     | include_base_frame_errors | False | append the errors in the base frame to the observation (bool) |
+    | reference_preview | 0.0 | s, 0 to 10: append the pose errors against the reference that far ahead (0: off) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, payload_location, floor_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
 
     ## Version history
-    - v0: initial release (omni_gym 0.1.0). Since then: the ``include_base_frame_errors`` kwarg (default
-      off, which leaves the observation as it was).
+    - v0: initial release (omni_gym 0.1.0). Since then: the ``include_base_frame_errors`` and
+      ``reference_preview`` kwargs (default off, which leaves the observation as it was).
     """
 
     _reward_keys = ("reward_position", "reward_orientation", "reward_effort")
@@ -162,6 +210,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         tracking_reward_start: float = 0.0,
         reset_noise_scale: float = 0.01,
         include_base_frame_errors: bool = False,
+        reference_preview: float = 0.0,
         params: YoubotParams = DEFAULT_PARAMS,
         render_mode: str | None = None,
         width: int = 640,
@@ -173,13 +222,15 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
             self, wheel_model, action_mode, frame_skip, physics_dt, episode_duration, regulation_end,
             setpoint, setpoint_quat, tracking_height, tracking_quat, position_weight,
             orientation_weight, effort_weight, divergence_penalty, tracking_reward_start, reset_noise_scale,
-            include_base_frame_errors, params, render_mode, width, height, camera_name, **mismatch,
+            include_base_frame_errors, reference_preview, params, render_mode, width, height, camera_name, **mismatch,
         )
         # task and reward arguments first: a bad one fails before the model is built
         task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
         weights = reward_weights(position_weight, orientation_weight, effort_weight, tracking_reward_start)
         if not isinstance(include_base_frame_errors, (bool, np.bool_)):
             raise TypeError(f"include_base_frame_errors must be True or False; got {include_base_frame_errors!r}")
+        reference_preview = check_number("reference_preview", reference_preview, low=0.0,
+                                         high=MAX_REFERENCE_PREVIEW, unit="s")
         super().__init__(
             arm="joints", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
             physics_dt=physics_dt, episode_duration=episode_duration,
@@ -192,9 +243,9 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         self.task = task
         self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start = weights
         self.include_base_frame_errors = bool(include_base_frame_errors)
-        self.observation_structure = dict(WHOLE_BODY_OBSERVATION_STRUCTURE)
-        if self.include_base_frame_errors:
-            self.observation_structure.update(BASE_FRAME_ERROR_STRUCTURE)
+        self.reference_preview = float(reference_preview)
+        self.observation_structure = whole_body_observation_structure(self.include_base_frame_errors,
+                                                                      self.reference_preview)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = self._observation_space(n_obs)
         self._obs = np.zeros(n_obs)
@@ -246,6 +297,13 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         o[61:67] = ee_vel - ref.velocity
         if self.include_base_frame_errors:  # the four error 3-vectors, turned by −ψ
             o[67:79] = to_heading_frame(o[55:67].reshape(4, 3), pose[2]).ravel()
+        if self.reference_preview > 0:  # the pose errors against the reference h s ahead
+            k = 79 if self.include_base_frame_errors else 67
+            ahead = self.task.reference(p.time + self.reference_preview)
+            o[k: k + 3] = ee_pos - ahead.position
+            o[k + 3: k + 6] = quat_error(ee_quat, ahead.quat)
+            if self.include_base_frame_errors:
+                o[k + 6: k + 12] = to_heading_frame(o[k: k + 6].reshape(2, 3), pose[2]).ravel()
         # rewards and info report the true state; the observation holds the measured one
         self._ref, self._pose = ref, true_pose
         if self._sensing:

@@ -1,0 +1,31 @@
+# Residual PPO on the whole-body task with a preview of the reference (reference_preview: 1 s ahead).
+# EXPERIMENT, being measured.
+env_id: omni_gym/YoubotWholeBodyTracking-v0
+algo: ppo
+n_timesteps: 1300000
+policy: MlpPolicy
+policy_kwargs: {net_arch: {pi: [64, 64], vf: [64, 64]}}
+hyperparams: {n_steps: 512, batch_size: 512, n_epochs: 10, learning_rate: 0.0002, gamma: 0.98, gae_lambda: 0.95,
+              clip_range: 0.2, ent_coef: 0.0, target_kl: 0.02}
+n_envs: 8
+vec_env: native
+normalize: true
+env_kwargs:
+  wheel_model: rollers
+  position_weight: 10.0
+  orientation_weight: 2.0
+  effort_weight: 0.01
+  tracking_reward_start: 10.0
+  include_base_frame_errors: true
+  reference_preview: 1.0
+scenario: all
+residual: true
+wrapper_kwargs: {alpha: 1.0, append_baseline_action: true, residual_penalty: 0.01,
+                 observation_keys: [position_error_base, orientation_error_base, velocity_error_base,
+                                    preview_position_error_base, preview_orientation_error_base]}
+initial_std: 0.1
+fixed_std: true
+seed: 0
+eval_freq: 100000
+eval_episodes: 2
+checkpoint_freq: 100000
