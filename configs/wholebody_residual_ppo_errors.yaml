@@ -1,3 +1,4 @@
+# The whole-body residual shipped before 0.2's wholebody_residual_ppo_preview (in the git history).
 # Residual PPO on the whole-body task, stage 1 of 2: the vehicle's recipe (base_residual_ppo_errors.yaml)
 # on the end effector. A linear policy on position_error, orientation_error, velocity_error and the
 # baseline's action (observation_keys, append_baseline_action), alpha = 1: in effect a learned

@@ -4,7 +4,9 @@ n_timesteps: 1300000
 policy: MlpPolicy
 policy_kwargs:
   net_arch:
-    pi: []
+    pi:
+    - 64
+    - 64
     vf:
     - 64
     - 64
@@ -27,6 +29,8 @@ env_kwargs:
   orientation_weight: 2.0
   effort_weight: 0.01
   tracking_reward_start: 10.0
+  include_base_frame_errors: true
+  reference_preview: 1.0
 scenario: all
 residual: true
 wrapper_kwargs:
@@ -34,11 +38,15 @@ wrapper_kwargs:
   append_baseline_action: true
   residual_penalty: 0.01
   observation_keys:
-  - position_error
-  - orientation_error
-  - velocity_error
-initial_std: 0.05
+  - position_error_base
+  - orientation_error_base
+  - velocity_error_base
+  - preview_position_error_base
+  - preview_orientation_error_base
+initial_std: 0.1
+fixed_std: true
 seed: 0
 eval_freq: 100000
 eval_episodes: 2
 checkpoint_freq: 100000
+init_from: null
