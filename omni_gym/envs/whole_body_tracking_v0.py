@@ -142,7 +142,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
 
     The reference is a known function of time, so this is a preview of it, as in preview control: the
     observation otherwise holds neither the time nor what comes next, so no policy can see the switch
-    at ``regulation_end`` coming (the reference jumps 1.87 m there). The computed-torque baseline does
+    at ``regulation_end`` coming (with the defaults the reference jumps 1.87 m there). The baseline does
     not read these entries.
 
     With ``obs_noise_std`` or ``encoder_counts`` the end-effector entries (and the errors built on
