@@ -7,6 +7,8 @@
 # (1,126 s for 1.3M steps beside another run): held-out RMS position error against the baseline
 # (--seed 100 --skip 10, 20 episodes) −15.8 / −8.8 / −14.5 / −14.5 / −8.2 % on nominal / payload /
 # friction / delay_noise / all. It closes the jump faster; it does not move before it.
+# Not reliable: with --seed 1 the same config is worse than the baseline at every checkpoint evaluated
+# (+22 … +46 % on the selection seeds; README, whole-body results).
 env_id: omni_gym/YoubotWholeBodyTracking-v0
 algo: ppo
 n_timesteps: 1300000
