@@ -8,7 +8,8 @@
 # (--seed 100 --skip 10, 20 episodes) −15.8 / −8.8 / −14.5 / −14.5 / −8.2 % on nominal / payload /
 # friction / delay_noise / all. It closes the jump faster; it does not move before it.
 # Not reliable: with --seed 1 the same config is worse than the baseline at every checkpoint evaluated
-# (+22 … +46 % on the selection seeds; README, whole-body results).
+# (+13 … +46 % on the selection seeds); with --seed 2 its best checkpoint (1.0M) is −10.2 / −8.8 / −13.2 %
+# on nominal / payload / all, its final one −4.8 / −8.1 / +24.5 % (README, whole-body results).
 env_id: omni_gym/YoubotWholeBodyTracking-v0
 algo: ppo
 n_timesteps: 1300000
