@@ -737,8 +737,8 @@ class YoubotWholeBodyTrackingVectorEnv(YoubotVectorEnv):
         o[:, 61:67] = ee_vel - ref_vel
         if env.include_base_frame_errors:  # the four error 3-vectors, turned by −ψ, as the single env
             o[:, 67:79] = to_heading_frame(o[:, 55:67].reshape(-1, 4, 3), planar[:, 2:3]).reshape(-1, 12)
-        if env.reference_preview > 0:  # the pose errors against the reference h s ahead, as the single env
-            k = 79 if env.include_base_frame_errors else 67
+        if env._preview_at is not None:  # the pose errors against the reference h s ahead, as the single env
+            k = env._preview_at
             ahead_pos, ahead_quat = env.task.references(self._time[ids] + env.reference_preview)[:2]
             o[:, k: k + 3] = ee_pos - ahead_pos
             o[:, k + 3: k + 6] = quat_errors(ee_quat, ahead_quat)

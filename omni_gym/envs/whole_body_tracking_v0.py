@@ -247,6 +247,10 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         self.observation_structure = whole_body_observation_structure(self.include_base_frame_errors,
                                                                       self.reference_preview)
         n_obs = sum(self.observation_structure.values())
+        names = list(self.observation_structure)
+        #: index of the preview block in the observation (the batched env writes it there too); None: off
+        self._preview_at = (sum(self.observation_structure[k] for k in names[:names.index("preview_position_error")])
+                            if self.reference_preview > 0 else None)
         self.observation_space = self._observation_space(n_obs)
         self._obs = np.zeros(n_obs)
 
@@ -297,8 +301,8 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
         o[61:67] = ee_vel - ref.velocity
         if self.include_base_frame_errors:  # the four error 3-vectors, turned by −ψ
             o[67:79] = to_heading_frame(o[55:67].reshape(4, 3), pose[2]).ravel()
-        if self.reference_preview > 0:  # the pose errors against the reference h s ahead
-            k = 79 if self.include_base_frame_errors else 67
+        if self._preview_at is not None:  # the pose errors against the reference h s ahead
+            k = self._preview_at
             ahead = self.task.reference(p.time + self.reference_preview)
             o[k: k + 3] = ee_pos - ahead.position
             o[k + 3: k + 6] = quat_error(ee_quat, ahead.quat)
