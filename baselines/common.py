@@ -31,6 +31,12 @@ def make_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, residual: b
     return ResidualWrapper(env, baseline=None if residual else "none", **wrapper_kwargs)
 
 
+def acting_wrapper_kwargs(wrapper_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The wrapper kwargs of a policy that only acts (evaluation, videos): without ``expert``, whose
+    labels only the imitation stage reads and which would cost a second controller call per step."""
+    return {k: v for k, v in wrapper_kwargs.items() if k != "expert"}
+
+
 def make_native_vec_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, residual: bool,
                         wrapper_kwargs: dict[str, Any], n_envs: int):
     """The same stack on omni_gym's batched env, for SB3: batched env (same-step autoreset, + scenario)
@@ -43,7 +49,8 @@ def make_native_vec_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, 
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", autoreset_mode="same_step",
                         **env_kwargs, **load_scenario(scenario, env_id))
     venv = ResidualVectorWrapper(venv, baseline=None if residual else "none", **wrapper_kwargs)
-    return VecMonitor(SB3VecEnv(venv))
+    keys = ("expert_residual",) if wrapper_kwargs.get("expert") is not None else ()  # the imitation stage's labels
+    return VecMonitor(SB3VecEnv(venv, info_keys=keys))
 
 
 @dataclass
@@ -89,7 +96,8 @@ def load_run(path: str | Path, device: str = "cpu") -> TrainedRun:
         model = algo.load(model_file, device=device)
     except Exception as err:  # SB3 raises many types for a bad archive
         raise ConfigError(f"{model_file}: cannot load as a {cfg.algo.upper()} model: {err}") from None
-    env = make_env(cfg.env_id, cfg.env_kwargs, "nominal", cfg.residual, cfg.wrapper_kwargs, monitor=False)
+    env = make_env(cfg.env_id, cfg.env_kwargs, "nominal", cfg.residual, acting_wrapper_kwargs(cfg.wrapper_kwargs),
+                   monitor=False)
     n_obs = env.observation_space.shape[0]
     env.close()
     if model.observation_space.shape != (n_obs,):
@@ -125,4 +133,5 @@ def _jsonable(x: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-__all__ = ["EVAL_SEED_BASE", "TRAIN_SEED_LIMIT", "TrainedRun", "load_run", "make_env", "omni_gym", "write_json"]
+__all__ = ["EVAL_SEED_BASE", "TRAIN_SEED_LIMIT", "TrainedRun", "acting_wrapper_kwargs", "load_run", "make_env",
+           "omni_gym", "write_json"]

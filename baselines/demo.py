@@ -24,7 +24,7 @@ from baselines import evaluate
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 SHIPPED = {
     "omni_gym/YoubotBaseTracking-v0": "base_residual_ppo_errors",
-    "omni_gym/YoubotWholeBodyTracking-v0": "wholebody_residual_ppo_preview",
+    "omni_gym/YoubotWholeBodyTracking-v0": "wholebody_residual_ppo_imitation",
 }
 DEFAULT_SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
 SKIP = {"omni_gym/YoubotBaseTracking-v0": 2.0, "omni_gym/YoubotWholeBodyTracking-v0": 10.0}

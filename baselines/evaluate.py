@@ -15,10 +15,12 @@ scenario) and, with ``--video N``, ``videos/<policy>_<scenario>_seed<seed>.mp4``
 each policy and scenario replayed headless with the reference path drawn (MUJOCO_GL=egl or osmesa on
 a machine without a display). Evaluation seeds are ``EVAL_SEED_BASE + seed + i`` and never used for training.
 
-A policy is ``baseline`` (the paper's controller) or ``NAME:PATH`` with PATH a folder written by
-``baselines.train`` (model.zip, config.yaml, vecnormalize.pkl). Learned policies run in the env and
-wrapper settings of their own config; the baseline runs in those of the first learned policy (or the
-env's defaults, with ``--env-kwargs``), so every policy meets the same task.
+A policy is ``baseline`` (the paper's controller), ``expert`` (the controller that the first learned
+policy trained with an expert imitated: its config's ``wrapper_kwargs.expert``) or ``NAME:PATH`` with
+PATH a folder written by ``baselines.train`` (model.zip, config.yaml, vecnormalize.pkl). Learned
+policies run in the env and wrapper settings of their own config; the baseline and the expert run in
+those of the first learned policy (or the env's defaults, with ``--env-kwargs``), so every policy meets
+the same task.
 """
 
 from __future__ import annotations
@@ -35,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from baselines.common import EVAL_SEED_BASE, load_run, make_env, write_json
+from baselines.common import EVAL_SEED_BASE, acting_wrapper_kwargs, load_run, make_env, write_json
 from omni_gym.config import ConfigError, load_scenario
+from omni_gym.control import make_baseline
 
 _T975 = (float("nan"), 12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
          2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
@@ -48,7 +51,8 @@ SUBSAMPLE = 10  # keep every 10th step of the error traces (10 Hz at the default
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", required=True, help="environment id")
-    p.add_argument("--policies", nargs="+", default=["baseline"], help="baseline and/or NAME:RUN_FOLDER")
+    p.add_argument("--policies", nargs="+", default=["baseline"],
+                   help="baseline, expert (a learned policy's imitation expert) and/or NAME:RUN_FOLDER")
     p.add_argument("--scenarios", nargs="+", default=["nominal"], help="scenario names (configs/scenarios)")
     p.add_argument("--episodes", type=int, default=5, help="episodes per policy and scenario")
     p.add_argument("--seed", type=int, default=0, help="first evaluation seed offset")
@@ -64,26 +68,32 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def policy_env(job: dict[str, Any], render_mode: str | None = None) -> tuple[Any, Any]:
+    """The env stack and the act(obs) of a job's policy. The baseline is the residual wrapper with α = 0
+    in the same stack; the expert (``job["expert"]``) is that wrapper with the expert as its baseline."""
+    extra = {"render_mode": render_mode} if render_mode else {}
+    if job["path"] is None:
+        env = make_env(job["env_id"], {**job["env_kwargs"], **extra}, job["scenario"], True,
+                       {"alpha": 0.0, "append_baseline_action": False}, monitor=False)
+        if job.get("expert") is not None:
+            env.baseline = make_baseline(env, **job["expert"])
+
+        def act(obs, env=env):
+            return np.zeros(env.action_space.shape, np.float32)
+        return env, act
+    run = load_run(job["path"])
+    env = make_env(job["env_id"], {**run.config.env_kwargs, **extra}, job["scenario"], run.config.residual,
+                   acting_wrapper_kwargs(run.config.wrapper_kwargs), monitor=False)
+    return env, run.predict
+
+
 def run_episode(job: dict[str, Any]) -> dict[str, Any]:
     """One episode of one policy in one scenario (runs in a worker process)."""
     import torch
 
     torch.set_num_threads(1)
-    name, path, scenario, seed = job["policy"], job["path"], job["scenario"], job["seed"]
-    if path is None:
-        # the residual wrapper with α = 0 is the baseline alone, in the same env stack
-        env = make_env(job["env_id"], job["env_kwargs"], scenario, True,
-                       {"alpha": 0.0, "append_baseline_action": False}, monitor=False)
-
-        def act(obs):
-            return np.zeros(env.action_space.shape, np.float32)
-    else:
-        run = load_run(path)
-        env = make_env(job["env_id"], run.config.env_kwargs, scenario, run.config.residual,
-                       run.config.wrapper_kwargs, monitor=False)
-
-        def act(obs):
-            return run.predict(obs)
+    name, scenario, seed = job["policy"], job["scenario"], job["seed"]
+    env, act = policy_env(job)
     obs, info = env.reset(seed=seed)
     pos, ori, effort, clipped, t = [], [], [], 0, []
     steps = 0
@@ -147,13 +157,14 @@ def main(argv: list[str] | None = None) -> int:
     # --- policies and the shared env settings -----------------------------------------------
     policies: list[tuple[str, str | None]] = []
     env_kwargs: dict[str, Any] | None = None
+    expert: dict[str, Any] | None = None
     try:
         for spec in args.policies:
-            if spec == "baseline":
-                policies.append(("baseline", None))
+            if spec in ("baseline", "expert"):
+                policies.append((spec, None))
                 continue
             if ":" not in spec:
-                raise ConfigError(f"policy {spec!r}: expected 'baseline' or NAME:PATH")
+                raise ConfigError(f"policy {spec!r}: expected 'baseline', 'expert' or NAME:PATH")
             name, path = spec.split(":", 1)
             run = load_run(path)  # fail early, with a clear message, on a bad model file
             if run.config.env_id != args.env:
@@ -164,6 +175,11 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"warning: {name} was trained with env kwargs {run.config.env_kwargs}; "
                       f"the baseline runs with {env_kwargs}", file=sys.stderr)
             policies.append((name, path))
+            if expert is None:
+                expert = run.config.wrapper_kwargs.get("expert")
+        if ("expert", None) in policies and expert is None:
+            raise ConfigError("policy 'expert': none of the learned policies was trained with an expert "
+                              "(wrapper_kwargs.expert in its config)")
         if env_kwargs is None:
             env_kwargs = json.loads(args.env_kwargs)
         for s in args.scenarios:
@@ -173,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     jobs = [{"policy": name, "path": path, "scenario": s, "seed": EVAL_SEED_BASE + args.seed + i,
-             "env_id": args.env, "env_kwargs": env_kwargs, "skip": args.skip}
+             "env_id": args.env, "env_kwargs": env_kwargs, "skip": args.skip,
+             "expert": expert if name == "expert" and path is None else None}
             for s in args.scenarios for name, path in policies for i in range(args.episodes)]
     print(f"{len(jobs)} episodes ({len(policies)} policies × {len(args.scenarios)} scenarios × "
           f"{args.episodes} seeds) on {args.workers} worker(s)")
@@ -212,17 +229,7 @@ def record_videos(jobs: list[dict[str, Any]], n: int, folder: Path) -> list[Path
         counts[key] = counts.get(key, 0) + 1
         if counts[key] > n:
             continue
-        if job["path"] is None:  # the baseline: the residual wrapper with α = 0, as in run_episode
-            env = make_env(job["env_id"], {**job["env_kwargs"], "render_mode": "rgb_array"}, job["scenario"], True,
-                           {"alpha": 0.0, "append_baseline_action": False}, monitor=False)
-
-            def act(obs, env=env):
-                return np.zeros(env.action_space.shape, np.float32)
-        else:
-            run = load_run(job["path"])
-            env = make_env(job["env_id"], {**run.config.env_kwargs, "render_mode": "rgb_array"}, job["scenario"],
-                           run.config.residual, run.config.wrapper_kwargs, monitor=False)
-            act = run.predict
+        env, act = policy_env(job, render_mode="rgb_array")
         name = "".join(c if c.isalnum() or c in "-_." else "_" for c in job["policy"])
         video = record_video(env, act, folder / f"{name}_{job['scenario']}_seed{job['seed']}.mp4", seed=job["seed"])
         env.close()

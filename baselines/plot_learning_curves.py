@@ -4,7 +4,8 @@
         --baseline-config configs/base_residual_sac.yaml --out docs/figures/learning_base.png
 
 Each run folder is one written by ``baselines.train``. Plotted per run: the training episodes' return
-(``rollout/ep_rew_mean``, with exploration) and the deterministic evaluation return (``eval/``).
+(``rollout/ep_rew_mean``, with exploration), the deterministic evaluation return (``eval/``) and, for
+a run with an imitation stage, the mean return of each round's episodes (``train_info.json``).
 With ``--baseline-config`` the baseline's mean return on the same env and scenario (8 training-range
 seeds) is drawn as a line, so both curves read against it.
 """
@@ -41,6 +42,19 @@ def training_curve(run: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(steps), np.asarray(values)
 
 
+def imitation_rounds(run: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The imitation stage's rounds (``train_info.json``): env steps at each round's end and the mean
+    return of the episodes that ended in it (empty without an imitation stage)."""
+    import json
+
+    info_file = run / "train_info.json"
+    info = json.loads(info_file.read_text()) if info_file.is_file() else {}
+    rounds = (info.get("imitation") or {}).get("rounds", [])
+    steps = np.cumsum([r["env_steps"] for r in rounds]) if rounds else np.zeros(0)
+    keep = [i for i, r in enumerate(rounds) if r.get("episode_return_mean") is not None]
+    return steps[keep], np.asarray([rounds[i]["episode_return_mean"] for i in keep])
+
+
 def baseline_return(config: str, episodes: int) -> float:
     from baselines.common import make_env
     from omni_gym.config import load_train_config
@@ -73,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         run = Path(folder)
         steps, values = training_curve(run)
         line = ax.plot(steps, values, alpha=0.5, label=f"{name}: training episodes")[0]
+        rounds = imitation_rounds(run)
+        if rounds[0].size:
+            ax.plot(*rounds, "s--", color=line.get_color(), alpha=0.7, label=f"{name}: imitation rounds")
         ev = run / "eval" / "evaluations.npz"
         if ev.is_file():
             data = np.load(ev)

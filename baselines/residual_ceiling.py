@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import omni_gym
+from baselines.common import acting_wrapper_kwargs
 from omni_gym.config import ConfigError, load_scenario, load_train_config
 from omni_gym.wrappers import ResidualWrapper
 
@@ -64,7 +65,7 @@ class _LastObservation(gym.Wrapper):
 def make_ceiling_env(cfg, scenario: str) -> ResidualWrapper:
     """The config's env and scenario under its ResidualWrapper, with the raw observation kept."""
     env = gym.make(cfg.env_id, **cfg.env_kwargs, **load_scenario(scenario, cfg.env_id))
-    return ResidualWrapper(_LastObservation(env), **cfg.wrapper_kwargs)
+    return ResidualWrapper(_LastObservation(env), **acting_wrapper_kwargs(cfg.wrapper_kwargs))
 
 
 def rollout(env: ResidualWrapper, residual, seed: int, skip: float, record: list | None = None) -> float:

@@ -12,7 +12,9 @@ Residual-learning practice built in: the actor's output layer starts at zero, so
 exactly the baseline; exploration starts small (``initial_std``); there is no phase of uniformly random
 actions before learning starts (SAC/TD3 ``learning_starts`` is forced to 0 for residual runs).
 A later stage starts from a trained run with the config's ``init_from`` (``--resume`` continues one
-run as saved); ``fixed_std`` holds PPO's exploration std at ``initial_std``.
+run as saved); ``fixed_std`` holds PPO's exploration std at ``initial_std``. With ``imitation`` a PPO
+residual first fits an expert controller by DAgger (:mod:`baselines.imitation`), saved as the first
+checkpoint, before PPO learns on from it.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ import numpy as np
 import torch
 import yaml
 
-from baselines.common import TRAIN_SEED_LIMIT, make_env, make_native_vec_env, write_json
+from baselines.common import TRAIN_SEED_LIMIT, acting_wrapper_kwargs, make_env, make_native_vec_env, write_json
+from baselines.imitation import run_imitation
 from omni_gym.config import ConfigError, load_scenario, load_train_config
 
 
@@ -168,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
             return make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs)
         return _make
 
+    eval_wrapper = acting_wrapper_kwargs(cfg.wrapper_kwargs)  # the evaluation env needs no imitation labels
     kind = cfg.vec_env if cfg.vec_env != "auto" else ("subproc" if cfg.n_envs > 1 else "dummy")
     if kind == "native":
         venv = make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs,
@@ -181,9 +185,10 @@ def main(argv: list[str] | None = None) -> int:
         # the eval stack must mirror the training one (VecNormalize over VecMonitor) for SB3 to sync the
         # normaliser statistics into it
         eval_venv = VecMonitor(DummyVecEnv([lambda: make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual,
-                                                             cfg.wrapper_kwargs, monitor=False)]))
+                                                             eval_wrapper, monitor=False)]))
     else:
-        eval_venv = DummyVecEnv([thunk(0)])
+        eval_venv = DummyVecEnv([lambda: make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual,
+                                                  eval_wrapper)])
     eval_venv.seed(TRAIN_SEED_LIMIT - 1 - cfg.seed)  # a separate env, still below the evaluation seeds
     if cfg.normalize:
         stats = latest[1] if latest else (source[1] if source else None)
@@ -229,6 +234,19 @@ def main(argv: list[str] | None = None) -> int:
         elif cfg.residual:
             zero_init_actor(model, cfg.algo, cfg.initial_std)
 
+    # --- imitation stage (config `imitation`): DAgger on the expert, then a checkpoint --------------
+    imitation = None
+    if cfg.imitation is not None and latest is None and source is None:
+        t_im = time.time()
+        imitation = run_imitation(model, venv, cfg.imitation_settings(), hp.get("gamma", model.gamma), env_seed)
+        imitation["wall_time_s"] = round(time.time() - t_im, 1)
+        steps = model.num_timesteps
+        model.save(out / "checkpoints" / f"rl_model_{steps}_steps.zip")
+        if cfg.normalize:
+            venv.save(str(out / "checkpoints" / f"rl_model_vecnormalize_{steps}_steps.pkl"))
+        print(f"imitation: {steps} env steps in {imitation['wall_time_s']:.0f} s → checkpoint "
+              f"rl_model_{steps}_steps.zip", flush=True)
+
     if cfg.fixed_std:
         with torch.no_grad():  # also after --resume: a loaded policy learns its std again otherwise
             model.policy.log_std.fill_(math.log(cfg.initial_std))
@@ -240,10 +258,13 @@ def main(argv: list[str] | None = None) -> int:
                            save_replay_buffer=cfg.algo != "ppo", save_vecnormalize=cfg.normalize),
     ]
     if cfg.eval_freq > 0:
-        callbacks.append(EvalCallback(eval_venv, n_eval_episodes=cfg.eval_episodes,
-                                      eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
-                                      log_path=str(out / "eval"), best_model_save_path=str(out / "eval"),
-                                      deterministic=True, verbose=0))
+        evaluation = EvalCallback(eval_venv, n_eval_episodes=cfg.eval_episodes,
+                                  eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
+                                  log_path=str(out / "eval"), best_model_save_path=str(out / "eval"),
+                                  deterministic=True, verbose=0)
+        if imitation is not None:  # the learning curve's first point: the policy the imitation stage left
+            _evaluate_imitation(model, venv, eval_venv, evaluation, cfg.eval_episodes, out / "eval")
+        callbacks.append(evaluation)
 
     # --- learn (Ctrl-C saves what there is) ---------------------------------------------------------
     done_steps = model.num_timesteps
@@ -253,14 +274,14 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         model.learn(remaining, callback=CallbackList(callbacks), progress_bar=not args.no_progress,
-                    reset_num_timesteps=latest is None and source is None,
+                    reset_num_timesteps=latest is None and source is None and imitation is None,
                     tb_log_name=f"{cfg.algo}_{'residual' if cfg.residual else 'scratch'}")
     except KeyboardInterrupt:
         interrupted = True
         print("interrupted: saving the current model", file=sys.stderr)
     finally:
         signal.signal(signal.SIGTERM, previous)
-    wall = time.time() - t0
+    wall = time.time() - t0 + (imitation["wall_time_s"] if imitation else 0.0)
 
     # --- save ------------------------------------------------------------------------------------
     model.save(out / "model.zip")
@@ -272,8 +293,9 @@ def main(argv: list[str] | None = None) -> int:
         "config": str(args.config),
         "env_steps": int(model.num_timesteps),
         "wall_time_s": round(wall, 1),
-        "resumed_from_steps": int(done_steps),
+        "resumed_from_steps": int(done_steps) - (imitation["env_steps"] if imitation else 0),
         "init_from": str(source[0]) if source else None,
+        "imitation": imitation,
         "interrupted": interrupted,
         "torch_threads": args.threads,
         "vec_env": kind,
@@ -283,6 +305,25 @@ def main(argv: list[str] | None = None) -> int:
     venv.close()
     eval_venv.close()
     return 130 if interrupted else 0
+
+
+def _evaluate_imitation(model, venv, eval_venv, evaluation, episodes: int, folder: Path) -> None:
+    """Evaluate the model as ``evaluation`` (an EvalCallback) would, and enter the result as its first
+    point: ``eval/evaluations.npz`` then starts at the end of the imitation stage (and has that point
+    even if PPO never runs)."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    sync_envs_normalization(venv, eval_venv)
+    returns, lengths = evaluate_policy(model, eval_venv, n_eval_episodes=episodes, deterministic=True,
+                                       return_episode_rewards=True)
+    evaluation.evaluations_timesteps.append(model.num_timesteps)
+    evaluation.evaluations_results.append(returns)
+    evaluation.evaluations_length.append(lengths)
+    folder.mkdir(parents=True, exist_ok=True)
+    np.savez(folder / "evaluations.npz", timesteps=evaluation.evaluations_timesteps,
+             results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
+    print(f"imitation: evaluation return {np.mean(returns):.1f} over {episodes} episode(s)", flush=True)
 
 
 def _raise_interrupt(signum, frame) -> None:

@@ -3,7 +3,8 @@
 # errors against the reference 1 s ahead (reference_preview: 1.0), also in the base frame. Without them no
 # policy can see the reference's 1.87 m jump at t = 15 s coming, and closing that jump is most of the RMS
 # error after 10 s.
-# The shipped baselines/pretrained/wholebody_residual_ppo_preview is this run's 1.2M-step checkpoint
+# The whole-body residual shipped before wholebody_residual_ppo_imitation (in the git history) was this
+# run's 1.2M-step checkpoint
 # (1,126 s for 1.3M steps beside another run): held-out RMS position error against the baseline
 # (--seed 100 --skip 10, 20 episodes) −15.8 / −8.8 / −14.5 / −14.5 / −8.2 % on nominal / payload /
 # friction / delay_noise / all. It closes the jump faster; it does not move before it.

@@ -1,5 +1,5 @@
 # PPO from scratch on the whole-body task: the same budget (1.3M env steps), batched envs, reward,
-# rollout and batch sizes as the residuals (wholebody_residual_ppo_preview.yaml, the shipped one, and
+# rollout and batch sizes as the PPO residuals (wholebody_residual_ppo_preview.yaml, shipped before the imitation one, and
 # wholebody_residual_ppo_errors.yaml, then _all.yaml, the one shipped before; learning rate 3e-4 here),
 # no baseline: an MLP policy outputs the whole normalised action (alpha = 1) from the whole observation,
 # trained on scenario `all`. The vehicle's scratch run (base_scratch_ppo.yaml) has the same shape.

@@ -9,6 +9,7 @@ the file and the key.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -114,6 +115,10 @@ ALGOS = ("sac", "td3", "ppo")
 
 VEC_ENVS = ("auto", "dummy", "subproc", "native")
 
+#: The ``imitation`` stage's settings and their defaults (``baselines.imitation``).
+IMITATION_DEFAULTS: dict[str, Any] = {"iterations": 3, "steps": 96_000, "epochs": 20, "batch_size": 256,
+                                      "learning_rate": 1e-3, "value_warmup": True}
+
 
 @dataclass
 class TrainConfig:
@@ -138,7 +143,8 @@ class TrainConfig:
     residual: bool = True
     """Learn a residual on the baseline (True) or the whole action from scratch (False)."""
     wrapper_kwargs: dict[str, Any] = field(default_factory=dict)
-    """ResidualWrapper arguments: alpha, append_baseline_action, residual_penalty."""
+    """ResidualWrapper arguments: alpha, append_baseline_action, residual_penalty, observation_keys,
+    expert (``make_baseline`` options of the policy the ``imitation`` stage clones)."""
     initial_std: float = 0.05
     """Exploration noise at the start (std of the Gaussian policy / action noise), normalised units."""
     fixed_std: bool = False
@@ -155,6 +161,14 @@ class TrainConfig:
     weights, normaliser statistics and step count are taken; this config's hyperparameters, envs and
     scenario are used, and PPO's exploration std restarts at ``initial_std``. ``n_timesteps`` counts
     the source's steps too. Relative paths are from the working directory."""
+    imitation: dict[str, Any] | None = None
+    """PPO residual runs: before PPO, fit the residual to ``wrapper_kwargs.expert`` by DAgger
+    (``baselines.imitation``): ``iterations`` rounds of ``steps`` env steps (the first acted by the
+    expert, the others by the fit so far), each followed by ``epochs`` of regression of the policy's
+    mean on all the labels so far (``batch_size``, ``learning_rate``); then, with ``value_warmup``, the
+    value function is fitted to the returns of the last round. The env steps count in ``n_timesteps``.
+    Skipped by a run that starts from ``init_from`` or resumes. Keys and defaults:
+    ``IMITATION_DEFAULTS``; ``{}`` takes the defaults."""
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> TrainConfig:
@@ -189,10 +203,13 @@ class TrainConfig:
             if not isinstance(getattr(self, key), dict):
                 raise ConfigError(f"{source}: {key} must be a mapping")
         bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action", "residual_penalty",
-                                                 "observation_keys"})
+                                                 "observation_keys", "expert"})
         if bad:
             raise ConfigError(f"{source}: unknown wrapper_kwargs {bad}; valid: alpha, append_baseline_action, "
-                              "residual_penalty, observation_keys")
+                              "residual_penalty, observation_keys, expert")
+        if not isinstance(self.wrapper_kwargs.get("expert", {}), dict):
+            raise ConfigError(f"{source}: wrapper_kwargs.expert must be a mapping of controller options "
+                              f"(make_baseline's), got {self.wrapper_kwargs['expert']!r}")
         for key in ("alpha", "residual_penalty"):
             v = self.wrapper_kwargs.get(key, 0.0)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
@@ -211,6 +228,7 @@ class TrainConfig:
             if not isinstance(self.init_from, str) or not self.init_from:
                 raise ConfigError(f"{source}: init_from must be a path (a run folder or a model .zip), "
                                   f"got {self.init_from!r}")
+        self._check_imitation(source)
         try:
             scenario = load_scenario(self.scenario, self.env_id)
         except ConfigError as err:
@@ -222,14 +240,50 @@ class TrainConfig:
         self._check_env_kwargs(source, scenario)
         self._check_hyperparams(source)
 
+    def _check_imitation(self, source: str) -> None:
+        if self.imitation is None:
+            return
+        if not isinstance(self.imitation, dict):
+            raise ConfigError(f"{source}: imitation must be a mapping (or absent), got {self.imitation!r}")
+        bad = sorted(set(self.imitation) - set(IMITATION_DEFAULTS))
+        if bad:
+            raise ConfigError(f"{source}: unknown imitation key(s) {bad}; valid: {', '.join(IMITATION_DEFAULTS)}")
+        if self.algo != "ppo" or not self.residual:
+            raise ConfigError(f"{source}: imitation is for PPO residual runs (algo: ppo, residual: true)")
+        if "expert" not in self.wrapper_kwargs:
+            raise ConfigError(f"{source}: imitation needs wrapper_kwargs.expert, the controller it clones")
+        for key in ("iterations", "steps", "epochs", "batch_size"):
+            v = self.imitation.get(key, IMITATION_DEFAULTS[key])
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"{source}: imitation.{key} must be a positive integer, got {v!r}")
+        v = self.imitation.get("learning_rate", IMITATION_DEFAULTS["learning_rate"])
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or not math.isfinite(v):
+            raise ConfigError(f"{source}: imitation.learning_rate must be a positive number, got {v!r}")
+        if not isinstance(self.imitation.get("value_warmup", True), bool):
+            raise ConfigError(f"{source}: imitation.value_warmup must be true or false")
+
+    def imitation_settings(self) -> dict[str, Any]:
+        """``imitation`` with the defaults filled in (None when there is no imitation stage)."""
+        return None if self.imitation is None else {**IMITATION_DEFAULTS, **self.imitation}
+
     def _check_env_kwargs(self, source: str, scenario: dict[str, Any]) -> None:
         """Build the env once (a few tens of ms): a misspelt or invalid argument fails here, not mid-run."""
         import gymnasium as gym
 
         try:
-            gym.make(self.env_id, **self.env_kwargs, **scenario).close()
+            env = gym.make(self.env_id, **self.env_kwargs, **scenario)
         except (TypeError, ValueError) as err:
             raise ConfigError(f"{source}: env_kwargs: {err}") from None
+        try:
+            if "expert" in self.wrapper_kwargs:
+                from omni_gym.control import make_baseline
+
+                try:
+                    make_baseline(env, **self.wrapper_kwargs["expert"])
+                except (TypeError, ValueError) as err:
+                    raise ConfigError(f"{source}: wrapper_kwargs.expert: {err}") from None
+        finally:
+            env.close()
 
     def _check_hyperparams(self, source: str) -> None:
         """Hyperparameter names must be arguments of the SB3 algorithm (when SB3 is installed)."""

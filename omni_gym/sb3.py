@@ -76,7 +76,7 @@ class SB3VecEnv(VecEnv):
         infos = self._split(info)
         if dones.any():
             # as SB3's DummyVecEnv: a finished sub-env's info is its last step's; the reset's goes to reset_infos
-            final_obs, final = info["final_obs"], self._split(info["final_info"])
+            final_obs, final = info["final_obs"], self._split(info["final_info"], required=False)
             for i in np.flatnonzero(dones):
                 self.reset_infos[i] = infos[i]
                 infos[i] = final[i]
@@ -84,9 +84,13 @@ class SB3VecEnv(VecEnv):
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, reward.astype(np.float32), dones, infos
 
-    def _split(self, info: dict[str, Any]) -> list[dict[str, Any]]:
+    def _split(self, info: dict[str, Any], required: bool = True) -> list[dict[str, Any]]:
+        """Per-sub-env dicts of ``info_keys``; a missing key is an error unless not ``required`` (the
+        finished episodes' ``final_info`` carries only what the env reports at an episode's end)."""
         out: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for key in self.info_keys:
+            if key not in info and not required:
+                continue
             if key not in info:
                 raise KeyError(f"info has no {key!r}; it has {sorted(k for k in info if not k.startswith('_'))}")
             values, mask = info[key], info.get(f"_{key}", np.ones(self.num_envs, dtype=bool))

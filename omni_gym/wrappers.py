@@ -12,6 +12,12 @@ observation, so the learner knows what it is correcting. ``info["baseline_action
 ``info["residual"]`` report both parts of every step. With ``observation_keys`` (names of the env's
 ``observation_structure``, e.g. ``["pose_error", "velocity_error"]``) the learner sees only those
 entries (and the baseline action); the baseline still gets the whole observation.
+
+With ``expert`` (another policy on the same observation, or the keyword arguments of
+:func:`~omni_gym.control.make_baseline` for one, e.g. ``{"anticipate": True}``),
+``info["expert_residual"]`` is the residual that would make the action the expert's, for the
+observation returned with it: clip((expert(obs) − baseline(obs)) / α, −1, 1). It is the label of
+``baselines.train``'s imitation stage; the expert never acts.
 """
 
 from __future__ import annotations
@@ -62,6 +68,27 @@ def _obs_index(structure: dict[str, int] | None, keys: Any) -> np.ndarray | None
     return np.concatenate([np.arange(starts[k][0], starts[k][0] + starts[k][1]) for k in keys])
 
 
+def _make_expert(env: Any, expert: Any, alpha: float) -> BaselinePolicy | None:
+    """The ``expert`` argument as a policy: None, a policy (callable), or ``make_baseline`` kwargs."""
+    if expert is None:
+        return None
+    if alpha == 0:
+        raise ValueError("expert needs alpha > 0: with alpha = 0 no residual can make the expert's action")
+    if isinstance(expert, dict):
+        try:
+            return make_baseline(env, **expert)
+        except TypeError as err:
+            raise ValueError(f"expert {expert!r}: not options of the env's controller ({err})") from None
+    if not callable(expert):
+        raise ValueError(f"expert must be a policy (callable) or a dict of make_baseline options; got {expert!r}")
+    return expert
+
+
+def _expert_residual(expert_action: Any, base_action: np.ndarray, alpha: float) -> np.ndarray:
+    """The residual r ∈ [−1, 1] that turns the baseline's action into the expert's: clip((a_e − a_b)/α)."""
+    return np.clip((np.asarray(expert_action, dtype=np.float64) - base_action) / alpha, -1.0, 1.0)
+
+
 def _obs_space(base: spaces.Box, n_act: int, append: bool, index: np.ndarray | None = None) -> spaces.Box:
     low, high = (base.low, base.high) if index is None else (base.low[index], base.high[index])
     if append:
@@ -83,15 +110,17 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             the correction at zero unless it pays (reported in ``info``, so the ``reward_*`` terms
             still sum to the reward).
         observation_keys: parts of the env's ``observation_structure`` the learner sees (default all).
+        expert: a policy on the env's observation (or the kwargs of ``make_baseline`` for one) whose
+            residual against the baseline ``info["expert_residual"]`` reports (default None: none).
     """
 
     def __init__(self, env: gym.Env, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
                  append_baseline_action: bool = True, residual_penalty: float = 0.0,
-                 observation_keys: list[str] | None = None) -> None:
+                 observation_keys: list[str] | None = None, expert: Any = None) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, baseline=baseline, alpha=alpha,
                                                  append_baseline_action=append_baseline_action,
                                                  residual_penalty=residual_penalty,
-                                                 observation_keys=observation_keys)
+                                                 observation_keys=observation_keys, expert=expert)
         gym.Wrapper.__init__(self, env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -108,6 +137,8 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._index = _obs_index(getattr(env.unwrapped, "observation_structure", None), observation_keys)
         self.observation_space = _obs_space(env.observation_space, n_act, self.append_baseline_action, self._index)
         self._base_action = np.zeros(n_act)
+        self.expert = _make_expert(env, expert, self.alpha)
+        self._expert_residual = np.zeros(n_act)
 
     def _baseline(self, obs: np.ndarray) -> np.ndarray:
         if self.baseline is None:
@@ -116,6 +147,8 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         self._base_action = self._baseline(obs)
+        if self.expert is not None:
+            self._expert_residual = _expert_residual(self.expert(obs), self._base_action, self.alpha)
         seen = obs if self._index is None else obs[self._index]
         if self.append_baseline_action:
             return np.concatenate([seen, self._base_action]).astype(self.observation_space.dtype)
@@ -124,7 +157,10 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def reset(self, **kwargs: Any):
         """Reset the env; the observation carries the baseline's action when asked."""
         obs, info = self.env.reset(**kwargs)
-        return self._augment(obs), info
+        obs = self._augment(obs)
+        if self.expert is not None:
+            info["expert_residual"] = self._expert_residual
+        return obs, info
 
     def step(self, action: Any):
         """Act with clip(baseline + α·residual, −1, 1); the info reports both parts."""
@@ -138,7 +174,10 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             penalty = -self.residual_penalty * float(r @ r) / r.size
             info["reward_residual"] = penalty
             reward = float(reward) + penalty
-        return self._augment(obs), reward, terminated, truncated, info
+        obs = self._augment(obs)
+        if self.expert is not None:
+            info["expert_residual"] = self._expert_residual
+        return obs, reward, terminated, truncated, info
 
 
 class ResidualVectorWrapper(gym.vector.VectorWrapper):
@@ -146,7 +185,7 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
 
     def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
                  append_baseline_action: bool = True, residual_penalty: float = 0.0,
-                 observation_keys: list[str] | None = None) -> None:
+                 observation_keys: list[str] | None = None, expert: Any = None) -> None:
         super().__init__(env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -173,12 +212,16 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         self._next_step = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP) \
             == gym.vector.AutoresetMode.NEXT_STEP
         self._restarting = np.zeros(env.num_envs, dtype=bool)
+        self.expert = _make_expert(env, expert, self.alpha)
+        self._expert_residual = np.zeros((env.num_envs, n_act))
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         if self.baseline is None:
             self._base_action = np.zeros((self.num_envs, self.single_action_space.shape[0]))
         else:
             self._base_action = np.asarray(self.baseline(obs), dtype=np.float64)
+        if self.expert is not None:
+            self._expert_residual = _expert_residual(self.expert(obs), self._base_action, self.alpha)
         seen = obs if self._index is None else obs[:, self._index]
         if self.append_baseline_action:
             return np.concatenate([seen, self._base_action], axis=1).astype(self.single_observation_space.dtype)
@@ -188,7 +231,11 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         """Reset the vector env; observations carry the baseline's actions when asked."""
         obs, info = self.env.reset(**kwargs)
         self._restarting = np.zeros(self.num_envs, dtype=bool)
-        return self._augment(obs), info
+        obs = self._augment(obs)
+        if self.expert is not None:
+            info = {**info, "expert_residual": self._expert_residual,
+                    "_expert_residual": np.ones(self.num_envs, dtype=bool)}
+        return obs, info
 
     def step(self, actions: Any):
         """Act with clip(baseline + α·residual, −1, 1) for every sub-env."""
@@ -221,4 +268,8 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
                     seen = np.concatenate([seen, base_i])
                 final[i] = seen.astype(self.single_observation_space.dtype)
             info["final_obs"] = final
-        return self._augment(obs), reward, terminated, truncated, info
+        obs = self._augment(obs)
+        if self.expert is not None:  # for the observations returned now (a restarted episode's first one too)
+            info["expert_residual"] = self._expert_residual
+            info["_expert_residual"] = np.ones(self.num_envs, dtype=bool)
+        return obs, reward, terminated, truncated, info

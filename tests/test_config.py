@@ -319,3 +319,39 @@ def test_train_config_dict_is_not_shared(sac_dict):
     b = TrainConfig.from_dict(copy.deepcopy(sac_dict))
     a.hyperparams["batch_size"] = 1
     assert b.hyperparams["batch_size"] == 256
+
+
+# ------------------------------------------------------------------------------ imitation stage
+@pytest.fixture
+def imitation_dict():
+    return yaml.safe_load((CONFIG_DIR / "wholebody_residual_ppo_imitation.yaml").read_text())
+
+
+def test_imitation_settings_take_the_defaults(tmp_path, imitation_dict):
+    from omni_gym.config import IMITATION_DEFAULTS
+
+    imitation_dict["imitation"] = {"iterations": 2}
+    cfg = load_train_config(dump(tmp_path, imitation_dict))
+    assert cfg.imitation_settings() == {**IMITATION_DEFAULTS, "iterations": 2}
+    del imitation_dict["imitation"]
+    assert load_train_config(dump(tmp_path, imitation_dict)).imitation_settings() is None
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"imitation": [1, 2]}, r"imitation must be a mapping"),
+    ({"imitation": {"rounds": 3}}, r"unknown imitation key\(s\) \['rounds'\]"),
+    ({"imitation": {"steps": 0}}, r"imitation.steps must be a positive integer"),
+    ({"imitation": {"epochs": 2.5}}, r"imitation.epochs must be a positive integer"),
+    ({"imitation": {"learning_rate": -1}}, r"imitation.learning_rate must be a positive number"),
+    ({"imitation": {"value_warmup": "yes"}}, r"imitation.value_warmup must be true or false"),
+    ({"residual": False}, r"imitation is for PPO residual runs"),
+    ({"wrapper_kwargs": {"alpha": 1.0}}, r"imitation needs wrapper_kwargs.expert"),
+    ({"wrapper_kwargs": {"expert": "anticipate"}}, r"wrapper_kwargs.expert must be a mapping"),
+    ({"wrapper_kwargs": {"expert": {"anticipate": True, "kp_positon": 3.0}}}, r"wrapper_kwargs.expert: .*kp_positon"),
+    ({"env_kwargs": {"wheel_model": "ideal"}}, r"wrapper_kwargs.expert: anticipate=True needs the env's "
+                                               r"reference_preview"),
+])
+def test_imitation_config_errors(tmp_path, imitation_dict, change, match):
+    imitation_dict.update(change)
+    with pytest.raises(ConfigError, match=match):
+        load_train_config(dump(tmp_path, imitation_dict))

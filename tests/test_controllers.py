@@ -611,3 +611,50 @@ def test_batched_law_never_passes_nan_on(vehicle):
     o[BS["pose_error"].start] = 1e306  # finite, but the law overflows
     assert (policy(o) == 0).all()
     assert (policy(np.stack([obs, o]))[1] == 0).all()
+
+
+# ------------------------------------------------------------------ anticipation (the imitation expert)
+ANTICIPATION_ENV = dict(wheel_model="ideal", reset_noise_scale=0.0, regulation_end=8.0, episode_duration=10.0,
+                        reference_preview=0.5)  # near the setpoint (within 3 cm) before the jump at 8 s
+
+
+def test_anticipation_sets_off_before_the_jump_and_tracks_better():
+    """With ``anticipate`` the robot heads for the lemniscate h = 0.5 s before the reference jumps there
+    (1.87 m); until the preview sees the jump it acts exactly as the paper's law."""
+    base = rollout(WB_ID, **ANTICIPATION_ENV)
+    ahead = rollout(WB_ID, gains={"anticipate": True}, **ANTICIPATION_ENV)
+    t = base["time"] - base["dt"]  # the time at which each action was taken
+    before = t < 8.0 - 0.5 - 1e-9
+    np.testing.assert_array_equal(ahead["action"][before], base["action"][before])
+    assert not np.array_equal(ahead["action"][~before & (t <= 8.0)], base["action"][~before & (t <= 8.0)])
+    # at the switch it is already on its way: nearer the lemniscate's start than the waiting baseline
+    i = int(np.flatnonzero(base["time"] <= 8.0 + 1e-9)[-1])  # the last observation before the jump
+    start = np.array([4 + 2 * math.sin(4.0), 4 + math.sin(8.0), 0.4])
+    gap_base = np.linalg.norm(base["obs"][i][WS["ee_position"]] - start)
+    gap_ahead = np.linalg.norm(ahead["obs"][i][WS["ee_position"]] - start)
+    assert gap_ahead < gap_base - 0.15, (gap_ahead, gap_base)
+    assert np.linalg.norm(base["obs"][i][WS["position_error"]]) < 0.05  # the baseline waited at the setpoint
+    after = base["time"] > 8.0
+    assert rms(ahead["position_error"][after]) < 0.85 * rms(base["position_error"][after])
+    assert not ahead["diverged"].any()
+
+
+def test_anticipation_batch_equals_single():
+    r = rollout(WB_ID, gains={"anticipate": True}, **ANTICIPATION_ENV)
+    env = gym.make(WB_ID, **ANTICIPATION_ENV)
+    policy = make_baseline(env, anticipate=True, max_position_error=1.0)
+    obs = np.asarray(r["obs"][::20])
+    np.testing.assert_allclose(policy(obs), np.stack([policy(o) for o in obs]), atol=1e-5)
+
+
+def test_anticipation_errors():
+    with pytest.raises(ValueError, match="reference_preview"):
+        make_baseline(gym.make(WB_ID, wheel_model="ideal"), anticipate=True)
+    env = gym.make(WB_ID, wheel_model="ideal", reference_preview=0.5)
+    with pytest.raises(ValueError, match="anticipate must be true or false"):
+        make_baseline(env, anticipate="yes")
+    with pytest.raises(ValueError, match="preview_at"):
+        make_baseline(env, preview_at=3)
+    with pytest.raises(ValueError, match="whole-body"):
+        make_baseline(gym.make(BASE_ID, wheel_model="ideal"), anticipate=True)
+    assert make_baseline(env, anticipate=True).preview_at == env.unwrapped._preview_at == 67

@@ -263,6 +263,7 @@ def test_evaluate_run_trained_on_other_env_id(trained, tmp_path, capsys):
     (["--policies", "res:/nonexistent/run"], "no trained model"),
     (["--scenarios", "paylod"], "unknown scenario"),
     (["--env-kwargs", "{bad json"], "error"),
+    (["--policies", "baseline", "expert"], "none of the learned policies was trained with an expert"),
 ])
 def test_evaluate_bad_arguments(tmp_path, capsys, argv, pattern):
     rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(tmp_path), *argv])
@@ -480,3 +481,117 @@ def test_plot_learning_curves(trained, tmp_path):
     assert out.is_file() and out.stat().st_size > 1000
     steps, values = plot_learning_curves.training_curve(trained)
     assert steps.size == values.size
+
+
+# ===================================================================== the imitation stage (DAgger)
+def test_discounted_returns():
+    from baselines.imitation import discounted_returns
+
+    rewards = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0], [4.0, 1.0]])
+    dones = np.array([[0, 0], [1, 0], [0, 0], [0, 0]], dtype=float)
+    G, trusted = discounted_returns(rewards, dones, gamma=0.5)
+    np.testing.assert_allclose(G[:, 0], [1 + 0.5 * 2, 2, 3 + 0.5 * 4, 4])
+    np.testing.assert_allclose(G[:, 1], [1 + 0.5 + 0.25 + 0.125, 1 + 0.5 + 0.25, 1.5, 1])
+    # 5/(1 − γ) = 10 steps ≥ T: only the episode that ended inside the rollout is trusted
+    np.testing.assert_array_equal(trusted, [[True, False], [True, False], [False, False], [False, False]])
+
+
+@pytest.fixture(scope="module")
+def imitated(tmp_path_factory) -> tuple[Path, str]:
+    tmp = tmp_path_factory.mktemp("imitation")
+    cfg = tiny_config(tmp, "wholebody_residual_ppo_imitation.yaml", n_timesteps=1200, eval_freq=400,
+                      checkpoint_freq=400, n_envs=4,
+                      hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 2, "learning_rate": 0.0003},
+                      policy_kwargs={"net_arch": {"pi": [32, 32], "vf": [32, 32]}},
+                      imitation={"iterations": 2, "steps": 400, "epochs": 40, "batch_size": 64})
+    data = yaml.safe_load(cfg.read_text())
+    data["env_kwargs"].update(episode_duration=1.0, regulation_end=0.4)  # the jump inside the 1 s episodes
+    cfg.write_text(yaml.safe_dump(data))
+    out = tmp / "run"
+    proc = run_script("baselines.train", "--config", str(cfg), "--out", str(out), "--no-progress", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, proc.stdout
+
+
+def test_imitation_stage_fits_the_expert(imitated):
+    """The checkpoint after the imitation stage acts much nearer the expert than the zero residual (the
+    baseline) does, on episodes it was not fitted on; its steps count in the run's total."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from baselines.common import make_native_vec_env
+    from baselines.imitation import _current_labels
+
+    out, stdout = imitated
+    info = info_of(out)["imitation"]
+    assert [r["acted_by"] for r in info["rounds"]] == ["expert", "fit 1"]
+    assert info["env_steps"] == 800 and info["rounds"][-1]["samples"] == 800
+    assert "imitation round 2/2" in stdout
+    assert checkpoint_steps(out)[0] == 800 and info_of(out)["env_steps"] >= 1200
+    # the learning curve starts where the imitation stage ended; each round's episodes have a return
+    evals = np.load(out / "eval" / "evaluations.npz")
+    assert evals["timesteps"][0] == 800 and len(evals["timesteps"]) >= 2
+    assert all(r["episodes"] >= 4 and r["episode_return_mean"] < 0 for r in info["rounds"])
+    cfg = load_train_config(out / "config.yaml")
+    model = PPO.load(out / "checkpoints" / "rl_model_800_steps.zip", device="cpu")
+    venv = make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, True, cfg.wrapper_kwargs, 4)
+    venv = VecNormalize.load(str(out / "checkpoints" / "rl_model_vecnormalize_800_steps.pkl"), venv)
+    venv.training = False
+    venv.seed(777)
+    obs = venv.reset()
+    labels = _current_labels(venv, None, None)
+    err_fit, err_zero = [], []
+    for _ in range(100):
+        with torch.no_grad():
+            act = model.policy.get_distribution(torch.as_tensor(obs, dtype=torch.float32)).distribution.mean.numpy()
+        act = np.clip(act, -1, 1)
+        err_fit.append(np.mean((act - labels) ** 2))
+        err_zero.append(np.mean(labels ** 2))
+        obs, _, dones, infos = venv.step(act.astype(np.float32))
+        labels = _current_labels(venv, infos, dones)
+    venv.close()
+    assert np.mean(err_zero) > 1e-3  # the expert differs from the baseline on these episodes
+    assert np.mean(err_fit) < 0.3 * np.mean(err_zero), (np.mean(err_fit), np.mean(err_zero))
+    # the critic was warmed up: better than a constant at the mean
+    assert info["value_fit_mse"] < 0.5 * info["value_target_std"] ** 2
+
+
+def test_resume_skips_the_imitation_stage(imitated, tmp_path):
+    out, _ = imitated
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    for p in (run / "checkpoints").glob("rl_model_*"):  # back to the checkpoint after the stage
+        if not p.name.endswith(("_800_steps.zip", "_800_steps.pkl")):
+            p.unlink()
+    proc = run_script("baselines.train", "--config", str(run / "config.yaml"), "--out", str(run), "--resume",
+                      "--no-progress", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resuming from" in proc.stdout and "imitation round" not in proc.stdout
+    assert info_of(run)["env_steps"] >= 1200 and info_of(run)["imitation"] is None
+
+
+def test_evaluate_the_expert_beside_the_baseline(imitated, tmp_path):
+    """``--policies expert`` runs the imitation expert of the learned policy's config, in its env: on
+    these 1 s episodes with the jump at 0.4 s it tracks better than the baseline, as the expert should."""
+    out, _ = imitated
+    rc = evaluate.main(["--env", WB_ID, "--policies", "baseline", "expert", f"imitated:{out}", "--episodes", "2",
+                        "--workers", "1", "--skip", "0.3", "--no-plots", "--out", str(tmp_path)])
+    assert rc == 0
+    records = json.loads((tmp_path / "results.json").read_text())["episodes"]
+    by = {p: np.mean([r["rms_position_error"] for r in records if r["policy"] == p])
+          for p in ("baseline", "expert", "imitated")}
+    assert by["expert"] < 0.9 * by["baseline"], by
+    assert "| expert |" in (tmp_path / "results.md").read_text()
+
+
+def test_plot_learning_curves_with_imitation_rounds(imitated, tmp_path):
+    from baselines import plot_learning_curves
+
+    out, _ = imitated
+    steps, returns = plot_learning_curves.imitation_rounds(out)
+    np.testing.assert_array_equal(steps, [400, 800])
+    assert returns.shape == (2,) and (returns < 0).all()
+    png = tmp_path / "curves.png"
+    assert plot_learning_curves.main(["--runs", f"imitated:{out}", "--out", str(png)]) == 0 and png.is_file()
+    assert plot_learning_curves.imitation_rounds(tmp_path)[0].size == 0  # no train_info: no rounds

@@ -348,3 +348,65 @@ def test_observation_keys_base_frame_errors_batched():
 def test_observation_keys_bad_names(keys, match):
     with pytest.raises(ValueError, match=match):
         ResidualWrapper(gym.make("omni_gym/YoubotBaseTracking-v0", wheel_model="ideal"), observation_keys=keys)
+
+
+# ========================================================================== expert (imitation labels)
+EXPERT = {"anticipate": True, "max_position_error": 1.0}
+PREVIEW_ENV = dict(wheel_model="ideal", reference_preview=0.5, regulation_end=0.1, episode_duration=0.5)
+
+
+def test_expert_residual_is_the_expert_minus_the_baseline():
+    """info["expert_residual"] labels the observation returned with it; acting with it (α = 2: no
+    label is clipped) drives the env exactly as the expert does."""
+    env = RecordObs(make(WB_ID, **PREVIEW_ENV))
+    wrapped = ResidualWrapper(env, alpha=2.0, expert=EXPERT)
+    expert, baseline = make_baseline(env, **EXPERT), make_baseline(env)
+    driven = make(WB_ID, **PREVIEW_ENV)  # the expert alone
+    obs_e, _ = driven.reset(seed=3)
+    _, info = wrapped.reset(seed=3)
+    n_differ = 0
+    for _ in range(STEPS * 2):
+        raw = env.last_obs
+        np.testing.assert_allclose(raw, obs_e, atol=1e-5)  # float32 actions: equal to rounding
+        want = np.clip((expert(raw) - baseline(raw)) / 2.0, -1, 1)
+        np.testing.assert_allclose(info["expert_residual"], want, atol=1e-6)
+        n_differ += bool(np.abs(want).max() > 1e-3)
+        _, _, term, trunc, info = wrapped.step(info["expert_residual"].astype(np.float32))
+        obs_e, *_ = driven.step(expert(obs_e))
+        if term or trunc:
+            break
+    assert n_differ > 5  # the expert acts differently from the baseline here (the jump at 0.1 s)
+
+
+def test_expert_residual_vector_wrapper_and_sb3_resets():
+    """The batched env's labels through SB3VecEnv, across same-step autoresets: a restarted sub-env's
+    label (for its first observation) is in ``reset_infos``, the finished one's in its info."""
+    from baselines.common import make_native_vec_env
+    from baselines.imitation import _current_labels
+
+    venv = make_native_vec_env(WB_ID, {**PREVIEW_ENV, "episode_duration": 0.05}, "nominal", True,
+                               {"alpha": 1.0, "append_baseline_action": False, "expert": EXPERT}, 2)
+    probe = make(WB_ID, **PREVIEW_ENV)
+    expert, baseline = make_baseline(probe, **EXPERT), make_baseline(probe)
+    obs = venv.reset()
+    labels = _current_labels(venv, None, None)
+    resets = 0
+    for _ in range(12):
+        np.testing.assert_allclose(labels, np.clip(expert(obs) - baseline(obs), -1, 1), atol=1e-5)
+        obs, _, dones, infos = venv.step(np.zeros((2, 8), np.float32))
+        labels = _current_labels(venv, infos, dones)
+        resets += int(dones.sum())
+    assert resets >= 4
+    venv.close()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"alpha": 0.0, "expert": EXPERT}, "alpha > 0"),
+    ({"expert": "anticipate"}, "expert must be a policy"),
+    ({"expert": {"bogus": 1}}, "not options of the env's controller"),
+])
+def test_expert_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ResidualWrapper(make(WB_ID, **PREVIEW_ENV), **kwargs)
+    with pytest.raises(ValueError, match=match):
+        ResidualVectorWrapper(gym.make_vec(WB_ID, num_envs=2, vectorization_mode="sync", **PREVIEW_ENV), **kwargs)

@@ -30,7 +30,9 @@ def make_baseline(env: Any, **gains: Any) -> BaselinePolicy:
 
     Returns a policy mapping an observation (or a batch) to an action in ``env``'s action space:
     :class:`VehicleComputedTorque` for YoubotBaseTracking, :class:`WholeBodyComputedTorque` for
-    YoubotWholeBodyTracking. Keyword arguments are the controller's gains and options.
+    YoubotWholeBodyTracking. Keyword arguments are the controller's gains and options; for the whole
+    body, ``anticipate=True`` sets ``preview_at`` from an env with ``reference_preview`` (the
+    anticipating expert of :class:`WholeBodyComputedTorque`).
     """
     from omni_gym.envs.base_tracking_v0 import YoubotBaseTrackingEnv
     from omni_gym.envs.whole_body_tracking_v0 import YoubotWholeBodyTrackingEnv
@@ -41,8 +43,19 @@ def make_baseline(env: Any, **gains: Any) -> BaselinePolicy:
         raise TypeError(f"no baseline for {kind.__name__}; expected an omni_gym youBot environment")
     scale, mode, params = base.action_scale, base.action_mode, base.params
     if issubclass(kind, YoubotBaseTrackingEnv):
+        if gains.pop("anticipate", False):
+            raise ValueError("anticipate is for the whole-body env (its reference_preview); the vehicle's "
+                             "controller has no such option")
         return VehicleComputedTorque(scale, mode, params, arm_q=params.arm.home_q, **gains)
     if issubclass(kind, YoubotWholeBodyTrackingEnv):
         gains.setdefault("observation_size", base.observation_space.shape[0])  # more with base-frame or preview errors
+        anticipate = gains.pop("anticipate", False)
+        if not isinstance(anticipate, bool):
+            raise ValueError(f"anticipate must be true or false; got {anticipate!r}")
+        if anticipate:
+            if base._preview_at is None:
+                raise ValueError("anticipate=True needs the env's reference_preview (> 0 s): the observation has no "
+                                 "preview of the reference to anticipate")
+            gains["preview_at"] = base._preview_at
         return WholeBodyComputedTorque(scale, mode, params, **gains)
     raise TypeError(f"no baseline for {kind.__name__}; expected an omni_gym youBot environment")

@@ -226,7 +226,16 @@ class WholeBodyComputedTorque(BaselinePolicy):
 
     ``observation_size`` is the length of the env's observation: 67, or more with the env's
     ``include_base_frame_errors`` or ``reference_preview`` (:func:`make_baseline` reads it from the
-    env); the controller reads the first 67 entries only.
+    env); the controller reads the first 67 entries only, unless ``preview_at`` is given.
+
+    Anticipation (not in the paper): with ``preview_at``, the index of the env's
+    ``preview_position_error`` entry (an env with ``reference_preview=h``; ``make_baseline(env,
+    anticipate=True)`` fills it in), the law aims at the reference h s ahead while the current
+    reference is a setpoint (zero reference velocity and acceleration): e is the preview error
+    (p − p_d(t + h), log(θ ⊗ θ_d(t + h)⁻¹)) there, so the robot sets off towards the next stage h s
+    before the reference jumps. On a moving reference it is the paper's law. This is the expert that
+    ``baselines.train``'s ``imitation`` stage clones, not the baseline: the paper's controller waits for
+    the jump (§5's simulation has a jump of 1.87 m at 15 s).
     """
 
     n_obs = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values())
@@ -251,6 +260,7 @@ class WholeBodyComputedTorque(BaselinePolicy):
         singular_threshold: float = 0.01,
         include_wheel_inertia: bool = True,
         observation_size: int = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values()),
+        preview_at: int | None = None,
     ) -> None:
         super().__init__(action_scale, action_mode, params)
         n_min = sum(WHOLE_BODY_OBSERVATION_STRUCTURE.values())
@@ -258,6 +268,11 @@ class WholeBodyComputedTorque(BaselinePolicy):
                 or observation_size < n_min:
             raise ValueError(f"observation_size must be an integer ≥ {n_min}; got {observation_size!r}")
         self.n_obs = int(observation_size)  # entries past the first n_min (e.g. base-frame errors) unused
+        if preview_at is not None and (isinstance(preview_at, bool) or not isinstance(preview_at, (int, np.integer))
+                                       or not n_min <= preview_at <= self.n_obs - 6):
+            raise ValueError(f"preview_at must be the index of the 6 preview entries, an integer in "
+                             f"[{n_min}, {self.n_obs - 6}]; got {preview_at!r}")
+        self.preview_at = None if preview_at is None else int(preview_at)
         self.kp = np.array([kp_position] * 3 + [kp_orientation] * 3, dtype=float)
         self.kd = np.array([kd_position] * 3 + [kd_orientation] * 3, dtype=float)
         self.max_position_error = float(max_position_error)
@@ -282,10 +297,13 @@ class WholeBodyComputedTorque(BaselinePolicy):
         dyn = self.model.dynamics(q, qd)
         H, J = dyn.H, dyn.J
         # task error: position, and orientation on the quaternion group
-        e = np.concatenate([
-            self._clamp(dyn.ee_position - obs[s["reference_position"]], self.max_position_error),
-            self._clamp(quat_error(dyn.ee_quat, obs[s["reference_quat"]]), self.max_orientation_error),
-        ])
+        e_pos, e_ori = dyn.ee_position - obs[s["reference_position"]], quat_error(dyn.ee_quat, obs[s["reference_quat"]])
+        if self.preview_at is not None and not (obs[s["reference_velocity"]].any()
+                                                or obs[s["reference_acceleration"]].any()):
+            k = self.preview_at  # a setpoint: aim at the reference h s ahead (anticipation)
+            e_pos, e_ori = obs[k:k + 3], obs[k + 3:k + 6]
+        e = np.concatenate([self._clamp(e_pos, self.max_position_error),
+                            self._clamp(e_ori, self.max_orientation_error)])
         de = J @ qd - obs[s["reference_velocity"]]
         acc_ref = obs[s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
         # joint-limit clamping: a joint inside `limit_margin` of its limit is taken out of the task
@@ -330,10 +348,15 @@ class WholeBodyComputedTorque(BaselinePolicy):
         q, qd = o[:, s["q"]], o[:, s["qdot"]]
         dyn = self.model.dynamics_batch(q, qd)
         H, J = dyn.H, dyn.J
-        e = np.concatenate([
-            _clamp_rows(dyn.ee_position - o[:, s["reference_position"]], self.max_position_error),
-            _clamp_rows(quat_errors(dyn.ee_quat, o[:, s["reference_quat"]]), self.max_orientation_error),
-        ], axis=1)
+        e_pos = dyn.ee_position - o[:, s["reference_position"]]
+        e_ori = quat_errors(dyn.ee_quat, o[:, s["reference_quat"]])
+        if self.preview_at is not None:  # rows at a setpoint aim at the reference h s ahead (anticipation)
+            k = self.preview_at
+            still = ~(o[:, s["reference_velocity"]].any(axis=1) | o[:, s["reference_acceleration"]].any(axis=1))
+            e_pos = np.where(still[:, None], o[:, k:k + 3], e_pos)
+            e_ori = np.where(still[:, None], o[:, k + 3:k + 6], e_ori)
+        e = np.concatenate([_clamp_rows(e_pos, self.max_position_error),
+                            _clamp_rows(e_ori, self.max_orientation_error)], axis=1)
         de = np.einsum("nij,nj->ni", J, qd) - o[:, s["reference_velocity"]]
         acc_ref = o[:, s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
         qa, qda = q[:, 3:], qd[:, 3:]

@@ -1,20 +1,20 @@
 env_id: omni_gym/YoubotWholeBodyTracking-v0
 algo: ppo
-n_timesteps: 1300000
+n_timesteps: 384000
 policy: MlpPolicy
 policy_kwargs:
   net_arch:
     pi:
-    - 64
-    - 64
+    - 128
+    - 128
     vf:
-    - 64
-    - 64
+    - 128
+    - 128
 hyperparams:
   n_steps: 512
   batch_size: 512
   n_epochs: 10
-  learning_rate: 0.0002
+  learning_rate: 0.0001
   gamma: 0.98
   gae_lambda: 0.95
   clip_range: 0.2
@@ -30,14 +30,19 @@ env_kwargs:
   effort_weight: 0.01
   tracking_reward_start: 10.0
   include_base_frame_errors: true
-  reference_preview: 1.0
+  reference_preview: 0.5
 scenario: all
 residual: true
 wrapper_kwargs:
   alpha: 1.0
   append_baseline_action: true
   residual_penalty: 0.01
+  expert:
+    anticipate: true
+    max_position_error: 1.0
   observation_keys:
+  - q
+  - reference_velocity
   - position_error_base
   - orientation_error_base
   - velocity_error_base
@@ -50,3 +55,10 @@ eval_freq: 100000
 eval_episodes: 2
 checkpoint_freq: 100000
 init_from: null
+imitation:
+  iterations: 4
+  steps: 96000
+  epochs: 30
+  batch_size: 512
+  learning_rate: 0.001
+  value_warmup: true
