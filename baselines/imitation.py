@@ -85,8 +85,10 @@ def _fit(params: list[torch.nn.Parameter], predict, x: np.ndarray, y: np.ndarray
 
 
 def run_imitation(model, venv, settings: dict[str, Any], gamma: float, seed: int, log=None) -> dict[str, Any]:
-    """The imitation stage on a fresh PPO ``model`` and its training ``venv`` (SB3 VecEnv, VecNormalize
-    outermost or none). Returns a summary (env steps, the losses, the error of each round's fit)."""
+    """The imitation stage on a fresh PPO ``model``, acting in ``venv`` (SB3 VecEnv, VecNormalize outermost
+    or none), whose residual wrapper has the expert (``baselines.train`` builds these envs for the stage
+    alone, so PPO's envs never call the expert). Returns a summary (env steps, the losses, the error of
+    each round's fit)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     if log is None:

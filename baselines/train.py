@@ -166,18 +166,20 @@ def main(argv: list[str] | None = None) -> int:
     # --- seeding and environments -----------------------------------------------------------
     torch.manual_seed(cfg.seed)  # SB3 seeds numpy, random and the envs from `seed`
 
-    def thunk(rank: int):
-        def _make():
-            return make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs)
-        return _make
-
-    eval_wrapper = acting_wrapper_kwargs(cfg.wrapper_kwargs)  # the evaluation env needs no imitation labels
     kind = cfg.vec_env if cfg.vec_env != "auto" else ("subproc" if cfg.n_envs > 1 else "dummy")
-    if kind == "native":
-        venv = make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, cfg.wrapper_kwargs,
-                                   cfg.n_envs)
-    else:
-        venv = {"subproc": SubprocVecEnv, "dummy": DummyVecEnv}[kind]([thunk(i) for i in range(cfg.n_envs)])
+
+    def training_envs(wrapper_kwargs: dict):
+        """The n_envs training envs of ``kind`` with these residual-wrapper kwargs (not normalised)."""
+        if kind == "native":
+            return make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, wrapper_kwargs,
+                                       cfg.n_envs)
+        make = lambda: make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, wrapper_kwargs)  # noqa: E731
+        return {"subproc": SubprocVecEnv, "dummy": DummyVecEnv}[kind]([make] * cfg.n_envs)
+
+    # the expert's labels are for the imitation stage alone (its own envs, below): the envs that PPO and
+    # the evaluation step do not call the expert
+    eval_wrapper = acting_wrapper_kwargs(cfg.wrapper_kwargs)
+    venv = training_envs(eval_wrapper)
     # sub-env i gets seed·n_envs + i (SB3 seeds the env from the model's seed), so runs never share
     # episodes; a resumed run moves on by the steps already done, so it does not repeat them
     env_seed = cfg.seed * cfg.n_envs + (latest[2] // 1000 if latest else 0)
@@ -238,7 +240,14 @@ def main(argv: list[str] | None = None) -> int:
     imitation = None
     if cfg.imitation is not None and latest is None and source is None:
         t_im = time.time()
-        imitation = run_imitation(model, venv, cfg.imitation_settings(), hp.get("gamma", model.gamma), env_seed)
+        teacher = training_envs(cfg.wrapper_kwargs)  # the same envs, reporting the expert's residual
+        teacher.seed(env_seed)  # the episodes the training envs would have started with
+        if cfg.normalize:  # the statistics gathered here go on to the training envs' normaliser
+            teacher = VecNormalize(teacher, norm_obs=True, norm_reward=False, clip_obs=10.0)
+        imitation = run_imitation(model, teacher, cfg.imitation_settings(), hp.get("gamma", model.gamma), env_seed)
+        if cfg.normalize:
+            venv.obs_rms = teacher.obs_rms.copy()
+        teacher.close()
         imitation["wall_time_s"] = round(time.time() - t_im, 1)
         steps = model.num_timesteps
         model.save(out / "checkpoints" / f"rl_model_{steps}_steps.zip")
