@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,8 +75,28 @@ class TrainedRun:
         return action
 
 
+def run_files(path: str | Path) -> tuple[Path, Path, Path]:
+    """(model, normaliser, run folder) of a trained policy's path, which is one of
+
+    - a run folder: its ``model.zip``, ``vecnormalize.pkl`` and itself;
+    - a checkpoint ``<run>/checkpoints/rl_model_<N>_steps.zip``: its ``rl_model_vecnormalize_<N>_steps.pkl``
+      and ``<run>`` (whose ``config.yaml`` describes it);
+    - any other model ``.zip``: the ``vecnormalize.pkl`` and the folder beside it.
+
+    Nothing is checked here; the files may be missing."""
+    path = Path(path)
+    if path.is_dir():
+        return path / "model.zip", path / "vecnormalize.pkl", path
+    m = re.fullmatch(r"rl_model_(\d+)_steps\.zip", path.name)
+    if m:
+        run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
+        return path, path.parent / f"rl_model_vecnormalize_{m.group(1)}_steps.pkl", run
+    return path, path.parent / "vecnormalize.pkl", path.parent
+
+
 def load_run(path: str | Path, device: str = "cpu") -> TrainedRun:
-    """Load ``model.zip``, ``config.yaml`` and ``vecnormalize.pkl`` from a run folder.
+    """Load a trained policy: the model, the run's ``config.yaml`` and the normaliser (:func:`run_files`:
+    a run folder, a checkpoint in its ``checkpoints/`` with the normaliser saved with it, or a model zip).
 
     Raises ConfigError naming the problem for a missing, corrupt or mismatched file.
     """
@@ -83,9 +104,7 @@ def load_run(path: str | Path, device: str = "cpu") -> TrainedRun:
 
     from stable_baselines3 import PPO, SAC, TD3
 
-    path = Path(path)
-    folder = path if path.is_dir() else path.parent
-    model_file = folder / "model.zip" if path.is_dir() else path
+    model_file, norm_file, folder = run_files(path)
     if not model_file.is_file():
         raise ConfigError(f"no trained model at {model_file}")
     cfg = load_train_config(folder / "config.yaml")
@@ -104,10 +123,10 @@ def load_run(path: str | Path, device: str = "cpu") -> TrainedRun:
         raise ConfigError(f"{model_file}: model expects observations of shape {model.observation_space.shape}, "
                           f"but {cfg.env_id} with this run's wrapper gives ({n_obs},)")
     obs_rms, clip = None, 10.0
-    norm_file = folder / "vecnormalize.pkl"
     if cfg.normalize:
         if not norm_file.is_file():
-            raise ConfigError(f"{folder}: config says normalize: true but vecnormalize.pkl is missing")
+            raise ConfigError(f"{folder}: config says normalize: true but {norm_file.name} is missing"
+                              + ("" if norm_file.parent == folder else f" from {norm_file.parent}"))
         try:
             with open(norm_file, "rb") as f:
                 vn = pickle.load(f)

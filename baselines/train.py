@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import shlex
 import signal
 import sys
@@ -34,7 +33,14 @@ import numpy as np
 import torch
 import yaml
 
-from baselines.common import TRAIN_SEED_LIMIT, acting_wrapper_kwargs, make_env, make_native_vec_env, write_json
+from baselines.common import (
+    TRAIN_SEED_LIMIT,
+    acting_wrapper_kwargs,
+    make_env,
+    make_native_vec_env,
+    run_files,
+    write_json,
+)
 from baselines.imitation import run_imitation
 from omni_gym.config import ConfigError, load_scenario, load_train_config
 
@@ -99,15 +105,13 @@ def _init_source(path: Path, normalize: bool) -> tuple[Path, Path | None]:
     """The model file and normaliser of an ``init_from`` path: a run folder (``model.zip``,
     ``vecnormalize.pkl``) or a model ``.zip``, whose normaliser is a checkpoint's
     ``rl_model_vecnormalize_<N>_steps.pkl`` or the ``vecnormalize.pkl`` beside it."""
-    model = path / "model.zip" if path.is_dir() else path
+    model, stats, _ = run_files(path)
     if not model.is_file():
         raise ConfigError(f"no trained model at {model}")
     if not _whole_model_zip(model):
         raise ConfigError(f"{model} is not a complete SB3 model archive")
     if not normalize:
         return model, None
-    m = re.fullmatch(r"rl_model_(\d+)_steps\.zip", model.name)
-    stats = model.parent / (f"rl_model_vecnormalize_{m.group(1)}_steps.pkl" if m else "vecnormalize.pkl")
     if not stats.is_file():
         raise ConfigError(f"{model} has no normaliser {stats.name} beside it (the config says normalize: true)")
     return model, stats

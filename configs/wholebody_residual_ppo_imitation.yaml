@@ -3,11 +3,15 @@
 # is a setpoint it aims at the reference 0.5 s ahead (anticipate: true, from reference_preview), and its
 # position error is clamped at 1 m instead of 0.3 m. The imitation stage (baselines/imitation.py) fits
 # the residual to it by DAgger (4 rounds of 96,000 env steps) and fits the critic to the returns.
+# Scenario `randomized` (configs/scenarios/randomized.yaml) draws every mismatch from a range down to
+# the nominal value, so the fit sees the arm with and without payload; under `all` (a 0.3-1 kg payload
+# in every episode) it had kept only a quarter to a third of the expert's gain without one.
 # n_timesteps equals the imitation stage's 384,000 steps, so the run ends there: that is the shipped
-# baselines/pretrained/wholebody_residual_ppo_imitation (967 s). PPO after it made the policy worse in
-# both runs tried (README, whole-body results): with these hyperparameters (n_timesteps 1.3M, 100k
-# steps: +3 % on payload from −51 %), and with learning rate 3e-5 and std 0.03 from the imitation
-# checkpoint (wholebody_residual_ppo_imitation_ft.yaml). Raise n_timesteps to let PPO go on anyway.
+# baselines/pretrained/wholebody_residual_ppo_imitation (786 s). PPO after the imitation stage made
+# the policy worse in both runs tried, on the `all` fit (README, whole-body results): with these
+# hyperparameters (n_timesteps 1.3M, 100k steps: +3 % on payload from −51 %), and with learning rate
+# 3e-5 and std 0.03 from the imitation checkpoint (wholebody_residual_ppo_imitation_ft.yaml). Raise
+# n_timesteps to let PPO go on anyway.
 env_id: omni_gym/YoubotWholeBodyTracking-v0
 algo: ppo
 n_timesteps: 384000
@@ -26,7 +30,7 @@ env_kwargs:
   tracking_reward_start: 10.0
   include_base_frame_errors: true
   reference_preview: 0.5
-scenario: all
+scenario: randomized
 residual: true
 wrapper_kwargs: {alpha: 1.0, append_baseline_action: true, residual_penalty: 0.01,
                  expert: {anticipate: true, max_position_error: 1.0},

@@ -1,5 +1,6 @@
 # Stage 2 of the imitation recipe: PPO from the imitation stage's checkpoint of
-# wholebody_residual_ppo_imitation.yaml (run with --out runs/wb_im; init_from below), with a smaller
+# wholebody_residual_ppo_imitation.yaml as it was at commit 248ec5a, with scenario `all` (run with
+# --out runs/wb_im; init_from below; the config now trains on `randomized`), with a smaller
 # learning rate (3e-5) and exploration std (0.03) than stage 1's PPO, which undid the imitated
 # anticipation within 100k steps (README, whole-body results). Everything else as stage 1; the
 # imitation key is dropped (a run started from init_from skips it anyway). An experiment that made the

@@ -24,7 +24,7 @@ from omni_gym.config import (
     load_yaml,
     scenario_names,
 )
-from omni_gym.envs.mismatch import MISMATCH_KEYS
+from omni_gym.envs.mismatch import MISMATCH_KEYS, Mismatch, Range
 
 pytestmark = pytest.mark.filterwarnings("error")
 
@@ -73,6 +73,24 @@ def test_payload_scenario_overrides():
     # the common entries stay for the other env (all.yaml: everything plus the override)
     wb_all = load_scenario("all", WB_ID)
     assert wb_all["payload_location"] == "ee" and wb_all["encoder_counts"] == 400
+
+
+@pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
+def test_randomized_scenario_covers_every_evaluation_scenario(env_id):
+    """``randomized`` (for training) draws from ranges holding each evaluation scenario's values and the
+    nominal robot's; only sensing is fixed (always on, as in delay_noise and all)."""
+    rand = Mismatch.from_kwargs(load_scenario("randomized", env_id), has_arm="WholeBody" in env_id)
+    for name in ("nominal", "payload", "friction", "delay_noise", "all"):
+        mm = Mismatch.from_kwargs(load_scenario(name, env_id), has_arm="WholeBody" in env_id)
+        for key in ("payload_mass", "floor_friction", "wheel_friction", "wheel_viscous_friction", "motor_strength"):
+            r, v = getattr(rand, key), getattr(mm, key)
+            if key == "floor_friction":  # None: the nominal 1.0
+                r, v = r or Range(1.0, 1.0), v or Range(1.0, 1.0)
+            assert r.low <= v.low and v.high <= r.high, (name, key, r, v)
+        assert rand.action_delay[0] <= mm.action_delay[0] and mm.action_delay[1] <= rand.action_delay[1], name
+        if mm.payload_mass.high > 0:
+            assert (rand.payload_location, rand.payload_offset) == (mm.payload_location, mm.payload_offset), name
+    assert rand.obs_noise_std == 0.002 and rand.encoder_counts == 400
 
 
 def test_load_scenario_returns_fresh_dicts():

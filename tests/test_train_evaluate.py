@@ -101,6 +101,32 @@ def test_train_outputs(trained):
     assert run.obs_rms is not None and run.model.num_timesteps == 300
 
 
+def test_load_run_of_a_checkpoint(trained, tmp_path):
+    """A checkpoint loads with its own normaliser and the run's config, not the final model's."""
+    import pickle
+
+    ckpt = trained / "checkpoints" / "rl_model_100_steps.zip"
+    run = load_run(ckpt)
+    assert run.model.num_timesteps == 100 and run.path == trained
+    with open(trained / "checkpoints" / "rl_model_vecnormalize_100_steps.pkl", "rb") as f:
+        saved = pickle.load(f).obs_rms
+    final = load_run(trained).obs_rms
+    assert np.array_equal(run.obs_rms.mean, saved.mean) and np.array_equal(run.obs_rms.var, saved.var)
+    assert not np.array_equal(run.obs_rms.mean, final.mean)  # 100 steps of statistics, not 300
+    # its normaliser missing: named, with where it was looked for
+    c = tmp_path / "c"
+    shutil.copytree(trained, c)
+    (c / "checkpoints" / "rl_model_vecnormalize_100_steps.pkl").unlink()
+    with pytest.raises(ConfigError, match=r"rl_model_vecnormalize_100_steps.pkl is missing from .*c/checkpoints"):
+        load_run(c / "checkpoints" / "rl_model_100_steps.zip")
+    # and baselines.evaluate takes the checkpoint path as a policy
+    rc = evaluate.main(["--env", BASE_ID, "--policies", f"ckpt:{ckpt}", "--episodes", "1", "--workers", "1",
+                        "--out", str(tmp_path / "eval"), "--no-plots"])
+    assert rc == 0
+    rec = json.loads((tmp_path / "eval" / "results.json").read_text())["episodes"]
+    assert {r["policy"] for r in rec} == {"ckpt"}
+
+
 def test_resume(trained, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(trained, run)

@@ -31,7 +31,7 @@ env_kwargs:
   tracking_reward_start: 10.0
   include_base_frame_errors: true
   reference_preview: 0.5
-scenario: all
+scenario: randomized
 residual: true
 wrapper_kwargs:
   alpha: 1.0

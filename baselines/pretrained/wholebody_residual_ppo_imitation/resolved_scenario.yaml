@@ -1,5 +1,5 @@
 payload_mass:
-- 0.3
+- 0.0
 - 1.0
 payload_location: ee
 payload_offset:
@@ -8,9 +8,9 @@ payload_offset:
 - 0.0
 floor_friction:
 - 0.5
-- 0.8
+- 1.0
 wheel_friction:
-- 0.05
+- 0.0
 - 0.15
 wheel_viscous_friction:
 - 0.0
@@ -19,7 +19,7 @@ motor_strength:
 - 0.8
 - 1.0
 action_delay:
-- 1
+- 0
 - 2
 encoder_counts: 400
 obs_noise_std: 0.002
