@@ -79,8 +79,9 @@ def run_files(path: str | Path) -> tuple[Path, Path, Path]:
     """(model, normaliser, run folder) of a trained policy's path, which is one of
 
     - a run folder: its ``model.zip``, ``vecnormalize.pkl`` and itself;
-    - a checkpoint ``<run>/checkpoints/rl_model_<N>_steps.zip``: its ``rl_model_vecnormalize_<N>_steps.pkl``
-      and ``<run>`` (whose ``config.yaml`` describes it);
+    - a checkpoint ``rl_model_<N>_steps.zip``: the ``rl_model_vecnormalize_<N>_steps.pkl`` saved with it
+      (or, where that is not beside it, a ``vecnormalize.pkl``), and as run folder the one holding
+      ``checkpoints/`` if it sits in one (whose ``config.yaml`` describes it), else its own folder;
     - any other model ``.zip``: the ``vecnormalize.pkl`` and the folder beside it.
 
     Nothing is checked here; the files may be missing."""
@@ -90,7 +91,10 @@ def run_files(path: str | Path) -> tuple[Path, Path, Path]:
     m = re.fullmatch(r"rl_model_(\d+)_steps\.zip", path.name)
     if m:
         run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-        return path, path.parent / f"rl_model_vecnormalize_{m.group(1)}_steps.pkl", run
+        stats = path.parent / f"rl_model_vecnormalize_{m.group(1)}_steps.pkl"
+        if not stats.is_file() and (path.parent / "vecnormalize.pkl").is_file():
+            stats = path.parent / "vecnormalize.pkl"
+        return path, stats, run
     return path, path.parent / "vecnormalize.pkl", path.parent
 
 

@@ -17,7 +17,8 @@ a machine without a display). Evaluation seeds are ``EVAL_SEED_BASE + seed + i``
 
 A policy is ``baseline`` (the paper's controller), ``expert`` (the controller that the first learned
 policy trained with an expert imitated: its config's ``wrapper_kwargs.expert``) or ``NAME:PATH`` with
-PATH a folder written by ``baselines.train`` (model.zip, config.yaml, vecnormalize.pkl). Learned
+PATH a folder written by ``baselines.train`` (model.zip, config.yaml, vecnormalize.pkl) or one of
+its checkpoints (``RUN/checkpoints/rl_model_<N>_steps.zip``, with the normaliser saved with it). Learned
 policies run in the env and wrapper settings of their own config; the baseline and the expert run in
 those of the first learned policy (or the env's defaults, with ``--env-kwargs``), so every policy meets
 the same task.

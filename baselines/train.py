@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
     from stable_baselines3 import PPO, SAC, TD3
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
@@ -279,21 +279,31 @@ def main(argv: list[str] | None = None) -> int:
             _evaluate_imitation(model, venv, eval_venv, evaluation, cfg.eval_episodes, out / "eval")
         callbacks.append(evaluation)
 
-    # --- learn (Ctrl-C saves what there is) ---------------------------------------------------------
+    # --- learn (Ctrl-C or SIGTERM: stop after the env step under way, save what there is) ------------
+    class StopOnSignal(BaseCallback):
+        """Ends ``learn`` at the next env step once a stop is requested (SB3 stops when a callback's
+        ``on_step`` is False), so a signal never lands inside a checkpoint write or a logger flush."""
+
+        def _on_step(self) -> bool:
+            return not _stop["requested"]
+
     done_steps = model.num_timesteps
     remaining = max(cfg.n_timesteps - done_steps, 0)
     t0 = time.time()
-    interrupted = False
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    _stop["requested"] = False
+    previous = {sig: signal.signal(sig, _request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        model.learn(remaining, callback=CallbackList(callbacks), progress_bar=not args.no_progress,
+        model.learn(remaining, callback=CallbackList([StopOnSignal(), *callbacks]), progress_bar=not args.no_progress,
                     reset_num_timesteps=latest is None and source is None and imitation is None,
                     tb_log_name=f"{cfg.algo}_{'residual' if cfg.residual else 'scratch'}")
-    except KeyboardInterrupt:
-        interrupted = True
-        print("interrupted: saving the current model", file=sys.stderr)
+    except KeyboardInterrupt:  # a second signal: stop at once
+        _stop["requested"] = True
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    interrupted = _stop["requested"]
+    if interrupted:
+        print("interrupted: saving the current model", file=sys.stderr)
     wall = time.time() - t0 + (imitation["wall_time_s"] if imitation else 0.0)
 
     # --- save ------------------------------------------------------------------------------------
@@ -339,9 +349,18 @@ def _evaluate_imitation(model, venv, eval_venv, evaluation, episodes: int, folde
     print(f"imitation: evaluation return {np.mean(returns):.1f} over {episodes} episode(s)", flush=True)
 
 
-def _raise_interrupt(signum, frame) -> None:
-    """SIGTERM (a killed job) is handled like Ctrl-C: save, then stop."""
-    raise KeyboardInterrupt
+_stop = {"requested": False}
+"""Set by SIGINT / SIGTERM while ``learn`` runs (``StopOnSignal`` in ``main`` reads it)."""
+
+
+def _request_stop(signum, frame) -> None:
+    """SIGINT (Ctrl-C) or SIGTERM (a killed job): ask training to stop and save at the next env step; a
+    second signal while it is stopping interrupts at once (and still saves)."""
+    if _stop["requested"]:
+        raise KeyboardInterrupt
+    _stop["requested"] = True
+    print(f"{signal.Signals(signum).name}: stopping after this env step (again: at once)", file=sys.stderr,
+          flush=True)
 
 
 def _latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:

@@ -77,15 +77,21 @@ def test_payload_scenario_overrides():
 
 @pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
 def test_randomized_scenario_covers_every_evaluation_scenario(env_id):
-    """``randomized`` (for training) draws from ranges holding each evaluation scenario's values and the
-    nominal robot's; only sensing is fixed (always on, as in delay_noise and all)."""
+    """``randomized`` (for training) draws its mismatches from ranges holding each evaluation scenario's
+    values and the nominal robot's. Sensing is not covered: it is fixed, always on (as in delay_noise
+    and all)."""
+    from omni_gym.robot.params import DEFAULT_PARAMS
+
+    nominal_floor = Range(DEFAULT_PARAMS.contact.friction, DEFAULT_PARAMS.contact.friction)
     rand = Mismatch.from_kwargs(load_scenario("randomized", env_id), has_arm="WholeBody" in env_id)
-    for name in ("nominal", "payload", "friction", "delay_noise", "all"):
+    evaluation = set(scenario_names()) - {"randomized"}
+    assert {"nominal", "payload", "friction", "delay_noise", "all"} <= evaluation
+    for name in sorted(evaluation):
         mm = Mismatch.from_kwargs(load_scenario(name, env_id), has_arm="WholeBody" in env_id)
         for key in ("payload_mass", "floor_friction", "wheel_friction", "wheel_viscous_friction", "motor_strength"):
             r, v = getattr(rand, key), getattr(mm, key)
-            if key == "floor_friction":  # None: the nominal 1.0
-                r, v = r or Range(1.0, 1.0), v or Range(1.0, 1.0)
+            if key == "floor_friction":  # None: the nominal one
+                r, v = r or nominal_floor, v or nominal_floor
             assert r.low <= v.low and v.high <= r.high, (name, key, r, v)
         assert rand.action_delay[0] <= mm.action_delay[0] and mm.action_delay[1] <= rand.action_delay[1], name
         if mm.payload_mass.high > 0:

@@ -119,6 +119,16 @@ def test_load_run_of_a_checkpoint(trained, tmp_path):
     (c / "checkpoints" / "rl_model_vecnormalize_100_steps.pkl").unlink()
     with pytest.raises(ConfigError, match=r"rl_model_vecnormalize_100_steps.pkl is missing from .*c/checkpoints"):
         load_run(c / "checkpoints" / "rl_model_100_steps.zip")
+    # a checkpoint copied out of its run, beside a config.yaml and a vecnormalize.pkl: that normaliser
+    d = tmp_path / "d"
+    d.mkdir()
+    shutil.copy(ckpt, d / ckpt.name)
+    shutil.copy(trained / "config.yaml", d / "config.yaml")
+    shutil.copy(trained / "checkpoints" / "rl_model_vecnormalize_100_steps.pkl", d / "vecnormalize.pkl")
+    out = load_run(d / ckpt.name)
+    assert out.path == d and out.model.num_timesteps == 100 and np.array_equal(out.obs_rms.mean, saved.mean)
+    # a plain model zip: the folder's files
+    assert load_run(trained / "model.zip").model.num_timesteps == 300
     # and baselines.evaluate takes the checkpoint path as a policy
     rc = evaluate.main(["--env", BASE_ID, "--policies", f"ckpt:{ckpt}", "--episodes", "1", "--workers", "1",
                         "--out", str(tmp_path / "eval"), "--no-plots"])
@@ -307,7 +317,8 @@ def test_evaluate_baseline_alone_in_process(tmp_path):
 
 
 # ============================================================================= interrupt
-def test_interrupt_saves_and_resumes(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupt_saves_and_resumes(tmp_path, sig):
     cfg = tiny_config(tmp_path, n_timesteps=100_000, checkpoint_freq=200, eval_freq=0)
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "baselines.train", "--config", str(cfg), "--out", str(out),
@@ -321,7 +332,7 @@ def test_interrupt_saves_and_resumes(tmp_path):
             assert time.time() < deadline, "no checkpoint within 90 s"
             time.sleep(0.02)
         time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:

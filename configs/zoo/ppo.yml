@@ -2,7 +2,8 @@
 # The vehicle: the settings of configs/base_residual_ppo.yaml (training scenario "all" written out in
 # env_kwargs; log_std_init = ln 0.1, baselines.train's initial_std). SB3's PPO initialises its action
 # layer with gain 0.01, so the first policy is close to the baseline, as with baselines.train.
-# The whole body: NOT TUNED; nothing in configs/ trains PPO there. These are the vehicle's PPO settings
+# The whole body: NOT TUNED; the shipped whole-body recipe needs baselines.train's imitation stage,
+# which the Zoo does not have. These are the vehicle's PPO settings
 # with the whole body's env and wrapper settings from configs/wholebody_residual_sac.yaml.
 #
 #   python -m rl_zoo3.train --algo ppo --env omni_gym/YoubotBaseTracking-v0 --gym-packages omni_gym \
