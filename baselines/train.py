@@ -178,7 +178,16 @@ def main(argv: list[str] | None = None) -> int:
             return make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, wrapper_kwargs,
                                        cfg.n_envs)
         make = lambda: make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, wrapper_kwargs)  # noqa: E731
-        return {"subproc": SubprocVecEnv, "dummy": DummyVecEnv}[kind]([make] * cfg.n_envs)
+        if kind == "dummy":
+            return DummyVecEnv([make] * cfg.n_envs)
+
+        def make_in_worker():
+            # Ctrl-C in a terminal reaches the whole process group: the workers ignore it and go on
+            # serving steps until the main process, which stops training at the next step, closes them
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            return make()
+
+        return SubprocVecEnv([make_in_worker] * cfg.n_envs)
 
     # the expert's labels are for the imitation stage alone (its own envs, below): the envs that PPO and
     # the evaluation step do not call the expert

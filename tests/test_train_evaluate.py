@@ -317,13 +317,18 @@ def test_evaluate_baseline_alone_in_process(tmp_path):
 
 
 # ============================================================================= interrupt
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_interrupt_saves_and_resumes(tmp_path, sig):
-    cfg = tiny_config(tmp_path, n_timesteps=100_000, checkpoint_freq=200, eval_freq=0)
+@pytest.mark.parametrize("sig, group, extra", [
+    (signal.SIGINT, False, {}),
+    (signal.SIGTERM, False, {}),
+    # Ctrl-C in a terminal: the whole process group, SubprocVecEnv's workers too
+    (signal.SIGINT, True, {"n_envs": 2, "vec_env": "subproc"}),
+], ids=["SIGINT", "SIGTERM", "Ctrl-C-subproc"])
+def test_interrupt_saves_and_resumes(tmp_path, sig, group, extra):
+    cfg = tiny_config(tmp_path, n_timesteps=100_000, checkpoint_freq=200, eval_freq=0, **extra)
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "baselines.train", "--config", str(cfg), "--out", str(out),
                              "--no-progress"], cwd=REPO, env=script_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=group)
     first = out / "checkpoints" / "rl_model_vecnormalize_200_steps.pkl"  # the last file of a checkpoint
     deadline = time.time() + 90
     try:
@@ -332,7 +337,10 @@ def test_interrupt_saves_and_resumes(tmp_path, sig):
             assert time.time() < deadline, "no checkpoint within 90 s"
             time.sleep(0.02)
         time.sleep(0.05)
-        proc.send_signal(sig)
+        if group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
