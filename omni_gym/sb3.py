@@ -89,9 +89,9 @@ class SB3VecEnv(VecEnv):
         finished episodes' ``final_info`` carries only what the env reports at an episode's end)."""
         out: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for key in self.info_keys:
-            if key not in info and not required:
-                continue
             if key not in info:
+                if not required:
+                    continue
                 raise KeyError(f"info has no {key!r}; it has {sorted(k for k in info if not k.startswith('_'))}")
             values, mask = info[key], info.get(f"_{key}", np.ones(self.num_envs, dtype=bool))
             for i in np.flatnonzero(mask):
