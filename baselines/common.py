@@ -21,10 +21,12 @@ TRAIN_SEED_LIMIT = 1_000_000
 EVAL_SEED_BASE = 1_000_000
 
 
-def make_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, residual: bool,
+def make_env(env_id: str, env_kwargs: dict[str, Any], scenario: str | dict[str, Any], residual: bool,
              wrapper_kwargs: dict[str, Any], monitor: bool = True) -> gym.Env:
-    """The whole wrapper stack: omni_gym env (+ scenario) → Monitor → ResidualWrapper."""
-    env = gym.make(env_id, **env_kwargs, **load_scenario(scenario, env_id))
+    """The whole wrapper stack: omni_gym env (+ scenario) → Monitor → ResidualWrapper. ``scenario`` is a
+    scenario name or path, or its mismatch arguments already resolved (a dict, as ``load_scenario`` gives)."""
+    mismatch = scenario if isinstance(scenario, dict) else load_scenario(scenario, env_id)
+    env = gym.make(env_id, **env_kwargs, **mismatch)
     if monitor:
         from stable_baselines3.common.monitor import Monitor
 
@@ -142,6 +144,33 @@ def load_run(path: str | Path, device: str = "cpu") -> TrainedRun:
     return TrainedRun(folder, cfg, model, obs_rms, clip)
 
 
+PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+"""The shipped policies' folder; its README names the shipped policy of each env (:func:`shipped_policies`)."""
+
+
+def shipped_policies(readme: Path = PRETRAINED / "README.md") -> dict[str, Path]:
+    """The shipped policy of each env, from the lines ``shipped: <env id>: baselines/pretrained/<folder>``
+    of ``baselines/pretrained/README.md``. Raises ConfigError naming the line for an unknown env id, a
+    second line for one env or a folder that is not there."""
+    if not readme.is_file():
+        raise ConfigError(f"no {readme}: it names the shipped policies")
+    out: dict[str, Path] = {}
+    for n, line in enumerate(readme.read_text().splitlines(), 1):
+        m = re.fullmatch(r"\s*shipped:\s*(\S+):\s*(\S+)\s*", line.strip("`"))
+        if not m:
+            continue
+        env_id, rel = m.groups()
+        if env_id not in omni_gym.ENV_IDS:
+            raise ConfigError(f"{readme}:{n}: unknown env id {env_id!r}; valid: {', '.join(omni_gym.ENV_IDS)}")
+        if env_id in out:
+            raise ConfigError(f"{readme}:{n}: a second shipped policy for {env_id}")
+        folder = readme.parent.parent.parent / rel
+        if not (folder / "model.zip").is_file():
+            raise ConfigError(f"{readme}:{n}: no model.zip in {rel}")
+        out[env_id] = folder
+    return out
+
+
 def write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(data, indent=2, default=_jsonable))
 
@@ -156,5 +185,5 @@ def _jsonable(x: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-__all__ = ["EVAL_SEED_BASE", "TRAIN_SEED_LIMIT", "TrainedRun", "acting_wrapper_kwargs", "load_run", "make_env",
-           "omni_gym", "write_json"]
+__all__ = ["EVAL_SEED_BASE", "PRETRAINED", "TRAIN_SEED_LIMIT", "TrainedRun", "acting_wrapper_kwargs", "load_run",
+           "make_env", "omni_gym", "shipped_policies", "write_json"]

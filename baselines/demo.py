@@ -4,9 +4,12 @@
 
 1. A short rollout of each environment under the baseline, printed step by step, and one picture
    (``rollout.png``: a rendered frame of each env beside its path against the reference).
-2. For each environment with a shipped policy in ``baselines/pretrained/``, ``baselines.evaluate``
-   over the default scenarios: ``<out>/<env>/results.md`` (table), ``results.json``, plots.
-3. ``summary.md``: both tables together.
+2. For each environment, its shipped policy (the ``shipped:`` lines of ``baselines/pretrained/README.md``)
+   against the baseline with ``baselines.evaluate`` over the default scenarios:
+   ``<out>/<env>/results.md`` (table, with the RMS error per phase), ``results.json``, plots.
+3. A short robustness sweep of each (``baselines.robustness``, ``--preset --points 2``: every factor at
+   nominal and at its preset end, one episode each): ``<out>/<env>/robustness/``.
+4. ``summary.md``: the tables together.
 """
 
 from __future__ import annotations
@@ -19,13 +22,9 @@ from pathlib import Path
 import numpy as np
 
 import omni_gym
-from baselines import evaluate
+from baselines import evaluate, robustness
+from baselines.common import shipped_policies
 
-PRETRAINED = Path(__file__).resolve().parent / "pretrained"
-SHIPPED = {
-    "omni_gym/YoubotBaseTracking-v0": "base_residual_ppo_errors",
-    "omni_gym/YoubotWholeBodyTracking-v0": "wholebody_residual_ppo_imitation",
-}
 DEFAULT_SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
 SKIP = {"omni_gym/YoubotBaseTracking-v0": 2.0, "omni_gym/YoubotWholeBodyTracking-v0": 10.0}
 """Seconds left out of the error metrics: the vehicle's start transient, the whole body's 5.8 m approach."""
@@ -38,6 +37,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--scenarios", nargs="+", default=DEFAULT_SCENARIOS, help="scenarios to evaluate")
     p.add_argument("--rollout-seconds", type=float, default=3.0, help="length of the printed rollouts")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    p.add_argument("--robustness-episodes", type=int, default=1,
+                   help="episodes per point of the short robustness sweep (0: skip it)")
     return p.parse_args(argv)
 
 
@@ -104,13 +105,14 @@ def main(argv: list[str] | None = None) -> int:
 
     # --- 2. baseline against the shipped residual policies -------------------------------------
     summary = ["# omni_gym: baseline against learned residual policies\n"]
-    for env_id, name in SHIPPED.items():
+    shipped = shipped_policies()
+    for env_id in omni_gym.ENV_IDS:
         policies = ["baseline"]
-        run = PRETRAINED / name
-        if (run / "model.zip").is_file():
-            policies.append(f"residual:{run}")
+        if env_id in shipped:
+            policies.append(f"residual:{shipped[env_id]}")
+            print(f"\n{env_id}: shipped policy {shipped[env_id]}")
         else:
-            print(f"\nno shipped policy at {run}: evaluating the baseline alone")
+            print(f"\nno shipped policy for {env_id}: evaluating the baseline alone")
         sub = out / env_id.split("/")[1]
         print(f"\nevaluating {env_id}: {' '.join(p.split(':')[0] for p in policies)} "
               f"on {' '.join(args.scenarios)}, {args.episodes} episodes each")
@@ -120,6 +122,15 @@ def main(argv: list[str] | None = None) -> int:
         if rc != 0:
             return rc
         summary += [f"## {env_id}\n", (sub / "results.md").read_text(), ""]
+        if args.robustness_episodes > 0:
+            print(f"\nrobustness of {env_id}: every factor at nominal and at its preset end")
+            rc = robustness.main(["--env", env_id, "--policies", *policies, "--preset", "--points", "2",
+                                  "--episodes", str(args.robustness_episodes), "--out", str(sub / "robustness"),
+                                  "--workers", str(args.workers), "--skip", str(SKIP[env_id]), "--no-plots"])
+            if rc != 0:
+                return rc
+            summary += [f"### {env_id}: robustness (nominal and preset end of each factor)\n",
+                        (sub / "robustness" / "results.md").read_text(), ""]
     (out / "summary.md").write_text("\n".join(summary))
     print(f"\nsummary: {out / 'summary.md'} (total {time.time() - t0:.0f} s)")
     return 0

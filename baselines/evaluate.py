@@ -8,6 +8,13 @@ The RMS and max errors leave out the first ``--skip`` seconds (2 s: the start tr
 reference leaves at 1 m/s from a robot at rest and every policy saturates the wheels);
 ``rms_position_error_full`` keeps them.
 
+Per phase of the task (:func:`phase_labels`), each episode also reports the RMS and the median position
+error: the vehicle's ``start`` (its first ``--skip`` seconds), ``lemniscate``, ``return`` and ``circle``;
+the whole body's ``approach`` (the setpoint stage but its last 5 s), ``hold`` (those 5 s, at the setpoint)
+and ``tracking``. Phases are over all their steps, ``--skip`` aside. Against the baseline, each learned
+policy's episode is paired with the baseline's on the same seed: ``results.md`` gives the worst
+episode's ratio of RMS errors and the share of episodes worse than the baseline.
+
 Writes to ``--out``: ``results.json`` (one record per episode), ``results.md`` (means with 95 %
 confidence intervals per policy and scenario, and the change against the baseline), ``error_<scenario>.png``
 (position error over time, mean over episodes, per policy), ``bars.png`` (RMS position error per
@@ -27,6 +34,7 @@ the same task.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -38,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.common import EVAL_SEED_BASE, acting_wrapper_kwargs, load_run, make_env, write_json
+from baselines.common import EVAL_SEED_BASE, acting_wrapper_kwargs, load_run, make_env, run_files, write_json
 from omni_gym.config import ConfigError, load_scenario
 from omni_gym.control import make_baseline
 
@@ -47,6 +55,53 @@ _T975 = (float("nan"), 12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 
          2.052, 2.048, 2.045, 2.042)
 """Student-t 97.5 % quantiles by degrees of freedom (index), for 95 % confidence intervals."""
 SUBSAMPLE = 10  # keep every 10th step of the error traces (10 Hz at the default 10 ms control period)
+HOLD_SECONDS = 5.0
+"""The whole body's ``hold`` phase: the last seconds of its setpoint stage."""
+PHASES = {"omni_gym/YoubotBaseTracking-v0": ("start", "lemniscate", "return", "circle"),
+          "omni_gym/YoubotWholeBodyTracking-v0": ("approach", "hold", "tracking")}
+"""The phases of each task, in order (:func:`phase_labels`)."""
+
+
+def phase_labels(env_id: str, t: np.ndarray, stage: np.ndarray, skip: float) -> np.ndarray:
+    """The phase of every step of an episode, from its times and the task's ``info["stage"]``.
+
+    Vehicle: stage 1, 2, 3 are ``lemniscate``, ``return`` (regulation to the origin) and ``circle``; the
+    first ``skip`` seconds are ``start`` (the catch-up transient). Whole body: stage 1 is ``approach``
+    but for its last ``HOLD_SECONDS``, which are ``hold``; stage 2 is ``tracking``."""
+    if env_id not in PHASES:
+        raise ValueError(f"no phases for {env_id!r}; known: {', '.join(PHASES)}")
+    stage = np.asarray(stage, dtype=int)
+    if "WholeBody" in env_id:
+        labels = np.where(stage == 1, "approach", "tracking").astype(object)
+        one = stage == 1
+        if one.any():
+            labels[one & (t > t[one].max() - HOLD_SECONDS)] = "hold"
+        return labels
+    labels = np.array(["lemniscate", "return", "circle"], dtype=object)[np.clip(stage, 1, 3) - 1]
+    labels[t <= skip] = "start"
+    return labels
+
+
+def episode_metrics(env_id: str, t: np.ndarray, stage: np.ndarray, pos: np.ndarray, ori: np.ndarray,
+                    skip: float) -> dict[str, Any]:
+    """The error metrics of one episode from its per-step traces (see the module docstring)."""
+    after = t > skip
+    if not after.any():
+        after[:] = True
+    labels = phase_labels(env_id, t, stage, skip)
+    rms, median = {}, {}
+    for name in PHASES[env_id]:
+        rows = labels == name
+        rms[name] = float(np.sqrt(np.mean(pos[rows] ** 2))) if rows.any() else None
+        median[name] = float(np.median(pos[rows])) if rows.any() else None
+    return {
+        "rms_position_error": float(np.sqrt(np.mean(pos[after] ** 2))),
+        "max_position_error": float(pos[after].max()),
+        "rms_orientation_error": float(np.sqrt(np.mean(ori[after] ** 2))),
+        "rms_position_error_full": float(np.sqrt(np.mean(pos**2))),
+        "phase_rms_position_error": rms,
+        "phase_median_position_error": median,
+    }
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -74,8 +129,9 @@ def policy_env(job: dict[str, Any], render_mode: str | None = None) -> tuple[Any
     """The env stack and the act(obs) of a job's policy. The baseline is the residual wrapper with α = 0
     in the same stack; the expert (``job["expert"]``) is that wrapper with the expert as its baseline."""
     extra = {"render_mode": render_mode} if render_mode else {}
+    scenario = job.get("mismatch", job["scenario"])  # resolved mismatch arguments, or a scenario name
     if job["path"] is None:
-        env = make_env(job["env_id"], {**job["env_kwargs"], **extra}, job["scenario"], True,
+        env = make_env(job["env_id"], {**job["env_kwargs"], **extra}, scenario, True,
                        {"alpha": 0.0, "append_baseline_action": False}, monitor=False)
         if job.get("expert") is not None:
             env.baseline = make_baseline(env, **job["expert"])
@@ -83,10 +139,23 @@ def policy_env(job: dict[str, Any], render_mode: str | None = None) -> tuple[Any
         def act(obs, env=env):
             return np.zeros(env.action_space.shape, np.float32)
         return env, act
-    run = load_run(job["path"])
-    env = make_env(job["env_id"], {**run.config.env_kwargs, **extra}, job["scenario"], run.config.residual,
+    run = _load_run_cached(str(job["path"]))
+    env = make_env(job["env_id"], {**run.config.env_kwargs, **extra}, scenario, run.config.residual,
                    acting_wrapper_kwargs(run.config.wrapper_kwargs), monitor=False)
     return env, run.predict
+
+
+def _load_run_cached(path: str) -> Any:
+    """:func:`load_run`, once per policy file and worker process (a job only reads the model); a model
+    file written anew (another modification time) loads again."""
+    model, norm, folder = run_files(path)
+    stamps = tuple(f.stat().st_mtime_ns if f.is_file() else None for f in (model, norm, folder / "config.yaml"))
+    return _load_run_stamped(path, stamps)
+
+
+@functools.lru_cache(maxsize=8)
+def _load_run_stamped(path: str, stamps: tuple) -> Any:
+    return load_run(path)
 
 
 def run_episode(job: dict[str, Any]) -> dict[str, Any]:
@@ -97,7 +166,7 @@ def run_episode(job: dict[str, Any]) -> dict[str, Any]:
     name, scenario, seed = job["policy"], job["scenario"], job["seed"]
     env, act = policy_env(job)
     obs, info = env.reset(seed=seed)
-    pos, ori, effort, clipped, t = [], [], [], 0, []
+    pos, ori, effort, clipped, t, stage, authority = [], [], [], 0, [], [], []
     steps = 0
     while True:
         obs, reward, terminated, truncated, info = env.step(act(obs))
@@ -108,19 +177,16 @@ def run_episode(job: dict[str, Any]) -> dict[str, Any]:
         effort.append(float(a @ a) / a.size)
         clipped += bool(info["action_clipped"])
         t.append(info["time"])
+        stage.append(info["stage"])
+        authority.append(info.get("residual_authority", 1.0))
         if terminated or truncated:
             break
     env.close()
     pos, ori = np.asarray(pos), np.asarray(ori)
-    after = np.asarray(t) > job["skip"]
-    if not after.any():
-        after[:] = True
     return {
         "policy": name, "scenario": scenario, "seed": seed,
-        "rms_position_error": float(np.sqrt(np.mean(pos[after] ** 2))),
-        "max_position_error": float(pos[after].max()),
-        "rms_orientation_error": float(np.sqrt(np.mean(ori[after] ** 2))),
-        "rms_position_error_full": float(np.sqrt(np.mean(pos**2))),
+        **episode_metrics(job["env_id"], np.asarray(t), np.asarray(stage), pos, ori, job["skip"]),
+        "mean_authority": float(np.mean(authority)) if job["path"] is not None else None,
         "effort": float(np.mean(effort)),
         "clipped_fraction": clipped / steps,
         "diverged": bool(info.get("diverged", False)),
@@ -241,13 +307,31 @@ def record_videos(jobs: list[dict[str, Any]], n: int, folder: Path) -> list[Path
     return written
 
 
+def versus_baseline(rs: list[dict[str, Any]], base: list[dict[str, Any]],
+                    metric: str = "rms_position_error") -> dict[str, float] | None:
+    """A policy's episodes against the baseline's of the same group (scenario, or factor value), paired
+    by seed: the change of the mean, the worst episode's ratio and the share of episodes worse than the
+    baseline on their seed. None without baseline episodes on the same seeds."""
+    by_seed = {r["seed"]: r[metric] for r in base if r.get(metric) is not None}
+    pairs = [(r[metric], by_seed[r["seed"]]) for r in rs if r["seed"] in by_seed and r.get(metric) is not None]
+    if not pairs:
+        return None
+    mine, theirs = np.array(pairs).T
+    ratios = mine / np.maximum(theirs, 1e-12)
+    return {"change": float(mine.mean() / max(theirs.mean(), 1e-12) - 1), "worst_ratio": float(ratios.max()),
+            "share_worse": float(np.mean(ratios > 1.0)), "episodes": len(pairs)}
+
+
 def results_table(records: list[dict[str, Any]], policies: list[str], scenarios: list[str]) -> str:
-    """Markdown: mean ± 95 % CI per policy and scenario, and the change of RMS error vs the baseline."""
+    """Markdown: mean ± 95 % CI per policy and scenario, and against the baseline the change of the mean
+    RMS error, the worst episode's ratio and the share of episodes worse (paired by seed); then the RMS
+    error per phase of the task."""
     metrics = ("rms_position_error", "max_position_error", "rms_orientation_error", "effort", "clipped_fraction")
     lines = ["| scenario | policy | episodes | RMS pos. error (m) | max pos. error (m) | RMS orient. error (rad) "
-             "| effort | clipped | vs baseline |", "|---|---|---|---|---|---|---|---|---|"]
+             "| effort | clipped | vs baseline | worst episode / baseline | episodes worse |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in scenarios:
-        base = [r["rms_position_error"] for r in records if r["scenario"] == s and r["policy"] == "baseline"]
+        base = [r for r in records if r["scenario"] == s and r["policy"] == "baseline"]
         for p in policies:
             rs = [r for r in records if r["scenario"] == s and r["policy"] == p]
             if not rs:
@@ -256,13 +340,45 @@ def results_table(records: list[dict[str, Any]], policies: list[str], scenarios:
             for m in metrics:
                 mean, ci = mean_ci([r[m] for r in rs])
                 cells.append(f"{mean:.4g} ± {ci:.2g}" if math.isfinite(ci) else f"{mean:.4g}")
-            change = "—"
-            if base and p != "baseline":
-                change = f"{100 * (np.mean([r['rms_position_error'] for r in rs]) / np.mean(base) - 1):+.1f} %"
+            vs = versus_baseline(rs, base) if p != "baseline" else None
+            change = ("—", "—", "—") if vs is None else (
+                f"{100 * vs['change']:+.1f} %", f"{vs['worst_ratio']:.2f}", f"{100 * vs['share_worse']:.0f} %")
             diverged = sum(r["diverged"] for r in rs)
             name = p + (f" ({diverged} diverged)" if diverged else "")
-            lines.append(f"| {s} | {name} | {len(rs)} | " + " | ".join(cells) + f" | {change} |")
+            lines.append(f"| {s} | {name} | {len(rs)} | " + " | ".join(cells) + " | " + " | ".join(change) + " |")
+    phases = [ph for ph in _phases_of(records)]
+    if phases:
+        lines += ["", "RMS position error by phase (m; mean over episodes; median over the hold phase in brackets"
+                  " where there is one):", "",
+                  "| scenario | policy | " + " | ".join(phases) + " |", "|---|---|" + "---|" * len(phases)]
+        for s in scenarios:
+            for p in policies:
+                rs = [r for r in records if r["scenario"] == s and r["policy"] == p]
+                if rs:
+                    lines.append(f"| {s} | {p} | " + " | ".join(_phase_cell(rs, ph) for ph in phases) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _phases_of(records: list[dict[str, Any]]) -> list[str]:
+    """The phases that occur in any of the records, in the task's order."""
+    seen: list[str] = []
+    for r in records:
+        for ph, v in r.get("phase_rms_position_error", {}).items():
+            if v is not None and ph not in seen:
+                seen.append(ph)
+    order = [ph for phases in PHASES.values() for ph in phases]
+    return sorted(seen, key=order.index)
+
+
+def _phase_cell(rs: list[dict[str, Any]], phase: str) -> str:
+    vals = [r["phase_rms_position_error"].get(phase) for r in rs]
+    vals = [v for v in vals if v is not None]
+    if not vals:
+        return "—"
+    cell = f"{np.mean(vals):.4g}"
+    if phase == "hold":
+        cell += f" ({np.median([r['phase_median_position_error']['hold'] for r in rs]):.3g})"
+    return cell
 
 
 def plot(records: list[dict[str, Any]], policies: list[str], scenarios: list[str], out: Path) -> None:

@@ -203,10 +203,10 @@ class TrainConfig:
             if not isinstance(getattr(self, key), dict):
                 raise ConfigError(f"{source}: {key} must be a mapping")
         bad = sorted(set(self.wrapper_kwargs) - {"alpha", "append_baseline_action", "residual_penalty",
-                                                 "observation_keys", "expert"})
+                                                 "observation_keys", "expert", "authority"})
         if bad:
             raise ConfigError(f"{source}: unknown wrapper_kwargs {bad}; valid: alpha, append_baseline_action, "
-                              "residual_penalty, observation_keys, expert")
+                              "residual_penalty, observation_keys, expert, authority")
         if not isinstance(self.wrapper_kwargs.get("expert", {}), dict):
             raise ConfigError(f"{source}: wrapper_kwargs.expert must be a mapping of controller options "
                               f"(make_baseline's), got {self.wrapper_kwargs['expert']!r}")
@@ -275,6 +275,15 @@ class TrainConfig:
         except (TypeError, ValueError) as err:
             raise ConfigError(f"{source}: env_kwargs: {err}") from None
         try:
+            if self.wrapper_kwargs.get("authority") is not None:
+                from omni_gym.safety import ResidualAuthority
+
+                try:
+                    ResidualAuthority.from_options(self.wrapper_kwargs["authority"], 1, env.unwrapped.dt,
+                                                   env.unwrapped.observation_structure,
+                                                   env.unwrapped.plant.mapping.J_b_pinv)
+                except (TypeError, ValueError) as err:
+                    raise ConfigError(f"{source}: wrapper_kwargs.authority: {err}") from None
             if "expert" in self.wrapper_kwargs:
                 from omni_gym.control import make_baseline
 

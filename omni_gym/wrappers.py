@@ -18,6 +18,11 @@ With ``expert`` (another policy on the same observation, or the keyword argument
 ``info["expert_residual"]`` is the residual that would make the action the expert's, for the
 observation returned with it: clip((expert(obs) − baseline(obs)) / α, −1, 1). It is the label of
 ``baselines.train``'s imitation stage; the expert never acts.
+
+With ``authority`` (the options of :class:`~omni_gym.safety.ResidualAuthority`), the residual acts
+scaled by an authority g ∈ [0, 1] computed from the tracking error and the reference's speed:
+a = clip(baseline(obs) + α·g·r, −1, 1), so that the robot falls back to the baseline where the
+residual does harm; ``info["residual_authority"]`` reports g.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from gymnasium import spaces
 
 from omni_gym._checks import as_real_array
 from omni_gym.control import BaselinePolicy, make_baseline
+from omni_gym.safety import ResidualAuthority
 
 __all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
 
@@ -89,6 +95,13 @@ def _expert_residual(expert_action: Any, base_action: np.ndarray, alpha: float) 
     return np.clip((np.asarray(expert_action, dtype=np.float64) - base_action) / alpha, -1.0, 1.0)
 
 
+def _odometry(env: Any) -> np.ndarray | None:
+    """The wheel-speeds → base-twist matrix of an omni_gym env's vehicle (J_b⁺ of its force mapping, eq. 34:
+    ν = ω·J_b⁺), for the authority's slip ramp; None for another env."""
+    mapping = getattr(getattr(env, "plant", None), "mapping", None)
+    return None if mapping is None else mapping.J_b_pinv
+
+
 def _obs_space(base: spaces.Box, n_act: int, append: bool, index: np.ndarray | None = None) -> spaces.Box:
     low, high = (base.low, base.high) if index is None else (base.low[index], base.high[index])
     if append:
@@ -112,15 +125,18 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         observation_keys: parts of the env's ``observation_structure`` the learner sees (default all).
         expert: a policy on the env's observation (or the kwargs of ``make_baseline`` for one) whose
             residual against the baseline ``info["expert_residual"]`` reports (default None: none).
+        authority: options of :class:`~omni_gym.safety.ResidualAuthority` (default None: g = 1 always).
     """
 
     def __init__(self, env: gym.Env, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
                  append_baseline_action: bool = True, residual_penalty: float = 0.0,
-                 observation_keys: list[str] | None = None, expert: Any = None) -> None:
+                 observation_keys: list[str] | None = None, expert: Any = None,
+                 authority: dict[str, Any] | None = None) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, baseline=baseline, alpha=alpha,
                                                  append_baseline_action=append_baseline_action,
                                                  residual_penalty=residual_penalty,
-                                                 observation_keys=observation_keys, expert=expert)
+                                                 observation_keys=observation_keys, expert=expert,
+                                                 authority=authority)
         gym.Wrapper.__init__(self, env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -139,6 +155,11 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._base_action = np.zeros(n_act)
         self.expert = _make_expert(env, expert, self.alpha)
         self._expert_residual = np.zeros(n_act)
+        base_env = env.unwrapped
+        self.authority = ResidualAuthority.from_options(authority, 1, getattr(base_env, "dt", 0.01),
+                                                        getattr(base_env, "observation_structure", {}),
+                                                        _odometry(base_env))
+        self._g = 1.0
 
     def _baseline(self, obs: np.ndarray) -> np.ndarray:
         if self.baseline is None:
@@ -147,6 +168,8 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         self._base_action = self._baseline(obs)
+        if self.authority is not None:
+            self._g = float(self.authority(obs[None])[0])
         if self.expert is not None:
             self._expert_residual = _expert_residual(self.expert(obs), self._base_action, self.alpha)
         seen = obs if self._index is None else obs[self._index]
@@ -157,6 +180,8 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def reset(self, **kwargs: Any):
         """Reset the env; the observation carries the baseline's action when asked."""
         obs, info = self.env.reset(**kwargs)
+        if self.authority is not None:
+            self.authority.reset()
         obs = self._augment(obs)
         if self.expert is not None:
             info["expert_residual"] = self._expert_residual
@@ -165,11 +190,13 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any):
         """Act with clip(baseline + α·residual, −1, 1); the info reports both parts."""
         r = _check_residual(action, self.action_space.shape)
-        base = self._base_action
-        a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
+        base, g = self._base_action, self._g
+        a = np.clip(base + self.alpha * g * r, -1.0, 1.0).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(a)
         info["baseline_action"] = base
         info["residual"] = r
+        if self.authority is not None:
+            info["residual_authority"] = g
         if self.residual_penalty:
             penalty = -self.residual_penalty * float(r @ r) / r.size
             info["reward_residual"] = penalty
@@ -185,7 +212,8 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
 
     def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
                  append_baseline_action: bool = True, residual_penalty: float = 0.0,
-                 observation_keys: list[str] | None = None, expert: Any = None) -> None:
+                 observation_keys: list[str] | None = None, expert: Any = None,
+                 authority: dict[str, Any] | None = None) -> None:
         super().__init__(env)
         if baseline is None:
             baseline = make_baseline(env)
@@ -214,12 +242,18 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         self._restarting = np.zeros(env.num_envs, dtype=bool)
         self.expert = _make_expert(env, expert, self.alpha)
         self._expert_residual = np.zeros((env.num_envs, n_act))
+        base_env = getattr(template, "unwrapped", template)
+        self.authority = ResidualAuthority.from_options(authority, env.num_envs, getattr(base_env, "dt", 0.01),
+                                                        structure or {}, _odometry(base_env))
+        self._g = np.ones(env.num_envs)
 
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         if self.baseline is None:
             self._base_action = np.zeros((self.num_envs, self.single_action_space.shape[0]))
         else:
             self._base_action = np.asarray(self.baseline(obs), dtype=np.float64)
+        if self.authority is not None:
+            self._g = self.authority(obs)
         if self.expert is not None:
             self._expert_residual = _expert_residual(self.expert(obs), self._base_action, self.alpha)
         seen = obs if self._index is None else obs[:, self._index]
@@ -231,6 +265,8 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         """Reset the vector env; observations carry the baseline's actions when asked."""
         obs, info = self.env.reset(**kwargs)
         self._restarting = np.zeros(self.num_envs, dtype=bool)
+        if self.authority is not None:
+            self.authority.reset()
         obs = self._augment(obs)
         if self.expert is not None:
             info = {**info, "expert_residual": self._expert_residual,
@@ -240,14 +276,19 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
     def step(self, actions: Any):
         """Act with clip(baseline + α·residual, −1, 1) for every sub-env."""
         r = _check_residual(actions, self.action_space.shape, "residual actions")
-        base = self._base_action
-        a = np.clip(base + self.alpha * r, -1.0, 1.0).astype(np.float32)
+        base, g = self._base_action, self._g
+        a = np.clip(base + self.alpha * g[:, None] * r, -1.0, 1.0).astype(np.float32)
         obs, reward, terminated, truncated, info = self.env.step(a)
         # with next-step autoreset, sub-envs that ended last step only restarted now: no residual acted
         acted = ~self._restarting
         info = dict(info)
         info["baseline_action"], info["_baseline_action"] = base, acted.copy()
         info["residual"], info["_residual"] = r, acted.copy()
+        if self.authority is not None:
+            info["residual_authority"], info["_residual_authority"] = g, acted.copy()
+            # rows whose returned observation starts a new episode: next-step autoreset, the rows restarted
+            # now; same-step, the rows that ended now
+            self.authority.reset(self._restarting.copy() if self._next_step else (terminated | truncated))
         if self.residual_penalty:
             penalty = np.where(acted, -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1], 0.0)
             info["reward_residual"], info["_reward_residual"] = penalty, acted.copy()

@@ -207,6 +207,9 @@ def test_evaluate_results(evaluated):
         assert 0 <= r["clipped_fraction"] <= 1
         assert r["seed"] >= EVAL_SEED_BASE >= TRAIN_SEED_LIMIT
         assert r["steps"] == 100 and not r["diverged"]  # the run's 1 s episodes, for the baseline too
+        # phases: a 1 s episode is all start transient (the first --skip = 2 s)
+        assert r["phase_rms_position_error"]["start"] == pytest.approx(r["rms_position_error_full"])
+        assert r["phase_rms_position_error"]["lemniscate"] is None
     combos = {(r["policy"], r["scenario"]) for r in records}
     assert combos == {(p, s) for p in ("baseline", "res") for s in ("nominal", "payload")}
     # both policies meet the same episodes: same seeds per scenario

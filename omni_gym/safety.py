@@ -1,0 +1,257 @@
+"""How much of a learned residual may act: an authority g ∈ [0, 1] per robot, from what the robot measures.
+
+A residual trained under model mismatch helps inside the conditions it was trained on and can do harm
+outside them: on a floor more slippery than any it saw, the shipped vehicle residual's larger effective
+gains spin the wheels during the catch-up transient and it loses the path, where the paper's
+controller alone recovers. :class:`ResidualAuthority` scales the residual, a = clip(b + α·g·r, −1, 1),
+so that the robot falls back to the baseline b when the residual is not doing its job. It reads only
+the tracking error and the reference's speed, which a real robot has too, and it is written over
+N ≥ 1 robots (a single env is a batch of one).
+
+The rule, per robot and control step (each part optional):
+
+1. **Error ramp** (``error_low`` < ``error_high``, m): g_e = clip((error_high − e)/(error_high − error_low),
+   0, 1), e the position-error norm. The residual acts fully while the robot tracks and hands over to
+   the baseline on a large excursion, where its extrapolated correction is least trustworthy.
+2. **Settling** (``settle_error``, m, with ``settle_speed``, m/s): while the reference is at rest
+   (‖ṗ_d‖ < settle_speed and, where the observation previews the reference, it moves less than
+   ``PREVIEW_REST`` = 1 mm over the preview horizon), g_s = min(1, e/settle_error): near a setpoint the
+   residual fades out and the computed-torque law, which holds the nominal robot's setpoint to a
+   fraction of a millimetre, does the holding; as soon as the preview sees the reference leave, the
+   residual may act again (a residual trained on the preview starts the robot early).
+3. **Velocity-error ramp** (``velocity_error_low`` < ``velocity_error_high``, m/s, over
+   ``velocity_filter_time`` s): the same ramp on v̄, the magnitude of the linear velocity error
+   ‖ṗ − ṗ_d‖ low-pass filtered (first order, time constant ``velocity_filter_time``) from the first step
+   at which the robot tracks (e ≤ ``error_low``), so that the start transient does not count. A loop slower
+   than the one trained for (a longer action delay) makes the wheels chatter around the path long
+   before the position error grows; a residual that raised the feedback gains then makes it worse.
+4. **Slip ramp** (``slip_low`` < ``slip_high``, m/s, over ``slip_filter_time`` s; needs the wheels'
+   odometry matrix): the same ramp on s̄, the magnitude of the low-pass filtered difference between
+   the base's planar velocity that the wheel encoders imply, ν_w = J_b⁺ᵀ-odometry of the wheel speeds
+   (ν_w = (J_bᵀ)⁺ ω, the kinematic dual of eq. 34), and the one measured (``base_twist``): the wheels
+   slip on the floor. Filtering keeps the zero-mean chatter of a late loop out and the sustained slip
+   of a wheel asked for more traction than the floor gives in. On a floor more slippery than any in
+   training, a residual that raised the gains asks for that traction first.
+5. **Trips** (``trip_factor`` ∈ [0, 1), at ``trip_error``, m, default ``error_high``): each time the
+   error reaches ``trip_error`` while the residual acts (g ≥ 0.5) after the robot had tracked closely
+   (e ≤ trip_error/2 since the last trip), the episode's ceiling c multiplies by ``trip_factor``: a
+   residual that keeps causing excursions loses its authority for the rest of the episode.
+6. **Rise rate** (``rise_time``, s): g rises by at most dt/rise_time per step; it falls at once.
+
+g_t = min(g_e, g_s, g_v, g_slip, c, g_{t−1} + dt/rise_time). ``reset(rows)`` starts rows' episodes at g = 0 with the
+ceiling at 1 (so the residual ramps in over ``rise_time``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["AUTHORITY_KEYS", "PREVIEW_REST", "ResidualAuthority", "authority_signals", "preview_signals"]
+
+PREVIEW_REST = 1e-3
+"""A previewed reference that moves less than this (m) over the preview horizon counts as at rest."""
+
+AUTHORITY_KEYS = ("error_low", "error_high", "settle_error", "settle_speed", "velocity_error_low",
+                  "velocity_error_high", "velocity_filter_time", "slip_low", "slip_high", "slip_filter_time",
+                  "trip_factor", "trip_error", "rise_time")
+"""The options of :class:`ResidualAuthority` (a mapping of these is ``wrapper_kwargs.authority``)."""
+
+
+def slip_signals(structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the wheel speeds (FL, FR, RL, RR) and of the base's body twist (vx, vy, ωz)."""
+    starts, k = {}, 0
+    for name, size in structure.items():
+        starts[name] = k
+        k += size
+    if "wheel_velocities" not in starts or "base_twist" not in starts:
+        raise ValueError(f"no wheel_velocities and base_twist in the observation structure {list(structure)}: "
+                         "the slip ramp needs both")
+    return np.arange(starts["wheel_velocities"], starts["wheel_velocities"] + 4), \
+        np.arange(starts["base_twist"], starts["base_twist"] + 3)
+
+
+def preview_signals(structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Indices of the position error now and against the previewed reference (the whole body's
+    ``position_error`` and ``preview_position_error``), or None without a preview."""
+    starts, k = {}, 0
+    for name, size in structure.items():
+        starts[name] = k
+        k += size
+    if "preview_position_error" not in starts or "position_error" not in starts:
+        return None
+    return np.arange(starts["position_error"], starts["position_error"] + 3), \
+        np.arange(starts["preview_position_error"], starts["preview_position_error"] + 3)
+
+
+def authority_signals(structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices of the position error, the reference's linear velocity and the linear velocity error in an
+    omni_gym observation: the x, y parts of the vehicle's ``pose_error``, ``reference_velocity`` and
+    ``velocity_error``; the linear parts of the whole body's ``position_error``, ``reference_velocity``
+    and ``velocity_error``."""
+    starts, k = {}, 0
+    for name, size in structure.items():
+        starts[name] = k
+        k += size
+    n = 3 if "position_error" in starts else 2  # whole body: p − p_d (3); vehicle: (x, y) of (x, y, ψ)
+    err = "position_error" if n == 3 else "pose_error"
+    if err in starts and "reference_velocity" in starts and "velocity_error" in starts:
+        return tuple(np.arange(starts[key], starts[key] + n) for key in (err, "reference_velocity", "velocity_error"))
+    raise ValueError(f"no position error in the observation structure {list(structure)}: authority needs "
+                     "an omni_gym tracking env")
+
+
+def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"authority.{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"authority.{name} must be a finite number {'≥' if allow_zero else '>'} 0, got {value!r}")
+    return v
+
+
+class ResidualAuthority:
+    """The residual's authority g ∈ [0, 1] for N robots (module docstring: the rule and its parts).
+
+    Args:
+        n: number of robots.
+        dt: control period (s).
+        structure: the env's ``observation_structure`` (where the error and reference speed are).
+        error_low, error_high: the error ramp (m); both or neither.
+        settle_error: error (m) below which the residual fades while the reference is at rest.
+        settle_speed: reference speed (m/s) below which it counts as at rest (default 1e-6).
+        velocity_error_low, velocity_error_high: the velocity-error ramp (m/s); both or neither.
+        velocity_filter_time: its low-pass time constant (s, default 0.5).
+        slip_low, slip_high: the slip ramp (m/s); both or neither; needs ``odometry``.
+        slip_filter_time: its low-pass time constant (s, default 0.3).
+        odometry: (4, 3) matrix taking wheel speeds (rad/s) to the base twist (vx, vy, ωz): the env's
+            ``plant.mapping.J_b_pinv`` (ν = ω·J_b⁺, the transpose of eq. 34's map).
+        trip_factor: ceiling factor per trip (needs the error ramp).
+        trip_error: the error (m) of a trip (default ``error_high``).
+        rise_time: shortest time (s) for g to rise from 0 to 1 (default 0: at once).
+    """
+
+    def __init__(self, n: int, dt: float, structure: dict[str, int], error_low: float | None = None,
+                 error_high: float | None = None, settle_error: float | None = None,
+                 settle_speed: float = 1e-6, velocity_error_low: float | None = None,
+                 velocity_error_high: float | None = None, velocity_filter_time: float = 0.5,
+                 slip_low: float | None = None, slip_high: float | None = None, slip_filter_time: float = 0.3,
+                 odometry: np.ndarray | None = None, trip_factor: float | None = None, trip_error: float | None = None,
+                 rise_time: float = 0.0) -> None:
+        self.n, self.dt = int(n), float(dt)
+        self._err, self._vel, self._verr = authority_signals(structure)
+        self._preview = preview_signals(structure)
+        if (velocity_error_low is None) != (velocity_error_high is None):
+            raise ValueError("authority: velocity_error_low and velocity_error_high go together")
+        self.velocity_error_low = None if velocity_error_low is None else \
+            _positive("velocity_error_low", velocity_error_low, allow_zero=True)
+        self.velocity_error_high = None if velocity_error_high is None else \
+            _positive("velocity_error_high", velocity_error_high)
+        if self.velocity_error_low is not None and not self.velocity_error_low < self.velocity_error_high:
+            raise ValueError(f"authority: velocity_error_low ({velocity_error_low}) must be below "
+                             f"velocity_error_high ({velocity_error_high})")
+        self.velocity_filter_time = _positive("velocity_filter_time", velocity_filter_time)
+        self.velocity_error = np.zeros(self.n)
+        if (slip_low is None) != (slip_high is None):
+            raise ValueError("authority: slip_low and slip_high go together")
+        self.slip_low = None if slip_low is None else _positive("slip_low", slip_low, allow_zero=True)
+        self.slip_high = None if slip_high is None else _positive("slip_high", slip_high)
+        if self.slip_low is not None:
+            if not self.slip_low < self.slip_high:
+                raise ValueError(f"authority: slip_low ({slip_low}) must be below slip_high ({slip_high})")
+            if odometry is None or np.shape(odometry) != (4, 3):
+                raise ValueError("authority: the slip ramp needs the wheels' odometry matrix (4, 3)")
+            self._wheels, self._twist = slip_signals(structure)
+            self._odometry = np.asarray(odometry, dtype=float)
+        self.slip_filter_time = _positive("slip_filter_time", slip_filter_time)
+        self._slip = np.zeros((self.n, 2))
+        self._filtering = np.zeros(self.n, dtype=bool)
+        if (error_low is None) != (error_high is None):
+            raise ValueError("authority: error_low and error_high go together (the error ramp)")
+        self.error_low = None if error_low is None else _positive("error_low", error_low, allow_zero=True)
+        self.error_high = None if error_high is None else _positive("error_high", error_high)
+        if self.error_low is not None and not self.error_low < self.error_high:
+            raise ValueError(f"authority: error_low ({error_low}) must be below error_high ({error_high})")
+        self.settle_error = None if settle_error is None else _positive("settle_error", settle_error)
+        self.settle_speed = _positive("settle_speed", settle_speed)
+        if trip_factor is not None:
+            trip_factor = _positive("trip_factor", trip_factor, allow_zero=True)
+            if trip_factor >= 1:
+                raise ValueError(f"authority.trip_factor must be below 1, got {trip_factor}")
+            if self.error_high is None:
+                raise ValueError("authority.trip_factor needs the error ramp (error_low, error_high)")
+        self.trip_factor = trip_factor
+        if trip_error is not None and trip_factor is None:
+            raise ValueError("authority.trip_error needs trip_factor")
+        self.trip_error = (self.error_high if trip_error is None else _positive("trip_error", trip_error)) \
+            if trip_factor is not None else None
+        self._armed = np.zeros(self.n, dtype=bool)
+        self.rise_time = _positive("rise_time", rise_time, allow_zero=True)
+        self.g = np.zeros(self.n)
+        self.ceiling = np.ones(self.n)
+        self.trips = np.zeros(self.n, dtype=int)
+        self._tracked = np.zeros(self.n, dtype=bool)
+
+    @property
+    def slip(self) -> np.ndarray:
+        """The filtered slip speed s̄ (N,), m/s."""
+        return np.linalg.norm(self._slip, axis=1)
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any] | None, n: int, dt: float, structure: dict[str, int],
+                     odometry: np.ndarray | None = None) -> ResidualAuthority | None:
+        """``wrapper_kwargs.authority`` as an authority (None: none), with errors that name the option."""
+        if options is None:
+            return None
+        if not isinstance(options, dict):
+            raise ValueError(f"authority must be a mapping of {', '.join(AUTHORITY_KEYS)}; got {options!r}")
+        bad = sorted(set(options) - set(AUTHORITY_KEYS))
+        if bad:
+            raise ValueError(f"unknown authority option(s) {bad}; valid: {', '.join(AUTHORITY_KEYS)}")
+        return cls(n, dt, structure, odometry=odometry, **options)
+
+    def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
+        """New episodes in ``rows``: authority 0 (it ramps in), ceiling 1, no trips."""
+        self.g[rows], self.ceiling[rows], self.trips[rows], self._tracked[rows] = 0.0, 1.0, 0, False
+        self._armed[rows] = False
+        self.velocity_error[rows], self._filtering[rows] = 0.0, False
+        self._slip[rows] = 0.0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The authority (N,) for observations (N, n_obs); advances the state by one control step."""
+        obs = np.atleast_2d(obs)
+        e = np.linalg.norm(np.nan_to_num(obs[:, self._err], nan=np.inf), axis=1)
+        g = np.minimum(self.ceiling, self.g + (self.dt / self.rise_time if self.rise_time > 0 else 1.0))
+        if self.error_high is not None:
+            ramp = np.clip((self.error_high - e) / (self.error_high - self.error_low), 0.0, 1.0)
+            if self.trip_factor is not None:
+                trip = (e >= self.trip_error) & (self.g >= 0.5) & self._armed
+                self.ceiling[trip] *= self.trip_factor
+                self.trips += trip
+                self._armed = (self._armed & ~trip) | (e <= 0.5 * self.trip_error)
+                g = np.minimum(g, self.ceiling)
+            g = np.minimum(g, ramp)
+        self._tracked |= e <= (self.error_low if self.error_low is not None else np.inf)
+        if self.velocity_error_high is not None:
+            v = np.linalg.norm(np.nan_to_num(obs[:, self._verr], nan=np.inf), axis=1)
+            first = self._tracked & ~self._filtering  # the filter starts once the robot tracks
+            self.velocity_error[first] = v[first]
+            self._filtering |= self._tracked
+            k = min(1.0, self.dt / self.velocity_filter_time)
+            self.velocity_error = np.where(self._filtering, self.velocity_error + k * (v - self.velocity_error), 0.0)
+            g = np.minimum(g, np.clip((self.velocity_error_high - self.velocity_error)
+                                      / (self.velocity_error_high - self.velocity_error_low), 0.0, 1.0))
+        if self.slip_high is not None:
+            d = np.nan_to_num(obs[:, self._wheels] @ self._odometry - obs[:, self._twist], nan=np.inf)[:, :2]
+            self._slip += min(1.0, self.dt / self.slip_filter_time) * (d - self._slip)
+            g = np.minimum(g, np.clip((self.slip_high - self.slip) / (self.slip_high - self.slip_low), 0.0, 1.0))
+        if self.settle_error is not None:
+            at_rest = np.linalg.norm(obs[:, self._vel], axis=1) < self.settle_speed
+            if self._preview is not None:  # p_d(t + h) − p_d(t) = (p − p_d(t)) − (p − p_d(t + h))
+                now, ahead = self._preview
+                at_rest &= np.linalg.norm(obs[:, now] - obs[:, ahead], axis=1) < PREVIEW_REST
+            g = np.where(at_rest, np.minimum(g, e / self.settle_error), g)
+        self.g = np.clip(g, 0.0, 1.0)
+        return self.g.copy()
