@@ -75,6 +75,7 @@ def rollout(env_id: str, seconds: float) -> tuple[np.ndarray, list[np.ndarray], 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    shipped = shipped_policies()  # a bad line in baselines/pretrained/README.md fails now, not after the rollouts
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
@@ -105,7 +106,6 @@ def main(argv: list[str] | None = None) -> int:
 
     # --- 2. baseline against the shipped residual policies -------------------------------------
     summary = ["# omni_gym: baseline against learned residual policies\n"]
-    shipped = shipped_policies()
     for env_id in omni_gym.ENV_IDS:
         policies = ["baseline"]
         if env_id in shipped:

@@ -62,12 +62,15 @@ PHASES = {"omni_gym/YoubotBaseTracking-v0": ("start", "lemniscate", "return", "c
 """The phases of each task, in order (:func:`phase_labels`)."""
 
 
-def phase_labels(env_id: str, t: np.ndarray, stage: np.ndarray, skip: float) -> np.ndarray:
+def phase_labels(env_id: str, t: np.ndarray, stage: np.ndarray, skip: float,
+                 regulation_end: float | None = None) -> np.ndarray:
     """The phase of every step of an episode, from its times and the task's ``info["stage"]``.
 
     Vehicle: stage 1, 2, 3 are ``lemniscate``, ``return`` (regulation to the origin) and ``circle``; the
     first ``skip`` seconds are ``start`` (the catch-up transient). Whole body: stage 1 is ``approach``
-    but for its last ``HOLD_SECONDS``, which are ``hold``; stage 2 is ``tracking``."""
+    but for its last ``HOLD_SECONDS`` before ``regulation_end`` (the task's end of the setpoint stage;
+    None: the last stage-1 step of the episode), which are ``hold``; stage 2 is ``tracking``. An episode
+    that ends early (diverged) has no ``hold`` unless it reached those seconds."""
     if env_id not in PHASES:
         raise ValueError(f"no phases for {env_id!r}; known: {', '.join(PHASES)}")
     stage = np.asarray(stage, dtype=int)
@@ -75,7 +78,8 @@ def phase_labels(env_id: str, t: np.ndarray, stage: np.ndarray, skip: float) -> 
         labels = np.where(stage == 1, "approach", "tracking").astype(object)
         one = stage == 1
         if one.any():
-            labels[one & (t > t[one].max() - HOLD_SECONDS)] = "hold"
+            end = t[one].max() if regulation_end is None else regulation_end
+            labels[one & (t > end - HOLD_SECONDS)] = "hold"
         return labels
     labels = np.array(["lemniscate", "return", "circle"], dtype=object)[np.clip(stage, 1, 3) - 1]
     labels[t <= skip] = "start"
@@ -83,12 +87,12 @@ def phase_labels(env_id: str, t: np.ndarray, stage: np.ndarray, skip: float) -> 
 
 
 def episode_metrics(env_id: str, t: np.ndarray, stage: np.ndarray, pos: np.ndarray, ori: np.ndarray,
-                    skip: float) -> dict[str, Any]:
+                    skip: float, regulation_end: float | None = None) -> dict[str, Any]:
     """The error metrics of one episode from its per-step traces (see the module docstring)."""
     after = t > skip
     if not after.any():
         after[:] = True
-    labels = phase_labels(env_id, t, stage, skip)
+    labels = phase_labels(env_id, t, stage, skip, regulation_end)
     rms, median = {}, {}
     for name in PHASES[env_id]:
         rows = labels == name
@@ -149,8 +153,9 @@ def _load_run_cached(path: str) -> Any:
     """:func:`load_run`, once per policy file and worker process (a job only reads the model); a model
     file written anew (another modification time) loads again."""
     model, norm, folder = run_files(path)
-    stamps = tuple(f.stat().st_mtime_ns if f.is_file() else None for f in (model, norm, folder / "config.yaml"))
-    return _load_run_stamped(path, stamps)
+    stamps = tuple((f.stat().st_mtime_ns, f.stat().st_size, f.stat().st_ino) if f.is_file() else None
+                   for f in (model, norm, folder / "config.yaml"))
+    return _load_run_stamped(str(Path(path).resolve()), stamps)
 
 
 @functools.lru_cache(maxsize=8)
@@ -181,11 +186,12 @@ def run_episode(job: dict[str, Any]) -> dict[str, Any]:
         authority.append(info.get("residual_authority", 1.0))
         if terminated or truncated:
             break
+    regulation_end = getattr(getattr(env.unwrapped, "task", None), "regulation_end", None)  # whole body
     env.close()
     pos, ori = np.asarray(pos), np.asarray(ori)
     return {
         "policy": name, "scenario": scenario, "seed": seed,
-        **episode_metrics(job["env_id"], np.asarray(t), np.asarray(stage), pos, ori, job["skip"]),
+        **episode_metrics(job["env_id"], np.asarray(t), np.asarray(stage), pos, ori, job["skip"], regulation_end),
         "mean_authority": float(np.mean(authority)) if job["path"] is not None else None,
         "effort": float(np.mean(effort)),
         "clipped_fraction": clipped / steps,
@@ -376,8 +382,10 @@ def _phase_cell(rs: list[dict[str, Any]], phase: str) -> str:
     if not vals:
         return "—"
     cell = f"{np.mean(vals):.4g}"
-    if phase == "hold":
-        cell += f" ({np.median([r['phase_median_position_error']['hold'] for r in rs]):.3g})"
+    medians = [r["phase_median_position_error"].get(phase) for r in rs]
+    medians = [m for m in medians if m is not None]
+    if phase == "hold" and medians:
+        cell += f" ({np.median(medians):.3g})"
     return cell
 
 

@@ -91,6 +91,8 @@ def mismatch_at(env_id: str, factor: str, value: float) -> dict[str, Any]:
         raise ValueError(f"unknown factor {factor!r}; valid: {', '.join(FACTORS)}")
     out = dict(load_scenario("delay_noise", env_id))
     payload = load_scenario("payload", env_id)
+    if not math.isfinite(float(value)):
+        raise ValueError(f"factor {factor}: values must be finite; got {value}")
     if factor in INTEGER_FACTORS:
         if float(value) != int(value):
             raise ValueError(f"{factor} takes whole numbers; got {value}")
@@ -188,10 +190,18 @@ def points(args: argparse.Namespace) -> list[tuple[str, float, dict[str, Any]]]:
         out += [(args.factor, float(v), mismatch_at(args.env, args.factor, v)) for v in args.values]
     elif args.values:
         raise ValueError("--values needs --factor")
+    if args.points and not args.preset:
+        raise ValueError("--points is for --preset")
     rng = np.random.default_rng(EVAL_SEED_BASE + args.seed)
     out += [("mix", float(i), draw_mix(args.env, rng)) for i in range(args.mix)]
     if not out:
         raise ValueError("nothing to run: give --factor and --values, --preset or --mix N")
+    seen = set()
+    for factor, value, _ in out:  # the same seeds twice would narrow the intervals falsely
+        if (factor, value) in seen:
+            raise ValueError(f"point {factor} = {value:g} given twice (repeated --values, or --factor "
+                             "overlapping --preset)")
+        seen.add((factor, value))
     return out
 
 
@@ -203,26 +213,44 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
         if args.mix < 0 or args.points < 0:
             raise ValueError("--mix and --points must be ≥ 0")
+        if args.workers < 1:
+            raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
+        if not (math.isfinite(skip) and skip >= 0):
+            raise ValueError(f"--skip must be a finite number of seconds ≥ 0, got {skip}")
         load_scenario("nominal", args.env)  # an unknown env id fails here, by name
         sweep = points(args)
         policies: list[tuple[str, str | None]] = []
         env_kwargs: dict[str, Any] | None = None
         for spec in args.policies:
-            if spec == "baseline":
-                policies.append((spec, None))
-                continue
-            if ":" not in spec:
-                raise ConfigError(f"policy {spec!r}: expected 'baseline' or NAME:PATH")
-            name, path = spec.split(":", 1)
+            name, path = (spec, None) if spec == "baseline" else (spec.split(":", 1) + [None])[:2]
+            if spec != "baseline":
+                if path is None:
+                    raise ConfigError(f"policy {spec!r}: expected 'baseline' or NAME:PATH")
+                if name in ("", "baseline"):
+                    raise ConfigError(f"policy {spec!r}: a learned policy needs a name other than "
+                                      f"{name!r} (the baseline is 'baseline', without a path)")
             if any(name == n for n, _ in policies):
                 raise ConfigError(f"policy name {name!r} given twice")
-            run = load_run(path)
-            if run.config.env_id != args.env:
-                raise ConfigError(f"policy {name}: trained on {run.config.env_id}, not {args.env}")
-            env_kwargs = run.config.env_kwargs if env_kwargs is None else env_kwargs
+            if path is not None:
+                run = load_run(path)
+                if run.config.env_id != args.env:
+                    raise ConfigError(f"policy {name}: trained on {run.config.env_id}, not {args.env}")
+                if env_kwargs is None:
+                    env_kwargs = run.config.env_kwargs
+                elif env_kwargs != run.config.env_kwargs:
+                    print(f"warning: {name} was trained with env kwargs {run.config.env_kwargs}; "
+                          f"the baseline runs with {env_kwargs}", file=sys.stderr)
             policies.append((name, path))
         if env_kwargs is None:
             env_kwargs = json.loads(args.env_kwargs)
+            if not isinstance(env_kwargs, dict):
+                raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+            import gymnasium as gym
+
+            try:
+                gym.make(args.env, **env_kwargs, **sweep[0][2]).close()
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"--env-kwargs: {err}") from None
     except (ConfigError, ValueError, json.JSONDecodeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -278,6 +278,10 @@ class TrainConfig:
             if self.wrapper_kwargs.get("authority") is not None:
                 from omni_gym.safety import ResidualAuthority
 
+                if not self.residual:
+                    raise ConfigError(f"{source}: wrapper_kwargs.authority is for residual runs (residual: true): "
+                                      "without a baseline it would scale the whole action down, not hand over")
+
                 try:
                     ResidualAuthority.from_options(self.wrapper_kwargs["authority"], 1, env.unwrapped.dt,
                                                    env.unwrapped.observation_structure,

@@ -51,6 +51,10 @@ import numpy as np
 
 __all__ = ["AUTHORITY_KEYS", "PREVIEW_REST", "ResidualAuthority", "authority_signals", "preview_signals"]
 
+_LARGE = 1e6
+"""What a non-finite reading counts as in the filters (m, m/s): it closes every ramp, and the filters
+recover from it once the readings are finite again (an infinite one would stay NaN)."""
+
 PREVIEW_REST = 1e-3
 """A previewed reference that moves less than this (m) over the preview horizon counts as at rest."""
 
@@ -122,7 +126,8 @@ class ResidualAuthority:
         error_low, error_high: the error ramp (m); both or neither.
         settle_error: error (m) below which the residual fades while the reference is at rest.
         settle_speed: reference speed (m/s) below which it counts as at rest (default 1e-6).
-        velocity_error_low, velocity_error_high: the velocity-error ramp (m/s); both or neither.
+        velocity_error_low, velocity_error_high: the velocity-error ramp (m/s); both or neither. Its filter
+            starts at the first step with e ≤ error_low (at once without the error ramp).
         velocity_filter_time: its low-pass time constant (s, default 0.5).
         slip_low, slip_high: the slip ramp (m/s); both or neither; needs ``odometry``.
         slip_filter_time: its low-pass time constant (s, default 0.3).
@@ -219,6 +224,17 @@ class ResidualAuthority:
         self.velocity_error[rows], self._filtering[rows] = 0.0, False
         self._slip[rows] = 0.0
 
+    _STATE = ("g", "ceiling", "trips", "_tracked", "_armed", "velocity_error", "_filtering", "_slip")
+
+    def state(self) -> dict[str, np.ndarray]:
+        """A copy of the per-robot state (for :meth:`set_state`)."""
+        return {k: getattr(self, k).copy() for k in self._STATE}
+
+    def set_state(self, state: dict[str, np.ndarray], rows: np.ndarray | slice = slice(None)) -> None:
+        """Put back ``rows`` of a :meth:`state` (a partial reset leaves the other robots as they were)."""
+        for k in self._STATE:
+            getattr(self, k)[rows] = state[k][rows]
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The authority (N,) for observations (N, n_obs); advances the state by one control step."""
         obs = np.atleast_2d(obs)
@@ -235,7 +251,7 @@ class ResidualAuthority:
             g = np.minimum(g, ramp)
         self._tracked |= e <= (self.error_low if self.error_low is not None else np.inf)
         if self.velocity_error_high is not None:
-            v = np.linalg.norm(np.nan_to_num(obs[:, self._verr], nan=np.inf), axis=1)
+            v = np.linalg.norm(np.nan_to_num(obs[:, self._verr], nan=_LARGE, posinf=_LARGE, neginf=-_LARGE), axis=1)
             first = self._tracked & ~self._filtering  # the filter starts once the robot tracks
             self.velocity_error[first] = v[first]
             self._filtering |= self._tracked
@@ -244,7 +260,8 @@ class ResidualAuthority:
             g = np.minimum(g, np.clip((self.velocity_error_high - self.velocity_error)
                                       / (self.velocity_error_high - self.velocity_error_low), 0.0, 1.0))
         if self.slip_high is not None:
-            d = np.nan_to_num(obs[:, self._wheels] @ self._odometry - obs[:, self._twist], nan=np.inf)[:, :2]
+            d = np.nan_to_num(obs[:, self._wheels] @ self._odometry - obs[:, self._twist], nan=_LARGE,
+                              posinf=_LARGE, neginf=-_LARGE)[:, :2]
             self._slip += min(1.0, self.dt / self.slip_filter_time) * (d - self._slip)
             g = np.minimum(g, np.clip((self.slip_high - self.slip) / (self.slip_high - self.slip_low), 0.0, 1.0))
         if self.settle_error is not None:
@@ -253,5 +270,5 @@ class ResidualAuthority:
                 now, ahead = self._preview
                 at_rest &= np.linalg.norm(obs[:, now] - obs[:, ahead], axis=1) < PREVIEW_REST
             g = np.where(at_rest, np.minimum(g, e / self.settle_error), g)
-        self.g = np.clip(g, 0.0, 1.0)
+        self.g = np.nan_to_num(np.clip(g, 0.0, 1.0), nan=0.0)  # a non-finite reading: no residual
         return self.g.copy()

@@ -237,8 +237,8 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
                                                    self.append_baseline_action, self._index)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, env.num_envs)
         self._base_action = np.zeros((env.num_envs, n_act))
-        self._next_step = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP) \
-            == gym.vector.AutoresetMode.NEXT_STEP
+        self._autoreset = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+        self._next_step = self._autoreset == gym.vector.AutoresetMode.NEXT_STEP
         self._restarting = np.zeros(env.num_envs, dtype=bool)
         self.expert = _make_expert(env, expert, self.alpha)
         self._expert_residual = np.zeros((env.num_envs, n_act))
@@ -264,10 +264,17 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
     def reset(self, **kwargs: Any):
         """Reset the vector env; observations carry the baseline's actions when asked."""
         obs, info = self.env.reset(**kwargs)
-        self._restarting = np.zeros(self.num_envs, dtype=bool)
+        mask = (kwargs.get("options") or {}).get("reset_mask")  # a partial reset (autoreset disabled)
+        rows = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        self._restarting[rows] = False
+        saved = None
         if self.authority is not None:
-            self.authority.reset()
+            saved = self.authority.state() if not rows.all() else None
+            self.authority.reset(rows)
         obs = self._augment(obs)
+        if saved is not None:  # the rows that go on keep their authority: no extra step of its filters
+            self.authority.set_state(saved, ~rows)
+            self._g[~rows] = saved["g"][~rows]
         if self.expert is not None:
             info = {**info, "expert_residual": self._expert_residual,
                     "_expert_residual": np.ones(self.num_envs, dtype=bool)}
@@ -288,7 +295,9 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
             info["residual_authority"], info["_residual_authority"] = g, acted.copy()
             # rows whose returned observation starts a new episode: next-step autoreset, the rows restarted
             # now; same-step, the rows that ended now
-            self.authority.reset(self._restarting.copy() if self._next_step else (terminated | truncated))
+            # (autoreset disabled: none; reset(options={"reset_mask": ...}) restarts them)
+            if self._autoreset != gym.vector.AutoresetMode.DISABLED:
+                self.authority.reset(self._restarting.copy() if self._next_step else (terminated | truncated))
         if self.residual_penalty:
             penalty = np.where(acted, -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1], 0.0)
             info["reward_residual"], info["_reward_residual"] = penalty, acted.copy()

@@ -231,3 +231,44 @@ def test_settling_lets_the_residual_act_once_the_preview_sees_the_reference_leav
     assert a(obs)[0] == pytest.approx(0.1)
     obs[0, off["preview_position_error"]] = 0.3  # ... and now it is 0.3 m away: the residual may anticipate
     assert a(obs)[0] == 1.0
+
+
+def test_a_non_finite_reading_closes_the_authority_and_it_recovers():
+    a = ResidualAuthority(1, 0.01, BASE_OBSERVATION_STRUCTURE, error_low=0.05, error_high=0.15,
+                          velocity_error_low=0.1, velocity_error_high=0.2, velocity_filter_time=0.05,
+                          slip_low=0.5, slip_high=1.0, odometry=np.zeros((4, 3)))
+    a(_obs(0.0))
+    assert a(_obs(0.0, velocity_error=np.nan))[0] == 0.0
+    for _ in range(200):
+        g = a(_obs(0.0))
+    assert np.isfinite(a.velocity_error).all() and g[0] == 1.0
+
+
+def test_a_partial_reset_leaves_the_other_rows_authority_alone():
+    opts = {"error_low": 0.05, "error_high": 0.15, "rise_time": 0.04}
+    venv = ResidualVectorWrapper(gym.make_vec(BASE, num_envs=2, vectorization_mode="vector_entry_point",
+                                              autoreset_mode=gym.vector.AutoresetMode.DISABLED,
+                                              episode_duration=5.0), alpha=0.1, authority=opts)
+    venv.reset(seed=[1, 2])
+    for _ in range(250):  # past the start transient: both rows track, full authority
+        venv.step(np.zeros((2, 3)))
+    before = venv.authority.state()
+    assert (before["g"] == 1.0).all()
+    venv.reset(options={"reset_mask": np.array([True, False])})
+    assert venv.authority.g.tolist()[1] == 1.0 and venv.authority.g[0] < 1.0
+    assert venv.authority.velocity_error[1] == before["velocity_error"][1]
+
+
+@pytest.mark.parametrize("argv, pattern", [
+    (["--policies", "baseline", "baseline", "--factor", "motor_strength", "--values", "1"], "given twice"),
+    (["--policies", f"baseline:{PRETRAINED / 'base_residual_ppo_errors'}", "--factor", "motor_strength",
+      "--values", "1"], "needs a name other than 'baseline'"),
+    (["--factor", "action_delay", "--values", "inf"], "values must be finite"),
+    (["--factor", "floor_friction", "--values", "0.5", "0.5"], "given twice"),
+    (["--points", "2", "--factor", "floor_friction", "--values", "0.5"], "--points is for --preset"),
+    (["--factor", "floor_friction", "--values", "0.5", "--env-kwargs", "[1]"], "JSON object"),
+    (["--factor", "floor_friction", "--values", "0.5", "--env-kwargs", '{"wheel_modl": "ideal"}'], "env-kwargs"),
+])
+def test_robustness_bad_arguments(tmp_path, capsys, argv, pattern):
+    assert robustness.main(["--env", BASE, "--out", str(tmp_path), *argv]) == 2
+    assert pattern in capsys.readouterr().err
