@@ -23,6 +23,11 @@ def test_demo_evaluates_every_shipped_policy(tmp_path):
     summary = (out / "summary.md").read_text()
     for env_id in omni_gym.ENV_IDS:
         assert env_id in summary
-    rows = [line for line in summary.splitlines() if line.startswith("| nominal | residual |")]
+    rows = [line for line in summary.splitlines() if line.startswith("| nominal | residual | 1 |")]  # 1 episode
     assert len(rows) == len(omni_gym.ENV_IDS), summary
+    phase_rows = [line for line in summary.splitlines() if line.startswith("| nominal | residual |")]
+    assert len(phase_rows) == 2 * len(omni_gym.ENV_IDS), summary  # the metrics and the per-phase tables
+    # the short robustness sweep: every factor at nominal and at its preset end, for each env
+    assert summary.count("robustness (nominal and preset end of each factor)") == len(omni_gym.ENV_IDS)
+    assert summary.count("| floor_friction | 0.2 |") == len(omni_gym.ENV_IDS), summary
     assert (out / "rollout.png").stat().st_size > 10_000
