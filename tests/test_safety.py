@@ -171,9 +171,9 @@ def test_mismatch_at_keeps_the_sensing_unless_it_is_the_factor():
 
 def test_the_authority_keeps_the_vehicle_residual_on_a_slippery_floor():
     """Physics, not formulas: on a floor of friction 0.3 (the training floor went down to 0.5) the
-    residual as trained loses the path, and the shipped one with its authority stays near the paper's
-    controller on the same seed (1.21× on this seed: a slip excursion at t ≈ 15 s that the ramp, open
-    below 6 cm, lets through; the README's robustness table has the mean over seeds)."""
+    residual as trained loses the path (45× the baseline's RMS error on this seed), and the shipped one,
+    whose authority closes as the wheels slip, is within the issue's 1.1× of the paper's controller
+    (0.91× measured) with the residual acting about half the time."""
     job = {"scenario": "fr0.3", "mismatch": robustness.mismatch_at(BASE, "floor_friction", 0.3),
            "seed": 1_000_300, "env_id": BASE, "skip": 2.0, "expert": None,
            "env_kwargs": load_run(PRETRAINED / "base_residual_ppo_errors").config.env_kwargs}
@@ -181,7 +181,7 @@ def test_the_authority_keeps_the_vehicle_residual_on_a_slippery_floor():
     raw = run_episode({**job, "policy": "raw", "path": PRETRAINED / "base_residual_ppo_errors"})
     safe = run_episode({**job, "policy": "safe", "path": shipped_policies()[BASE]})
     assert raw["rms_position_error"] > 3 * base
-    assert safe["rms_position_error"] < 1.3 * base
+    assert safe["rms_position_error"] < 1.1 * base
     assert safe["mean_authority"] < 1.0
 
 
