@@ -49,7 +49,7 @@ wrapper_kwargs:
   - preview_position_error_base
   - preview_orientation_error_base
   authority:
-    settle_error: 0.05
+    settle_error: 0.02
     settle_speed: 0.001
 initial_std: 0.1
 fixed_std: true
