@@ -129,6 +129,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def load_learned(name: str, path: str, env_id: str,
+                 env_kwargs: dict[str, Any] | None) -> tuple[Any, dict[str, Any]]:
+    """Load a learned policy before any episode runs (a bad model file fails early, by name) and check it
+    was trained on ``env_id``. Returns the run and the env kwargs every policy meets: the first learned
+    policy's (``env_kwargs`` None), with a warning when this one was trained with others."""
+    run = load_run(path)
+    if run.config.env_id != env_id:
+        raise ConfigError(f"policy {name}: trained on {run.config.env_id}, not {env_id}")
+    if env_kwargs is None:
+        return run, run.config.env_kwargs
+    if env_kwargs != run.config.env_kwargs:
+        print(f"warning: {name} was trained with env kwargs {run.config.env_kwargs}; "
+              f"the baseline runs with {env_kwargs}", file=sys.stderr)
+    return run, env_kwargs
+
+
 def policy_env(job: dict[str, Any], render_mode: str | None = None) -> tuple[Any, Any]:
     """The env stack and the act(obs) of a job's policy. The baseline is the residual wrapper with α = 0
     in the same stack; the expert (``job["expert"]``) is that wrapper with the expert as its baseline."""
@@ -240,14 +256,7 @@ def main(argv: list[str] | None = None) -> int:
             if ":" not in spec:
                 raise ConfigError(f"policy {spec!r}: expected 'baseline', 'expert' or NAME:PATH")
             name, path = spec.split(":", 1)
-            run = load_run(path)  # fail early, with a clear message, on a bad model file
-            if run.config.env_id != args.env:
-                raise ConfigError(f"policy {name}: trained on {run.config.env_id}, not {args.env}")
-            if env_kwargs is None:
-                env_kwargs = run.config.env_kwargs
-            elif env_kwargs != run.config.env_kwargs:
-                print(f"warning: {name} was trained with env kwargs {run.config.env_kwargs}; "
-                      f"the baseline runs with {env_kwargs}", file=sys.stderr)
+            run, env_kwargs = load_learned(name, path, args.env, env_kwargs)
             policies.append((name, path))
             if expert is None:
                 expert = run.config.wrapper_kwargs.get("expert")

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from baselines.common import EVAL_SEED_BASE, load_run, write_json
-from baselines.evaluate import mean_ci, run_episode, versus_baseline
+from baselines.evaluate import load_learned, mean_ci, run_episode, versus_baseline
 from omni_gym.config import ConfigError, load_scenario
 from omni_gym.envs.mismatch import Mismatch
 
@@ -232,14 +232,7 @@ def main(argv: list[str] | None = None) -> int:
             if any(name == n for n, _ in policies):
                 raise ConfigError(f"policy name {name!r} given twice")
             if path is not None:
-                run = load_run(path)
-                if run.config.env_id != args.env:
-                    raise ConfigError(f"policy {name}: trained on {run.config.env_id}, not {args.env}")
-                if env_kwargs is None:
-                    env_kwargs = run.config.env_kwargs
-                elif env_kwargs != run.config.env_kwargs:
-                    print(f"warning: {name} was trained with env kwargs {run.config.env_kwargs}; "
-                          f"the baseline runs with {env_kwargs}", file=sys.stderr)
+                _, env_kwargs = load_learned(name, path, args.env, env_kwargs)
             policies.append((name, path))
         if env_kwargs is None:
             env_kwargs = json.loads(args.env_kwargs)

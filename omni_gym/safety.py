@@ -64,12 +64,15 @@ AUTHORITY_KEYS = ("error_low", "error_high", "settle_error", "settle_speed", "ve
 """The options of :class:`ResidualAuthority` (a mapping of these is ``wrapper_kwargs.authority``)."""
 
 
+def _starts(structure: dict[str, int]) -> dict[str, int]:
+    """Where each named entry of an observation starts."""
+    offsets = np.cumsum([0, *structure.values()])
+    return {name: int(k) for name, k in zip(structure, offsets[:-1], strict=True)}
+
+
 def slip_signals(structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
     """Indices of the wheel speeds (FL, FR, RL, RR) and of the base's body twist (vx, vy, ωz)."""
-    starts, k = {}, 0
-    for name, size in structure.items():
-        starts[name] = k
-        k += size
+    starts = _starts(structure)
     if "wheel_velocities" not in starts or "base_twist" not in starts:
         raise ValueError(f"no wheel_velocities and base_twist in the observation structure {list(structure)}: "
                          "the slip ramp needs both")
@@ -80,10 +83,7 @@ def slip_signals(structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
 def preview_signals(structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray] | None:
     """Indices of the position error now and against the previewed reference (the whole body's
     ``position_error`` and ``preview_position_error``), or None without a preview."""
-    starts, k = {}, 0
-    for name, size in structure.items():
-        starts[name] = k
-        k += size
+    starts = _starts(structure)
     if "preview_position_error" not in starts or "position_error" not in starts:
         return None
     return np.arange(starts["position_error"], starts["position_error"] + 3), \
@@ -95,10 +95,7 @@ def authority_signals(structure: dict[str, int]) -> tuple[np.ndarray, np.ndarray
     omni_gym observation: the x, y parts of the vehicle's ``pose_error``, ``reference_velocity`` and
     ``velocity_error``; the linear parts of the whole body's ``position_error``, ``reference_velocity``
     and ``velocity_error``."""
-    starts, k = {}, 0
-    for name, size in structure.items():
-        starts[name] = k
-        k += size
+    starts = _starts(structure)
     n = 3 if "position_error" in starts else 2  # whole body: p − p_d (3); vehicle: (x, y) of (x, y, ψ)
     err = "position_error" if n == 3 else "pose_error"
     if err in starts and "reference_velocity" in starts and "velocity_error" in starts:
