@@ -96,13 +96,14 @@ def time_native_and_raw(env_id: str, wheel_model: str, n: int, threads: int, arg
     venv.reset(seed=0)
     state0 = u.batch.state.copy()
     k = max(3, int(args.min_time * native / n))
-    ctrls = np.empty((k, *u._ctrl.shape))
+    ctrls = np.empty((k, *u.core.physics.ctrl.shape))
     for i in range(k):
         venv.step(action)
-        ctrls[i] = u._ctrl
+        ctrls[i] = u.core.physics.ctrl
     raw_batch = mujoco.batch.Batch(u.model, n, nthread=threads, persistent=True)
     raw_ctrl = raw_batch.bind("ctrl")
-    frame_skip, stage = u.env.frame_skip, u._step_stage
+    frame_skip = u.frame_skip
+    stage = int(mujoco.mjtStage.mjSTAGE_VEL if u.core.kinematics else mujoco.mjtStage.mjSTAGE_NONE)
     best = 0.0
     for _ in range(args.repeats):
         raw_batch.reset()

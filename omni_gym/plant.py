@@ -23,7 +23,7 @@ from omni_gym.mapping import ForceMapping, mecanum_wheels
 from omni_gym.robot.mjcf import WHEEL_MODELS, WHEEL_NAMES, build_mjcf
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["PAYLOAD_LOCATIONS", "YoubotPlant", "youbot_force_mapping", "wheel_inertia_armature"]
+__all__ = ["PAYLOAD_LOCATIONS", "YoubotPlant", "payload_inertia", "youbot_force_mapping", "wheel_inertia_armature"]
 
 PAYLOAD_LOCATIONS = ("base", "ee")
 
@@ -49,6 +49,11 @@ def wheel_inertia_armature(mapping: ForceMapping, spin_inertia: float) -> np.nda
             and math.isclose(M_w[0, 0], M_w[1, 1], rel_tol=1e-9)):
         raise ValueError(f"wheel spin inertia I_w·J_b·J_bᵀ is not diagonal and isotropic:\n{M_w}")
     return np.diag(M_w).copy()
+
+
+def payload_inertia(mass: float) -> float:
+    """Principal inertia (kg·m²) of the payload of ``mass`` (kg): a 5 cm solid sphere, 0.4·m·r²."""
+    return 0.4 * mass * 0.05**2
 
 
 class YoubotPlant:
@@ -90,28 +95,28 @@ class YoubotPlant:
         self.arm_torque_limits = params.arm.torque_limits[: self.n_arm].copy()
 
         if self.ideal:
-            self._base_qpos = m.joint("base_x").qposadr[0]
-            self._base_dof = m.joint("base_x").dofadr[0]
-            self._wrench_act = np.array([m.actuator(f"base_{n}").id for n in ("fx", "fy", "mz")])
-            self._wheel_act = None
-            self._wheel_dof = None
+            self.base_qpos = m.joint("base_x").qposadr[0]
+            self.base_dof = m.joint("base_x").dofadr[0]
+            self.wrench_act = np.array([m.actuator(f"base_{n}").id for n in ("fx", "fy", "mz")])
+            self.wheel_act = None
+            self.wheel_dof = None
             self._wheel_damping = params.base.wheel_damping
             self._wheel_coulomb = 0.0
-            self._roller_geoms = np.zeros(0, dtype=int)
+            self.roller_geoms = np.zeros(0, dtype=int)
         else:
-            self._base_qpos = m.joint("base").qposadr[0]
-            self._base_dof = m.joint("base").dofadr[0]
-            self._wheel_act = np.array([m.actuator(f"wheel_{n}").id for n in WHEEL_NAMES])
-            self._wheel_dof = np.array([m.joint(f"wheel_{n}").dofadr[0] for n in WHEEL_NAMES])
-            self._wheel_qpos = np.array([m.joint(f"wheel_{n}").qposadr[0] for n in WHEEL_NAMES])
-            self._roller_geoms = np.array([m.body(f"roller_{n}_{k}").geomadr[0] for n in WHEEL_NAMES
+            self.base_qpos = m.joint("base").qposadr[0]
+            self.base_dof = m.joint("base").dofadr[0]
+            self.wheel_act = np.array([m.actuator(f"wheel_{n}").id for n in WHEEL_NAMES])
+            self.wheel_dof = np.array([m.joint(f"wheel_{n}").dofadr[0] for n in WHEEL_NAMES])
+            self.wheel_qpos = np.array([m.joint(f"wheel_{n}").qposadr[0] for n in WHEEL_NAMES])
+            self.roller_geoms = np.array([m.body(f"roller_{n}_{k}").geomadr[0] for n in WHEEL_NAMES
                                            for k in range(params.contact.n_rollers)])
         if self.n_arm:
             names = [j.name for j in params.arm.joints]
-            self._arm_qpos = np.array([m.joint(n).qposadr[0] for n in names])
-            self._arm_dof = np.array([m.joint(n).dofadr[0] for n in names])
-            self._arm_act = np.array([m.actuator(n).id for n in names])
-        self._ee_site = m.site("ee").id
+            self.arm_qpos = np.array([m.joint(n).qposadr[0] for n in names])
+            self.arm_dof = np.array([m.joint(n).dofadr[0] for n in names])
+            self.arm_act = np.array([m.actuator(n).id for n in names])
+        self.ee_site = m.site("ee").id
         self._jac = np.zeros((6, m.nv))
         self._healthy = True
         self._warnings = self.data.warning.number  # a live view of MuJoCo's warning counters
@@ -130,16 +135,16 @@ class YoubotPlant:
         d = self.data
         mujoco.mj_resetData(self.model, d)
         if self.n_arm:
-            d.qpos[self._arm_qpos] = self.params.arm.home_q
+            d.qpos[self.arm_qpos] = self.params.arm.home_q
         n = int(round(_SETTLE_TIME / self.model.opt.timestep))
         for _ in range(n):
             if self.n_arm:  # hold the arm still while the base settles
-                d.qpos[self._arm_qpos] = self.params.arm.home_q
-                d.qvel[self._arm_dof] = 0.0
+                d.qpos[self.arm_qpos] = self.params.arm.home_q
+                d.qvel[self.arm_dof] = 0.0
             mujoco.mj_step(self.model, d)
         d.qvel[:] = 0.0
         d.qacc_warmstart[:] = 0.0
-        d.qpos[self._base_qpos: self._base_qpos + 2] = 0.0  # recentre the (µm) settling drift
+        d.qpos[self.base_qpos: self.base_qpos + 2] = 0.0  # recentre the (µm) settling drift
         d.time = 0.0
 
     @property
@@ -162,14 +167,14 @@ class YoubotPlant:
         at ``arm_q`` (default: home)."""
         qpos = self._qpos_home.copy()
         x, y, yaw = (float(v) for v in base_pose)
-        a = self._base_qpos
+        a = self.base_qpos
         if self.ideal:
             qpos[a: a + 3] = (x, y, yaw)
         else:
             qpos[a: a + 2] = (x, y)
             qpos[a + 3: a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         if self.n_arm:
-            qpos[self._arm_qpos] = self.params.arm.home_q if arm_q is None else arm_q
+            qpos[self.arm_qpos] = self.params.arm.home_q if arm_q is None else arm_q
         return qpos
 
     # ------------------------------------------------------------------ model mismatch
@@ -191,7 +196,7 @@ class YoubotPlant:
             return
         m.body_mass[body] = mass
         m.body_ipos[body] = offset
-        m.body_inertia[body] = 0.4 * mass * 0.05**2  # a 5 cm solid sphere
+        m.body_inertia[body] = payload_inertia(mass)
         mujoco.mj_setConst(m, self.data)
 
     def set_contact_friction(self, mu: float) -> None:
@@ -200,7 +205,7 @@ class YoubotPlant:
             raise ValueError(f"friction must be finite and ≥ 0, got {mu}")
         m = self.model
         m.geom_friction[m.geom("floor").id, 0] = mu
-        m.geom_friction[self._roller_geoms, 0] = mu
+        m.geom_friction[self.roller_geoms, 0] = mu
 
     def set_wheel_friction(self, coulomb: float = 0.0, viscous: float = 0.0) -> None:
         """Gearbox friction at each wheel: Coulomb (N·m) and viscous (N·m·s/rad)."""
@@ -209,8 +214,8 @@ class YoubotPlant:
         if self.ideal:
             self._wheel_coulomb, self._wheel_damping = float(coulomb), float(viscous)
         else:
-            self.model.dof_frictionloss[self._wheel_dof] = coulomb
-            self.model.dof_damping[self._wheel_dof] = viscous
+            self.model.dof_frictionloss[self.wheel_dof] = coulomb
+            self.model.dof_damping[self.wheel_dof] = viscous
 
     def set_motor_strength(self, wheels: Sequence[float] | float = 1.0, arm: Sequence[float] | float = 1.0) -> None:
         """Scale the torque each motor actually delivers (1 = nominal): weak or strong motors."""
@@ -260,12 +265,12 @@ class YoubotPlant:
                 # Coulomb smoothed over ±0.01 rad/s so that it does not chatter at rest
                 w = self.wheel_speeds()
                 tau = tau - self._wheel_damping * w - self._wheel_coulomb * np.tanh(w / 0.01)
-            d.ctrl[self._wrench_act] = self.mapping.J_b @ tau
+            d.ctrl[self.wrench_act] = self.mapping.J_b @ tau
         else:
-            d.ctrl[self._wheel_act] = tau
+            d.ctrl[self.wheel_act] = tau
         if self.n_arm and arm_torques is not None:
             lim = self.arm_torque_limits
-            d.ctrl[self._arm_act] = np.minimum(np.maximum(np.asarray(arm_torques) * self._arm_strength, -lim), lim)
+            d.ctrl[self.arm_act] = np.minimum(np.maximum(np.asarray(arm_torques) * self._arm_strength, -lim), lim)
 
     def step(self, n: int = 1) -> bool:
         """Advance ``n`` physics steps with the current command. Returns False if the state diverged.
@@ -294,7 +299,7 @@ class YoubotPlant:
     # ------------------------------------------------------------------ state
     def planar_state(self) -> tuple[float, float, float, float, float, float]:
         """(x, y, ψ, ẋ, ẏ, ψ̇) of base_link: world frame, ψ in (−π, π], as Python floats."""
-        a, b = self._base_qpos, self._base_dof
+        a, b = self.base_qpos, self.base_dof
         if self.ideal:
             x, y, yaw = self.data.qpos[a: a + 3].tolist()
             vx, vy, wz = self.data.qvel[b: b + 3].tolist()
@@ -308,7 +313,7 @@ class YoubotPlant:
 
     def planar_states(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """:meth:`planar_state` of many states at once: ``qpos`` (N, nq), ``qvel`` (N, nv) → (N, 6)."""
-        a, b = self._base_qpos, self._base_dof
+        a, b = self.base_qpos, self.base_dof
         out = np.empty((qpos.shape[0], 6))
         if self.ideal:
             out[:, :3] = qpos[:, a: a + 3]
@@ -354,33 +359,33 @@ class YoubotPlant:
         """Wheel angular velocities (rad/s, FL, FR, RL, RR); ideal model: J_bᵀ·ν."""
         if self.ideal:
             return self.mapping.wheel_speeds(self.base_twist())
-        return self.data.qvel[self._wheel_dof]
+        return self.data.qvel[self.wheel_dof]
 
     def wheel_positions(self) -> np.ndarray:
         """Wheel angles (rad). Rollers model only: the ideal model has no wheel joints."""
         if self.ideal:
             raise AttributeError("the ideal wheel model has no wheel joints (its wheels are visuals)")
-        return self.data.qpos[self._wheel_qpos]
+        return self.data.qpos[self.wheel_qpos]
 
     def arm_q(self) -> np.ndarray:
         """Arm joint angles, zero-at-candle (rad)."""
-        return self.data.qpos[self._arm_qpos].copy() if self.n_arm else np.zeros(0)
+        return self.data.qpos[self.arm_qpos].copy() if self.n_arm else np.zeros(0)
 
     def arm_qd(self) -> np.ndarray:
         """Arm joint velocities (rad/s)."""
-        return self.data.qvel[self._arm_dof].copy() if self.n_arm else np.zeros(0)
+        return self.data.qvel[self.arm_dof].copy() if self.n_arm else np.zeros(0)
 
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position (m) and quaternion (w, x, y, z) in the world frame."""
         d = self.data
         quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, d.site_xmat[self._ee_site])
-        return d.site_xpos[self._ee_site].copy(), quat
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self.ee_site])
+        return d.site_xpos[self.ee_site].copy(), quat
 
     def ee_velocity(self) -> np.ndarray:
         """End-effector linear and angular velocity (world frame, 6)."""
         jac = self._jac
-        mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], self._ee_site)
+        mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], self.ee_site)
         return jac @ self.data.qvel
 
     def applied_wheel_torques(self) -> np.ndarray:

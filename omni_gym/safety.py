@@ -18,7 +18,10 @@ The rule, per robot and control step (each part optional):
    ``PREVIEW_REST`` = 1 mm over the preview horizon), g_s = min(1, e/settle_error): near a setpoint the
    residual fades out and the computed-torque law, which holds the nominal robot's setpoint to a
    fraction of a millimetre, does the holding; as soon as the preview sees the reference leave, the
-   residual may act again (a residual trained on the preview starts the robot early).
+   residual may act again (a residual trained on the preview starts the robot early). Once the error
+   has come down to ``SETTLE_LATCH`` · settle_error at rest, g_s = 0 until the reference moves: the
+   latch keeps observation noise, which alone keeps e near the noise level, from re-opening the
+   residual at the setpoint (with 2 mm noise and no latch, the hold median was 2.3 mm against 0.5 mm).
 3. **Velocity-error ramp** (``velocity_error_low`` < ``velocity_error_high``, m/s, over
    ``velocity_filter_time`` s): the same ramp on v̄, the magnitude of the linear velocity error
    ‖ṗ − ṗ_d‖ low-pass filtered (first order, time constant ``velocity_filter_time``) from the first step
@@ -49,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["AUTHORITY_KEYS", "PREVIEW_REST", "ResidualAuthority", "authority_signals", "preview_signals"]
+__all__ = ["AUTHORITY_KEYS", "PREVIEW_REST", "SETTLE_LATCH", "ResidualAuthority", "authority_signals", "preview_signals"]
 
 _LARGE = 1e6
 """What a non-finite reading counts as in the filters (m, m/s): it closes every ramp, and the filters
@@ -57,6 +60,9 @@ recover from it once the readings are finite again (an infinite one would stay N
 
 PREVIEW_REST = 1e-3
 """A previewed reference that moves less than this (m) over the preview horizon counts as at rest."""
+
+SETTLE_LATCH = 0.25
+"""Share of ``settle_error`` at which the settling latches (the residual stays off until the reference moves)."""
 
 AUTHORITY_KEYS = ("error_low", "error_high", "settle_error", "settle_speed", "velocity_error_low",
                   "velocity_error_high", "velocity_filter_time", "slip_low", "slip_high", "slip_filter_time",
@@ -195,6 +201,7 @@ class ResidualAuthority:
         self.ceiling = np.ones(self.n)
         self.trips = np.zeros(self.n, dtype=int)
         self._tracked = np.zeros(self.n, dtype=bool)
+        self._settled = np.zeros(self.n, dtype=bool)
 
     @property
     def slip(self) -> np.ndarray:
@@ -219,9 +226,9 @@ class ResidualAuthority:
         self.g[rows], self.ceiling[rows], self.trips[rows], self._tracked[rows] = 0.0, 1.0, 0, False
         self._armed[rows] = False
         self.velocity_error[rows], self._filtering[rows] = 0.0, False
-        self._slip[rows] = 0.0
+        self._slip[rows], self._settled[rows] = 0.0, False
 
-    _STATE = ("g", "ceiling", "trips", "_tracked", "_armed", "velocity_error", "_filtering", "_slip")
+    _STATE = ("g", "ceiling", "trips", "_tracked", "_armed", "velocity_error", "_filtering", "_slip", "_settled")
 
     def state(self) -> dict[str, np.ndarray]:
         """A copy of the per-robot state (for :meth:`set_state`)."""
@@ -266,6 +273,7 @@ class ResidualAuthority:
             if self._preview is not None:  # p_d(t + h) − p_d(t) = (p − p_d(t)) − (p − p_d(t + h))
                 now, ahead = self._preview
                 at_rest &= np.linalg.norm(obs[:, now] - obs[:, ahead], axis=1) < PREVIEW_REST
-            g = np.where(at_rest, np.minimum(g, e / self.settle_error), g)
+            self._settled = at_rest & (self._settled | (e <= SETTLE_LATCH * self.settle_error))
+            g = np.where(at_rest, np.minimum(g, np.where(self._settled, 0.0, e / self.settle_error)), g)
         self.g = np.nan_to_num(np.clip(g, 0.0, 1.0), nan=0.0)  # a non-finite reading: no residual
         return self.g.copy()

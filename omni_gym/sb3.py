@@ -113,15 +113,16 @@ class SB3VecEnv(VecEnv):
         frames = self.venv.render()
         return [None] * self.num_envs if frames is None else list(frames)
 
-    # every sub-env is built from the same arguments: attributes come from the vector env's template
+    # every sub-env is built from the same arguments: its attributes are the batched env's
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        """An attribute of the template env, once per requested sub-env."""
-        template = getattr(self.venv.unwrapped, "env", self.venv.unwrapped)
-        return [getattr(template, attr_name) for _ in self._get_indices(indices)]
+        """An attribute of the batched env (its core's), once per requested sub-env."""
+        value = getattr(self.venv.unwrapped, attr_name)
+        return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        """Not supported: the sub-envs share one template."""
-        raise NotImplementedError("the batched env's sub-environments share one template: set_attr is not supported")
+        """Not supported: the sub-envs share one set of arguments."""
+        raise NotImplementedError("the batched env's sub-environments share one set of arguments: set_attr is "
+                                  "not supported")
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
                    **method_kwargs: Any) -> list[Any]:

@@ -30,6 +30,7 @@ __all__ = [
     "quat_conj",
     "quat_error",
     "quat_errors",
+    "pose_errors",
     "to_heading_frame",
     "wrap_angle",
 ]
@@ -42,6 +43,15 @@ MAX_TARGET_DISTANCE = 1000.0
 def wrap_angle(a: float) -> float:
     """Angle wrapped to [−π, π]."""
     return math.remainder(a, 2.0 * math.pi)
+
+
+def pose_errors(planar: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Planar pose errors (N, 3) of states (N, ≥ 3) = (x, y, ψ, ...) against references (N, ≥ 3):
+    (x − x_d, y − y_d, wrap(ψ − ψ_d)), the yaw wrapped to [−π, π] (:func:`wrap_angle`)."""
+    e = planar[:, :3] - ref[:, :3]
+    two_pi = 2 * np.pi
+    e[:, 2] = e[:, 2] - two_pi * np.round(e[:, 2] / two_pi)  # math.remainder: ties to even, as np.round
+    return e
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:

@@ -197,11 +197,11 @@ def planar_twist_map(plant: YoubotPlant) -> np.ndarray:
         raise ValueError("planar_twist_map needs the rollers model (a free-joint base)")
     m = plant.model
     G = np.zeros((m.nv, 3))
-    b = plant._base_dof
+    b = plant.base_dof
     G[b, 0] = 1.0
     G[b + 1, 1] = 1.0
     G[b + 5, 2] = 1.0
-    G[plant._wheel_dof, :] = plant.mapping.J_b.T
+    G[plant.wheel_dof, :] = plant.mapping.J_b.T
     return G
 
 
@@ -223,7 +223,7 @@ def effective_mass_ideal(plant: YoubotPlant) -> np.ndarray:
         raise ValueError("effective_mass_ideal needs the ideal model")
     if abs(plant.base_pose()[2]) > 1e-12:
         raise ValueError("effective_mass_ideal is defined at yaw 0; reset the plant first")
-    b = plant._base_dof
+    b = plant.base_dof
     return _full_mass_matrix(plant)[b: b + 3, b: b + 3].copy()
 
 
@@ -237,7 +237,7 @@ def effective_mass_rollers(plant: YoubotPlant, wheel_spin: bool = True) -> np.nd
         raise ValueError("effective_mass_rollers is defined at yaw 0; reset the plant first")
     G = planar_twist_map(plant)
     if not wheel_spin:
-        G[plant._wheel_dof, :] = 0.0
+        G[plant.wheel_dof, :] = 0.0
     M = _full_mass_matrix(plant)
     Me = G.T @ M @ G
     return 0.5 * (Me + Me.T)

@@ -228,10 +228,10 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         n_act = env.single_action_space.shape[0]
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
-        template = getattr(env.unwrapped, "env", None)  # omni_gym's batched env: its single-env template
-        if template is None and getattr(env, "envs", None):
-            template = env.envs[0]
-        structure = getattr(getattr(template, "unwrapped", template), "observation_structure", None)
+        base_env = env.unwrapped  # omni_gym's native vector env (its core's attributes read through)
+        if not hasattr(base_env, "core") and getattr(env, "envs", None):
+            base_env = env.envs[0].unwrapped  # a SyncVectorEnv of omni_gym envs
+        structure = getattr(base_env, "observation_structure", None)
         self._index = _obs_index(structure, observation_keys)
         self.single_observation_space = _obs_space(env.single_observation_space, n_act,
                                                    self.append_baseline_action, self._index)
@@ -242,7 +242,6 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         self._restarting = np.zeros(env.num_envs, dtype=bool)
         self.expert = _make_expert(env, expert, self.alpha)
         self._expert_residual = np.zeros((env.num_envs, n_act))
-        base_env = getattr(template, "unwrapped", template)
         self.authority = ResidualAuthority.from_options(authority, env.num_envs, getattr(base_env, "dt", 0.01),
                                                         structure or {}, _odometry(base_env))
         self._g = np.ones(env.num_envs)

@@ -625,7 +625,8 @@ def test_anticipation_sets_off_before_the_jump_and_tracks_better():
     ahead = rollout(WB_ID, gains={"anticipate": True}, **ANTICIPATION_ENV)
     t = base["time"] - base["dt"]  # the time at which each action was taken
     before = t < 8.0 - 0.5 - 1e-9
-    np.testing.assert_array_equal(ahead["action"][before], base["action"][before])
+    # equal to rounding: the anticipating law reads the env's error, the plain law its own kinematics of q
+    np.testing.assert_allclose(ahead["action"][before], base["action"][before], rtol=0, atol=1e-9)
     assert not np.array_equal(ahead["action"][~before & (t <= 8.0)], base["action"][~before & (t <= 8.0)])
     # at the switch it is already on its way: nearer the lemniscate's start than the waiting baseline
     i = int(np.flatnonzero(base["time"] <= 8.0 + 1e-9)[-1])  # the last observation before the jump
@@ -657,4 +658,4 @@ def test_anticipation_errors():
         make_baseline(env, preview_at=3)
     with pytest.raises(ValueError, match="whole-body"):
         make_baseline(gym.make(BASE_ID, wheel_model="ideal"), anticipate=True)
-    assert make_baseline(env, anticipate=True).preview_at == env.unwrapped._preview_at == 67
+    assert make_baseline(env, anticipate=True).preview_at == env.unwrapped.preview_at == 67

@@ -381,12 +381,19 @@ def test_info_reports_applied_wheel_torques(make, env_id, wheel_model, action_mo
     env.reset(seed=0)
     a = np.zeros(env.action_space.shape, np.float32)
     a[:4 if action_mode == "wheel_torque" else 1] = 1.0  # all wheels forward / full Fx
+    p, d = u.plant, u.data
     for _ in range(20):
         _, _, _, _, info = env.step(a)
-        applied = u.plant.applied_wheel_torques()
-        np.testing.assert_array_equal(info["wheel_torques"], applied)
-        np.testing.assert_allclose(info["generalized_force"][:3], u.plant.mapping.J_b @ applied)
-        if np.any(np.abs(applied) < u.plant.wheel_torque_limit - 1e-9):
+        if p.ideal:  # what MuJoCo applied: the wrench J_b τ on the planar joints, less the gearbox damping
+            speeds = p.mapping.J_b.T @ info["base_twist"]
+            applied = np.linalg.lstsq(p.mapping.J_b, d.actuator_force[p.wrench_act], rcond=None)[0] \
+                + p.params.base.wheel_damping * speeds
+            np.testing.assert_allclose(info["wheel_torques"], applied, atol=1e-9)
+        else:  # what MuJoCo applied at the wheel hinges
+            applied = d.actuator_force[p.wheel_act]
+            np.testing.assert_array_equal(info["wheel_torques"], applied)
+        np.testing.assert_allclose(info["generalized_force"][:3], p.mapping.J_b @ info["wheel_torques"], atol=1e-9)
+        if np.any(np.abs(applied) < p.wheel_torque_limit - 1e-9):
             assert info["action_clipped"] is True
 
 

@@ -198,7 +198,7 @@ def test_nominal_wheel_damping_survives_reset(wheel_model):
     env = gym.make(BASE_ID, wheel_model=wheel_model, params=params)
     env.reset(seed=0)
     plant = env.unwrapped.plant
-    damping = plant._wheel_damping if plant.ideal else plant.model.dof_damping[plant._wheel_dof]
+    damping = plant._wheel_damping if plant.ideal else plant.model.dof_damping[plant.wheel_dof]
     np.testing.assert_allclose(damping, 0.05)
 
 

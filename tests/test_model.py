@@ -78,7 +78,7 @@ def rest_run():
     min_contacts = 10**6
     for _ in range(int(round(1.0 / plant.dt))):
         # hold the arm against gravity (qfrc_bias at rest) plus 1e-3 N·m of noise
-        hold = d.qfrc_bias[plant._arm_dof] + 1e-3 * rng.standard_normal(plant.n_arm)
+        hold = d.qfrc_bias[plant.arm_dof] + 1e-3 * rng.standard_normal(plant.n_arm)
         plant.set_torques(np.zeros(4), hold)
         assert plant.step()
         min_contacts = min(min_contacts, d.ncon)
@@ -291,7 +291,7 @@ def test_rest_base_does_not_creep_with_wheels_held(arm):
     theta0 = plant.wheel_positions().copy()
     for _ in range(int(round(1.0 / plant.dt))):
         hold = -2.0 * (plant.wheel_positions() - theta0) - 0.05 * plant.wheel_speeds()
-        arm_hold = d.qfrc_bias[plant._arm_dof] if plant.n_arm else None
+        arm_hold = d.qfrc_bias[plant.arm_dof] if plant.n_arm else None
         plant.set_torques(hold, arm_hold)
         assert plant.step()
     moved = plant.base_pose() - start
@@ -344,7 +344,7 @@ def test_batched_planar_states_and_twists_match_the_scalar_ones(wheel_model):
     for yaw in (0.3, -2.9, 3.5, -7.0):
         plant.reset(base_pose=(1.0, -2.0, yaw))
         nv = 3 if plant.ideal else 6
-        plant.data.qvel[plant._base_dof: plant._base_dof + nv] = rng.normal(size=nv)
+        plant.data.qvel[plant.base_dof: plant.base_dof + nv] = rng.normal(size=nv)
         mujoco.mj_forward(plant.model, plant.data)
         qpos.append(plant.data.qpos.copy())
         qvel.append(plant.data.qvel.copy())

@@ -58,8 +58,11 @@ def test_trips_lower_the_ceiling_for_the_episode():
 
 def test_settling_fades_the_residual_at_a_setpoint():
     a = ResidualAuthority(1, 0.01, BASE_OBSERVATION_STRUCTURE, settle_error=0.05, settle_speed=1e-3)
-    assert a(_obs(0.01, reference_speed=0.0))[0] == pytest.approx(0.2)
-    assert a(_obs(0.01, reference_speed=0.5))[0] == 1.0  # a moving reference: no fading
+    assert a(_obs(0.02, reference_speed=0.0))[0] == pytest.approx(0.4)
+    assert a(_obs(0.01, reference_speed=0.0))[0] == 0.0  # at SETTLE_LATCH · settle_error: latched off
+    assert a(_obs(0.03, reference_speed=0.0))[0] == 0.0  # noise on the error does not re-open it
+    assert a(_obs(0.01, reference_speed=0.5))[0] == 1.0  # a moving reference: no fading, the latch opens
+    assert a(_obs(0.03, reference_speed=0.0))[0] == pytest.approx(0.6)
 
 
 def test_velocity_ramp_starts_once_the_robot_tracks():
@@ -226,9 +229,11 @@ def test_settling_lets_the_residual_act_once_the_preview_sees_the_reference_leav
     off = {k: sum(list(st.values())[:i]) for i, k in enumerate(st)}
     a = ResidualAuthority(1, 0.01, st, settle_error=0.05, settle_speed=1e-3)
     obs = np.zeros((1, sum(st.values())))
-    obs[0, off["position_error"]] = 0.005
-    obs[0, off["preview_position_error"]] = 0.005  # the reference 0.5 s ahead is the same setpoint
-    assert a(obs)[0] == pytest.approx(0.1)
+    obs[0, off["position_error"]] = 0.02
+    obs[0, off["preview_position_error"]] = 0.02  # the reference 0.5 s ahead is the same setpoint
+    assert a(obs)[0] == pytest.approx(0.4)
+    obs[0, [off["position_error"], off["preview_position_error"]]] = 0.005
+    assert a(obs)[0] == 0.0  # settled: latched off
     obs[0, off["preview_position_error"]] = 0.3  # ... and now it is 0.3 m away: the residual may anticipate
     assert a(obs)[0] == 1.0
 

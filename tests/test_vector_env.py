@@ -197,11 +197,11 @@ def test_divergence_ends_one_sub_env_and_it_restarts_clean(wheel_model):
     zero = np.zeros(env.action_space.shape)
     obs_prev, *_ = env.step(zero)
     dof = u.model.joint(u.plant.params.arm.joints[0].name).dofadr[0]
-    u._qvel[1, dof] = 1e12  # MuJoCo auto-resets sub-env 1's simulation
+    u.core.physics.qvel[1, dof] = 1e12  # MuJoCo auto-resets sub-env 1's simulation
     obs, reward, terminated, truncated, info = env.step(zero)
     assert terminated.tolist() == [False, True, False] and not truncated.any()
     assert info["diverged"].tolist() == [False, True, False]
-    assert reward[1] == -u.env.divergence_penalty == info["reward_divergence"][1]
+    assert reward[1] == -u.divergence_penalty == info["reward_divergence"][1]
     np.testing.assert_array_equal(obs[1], obs_prev[1])  # the last finite observation
     assert np.isfinite(obs).all()
     obs, reward, terminated, _, info = env.step(zero)  # next-step autoreset: a clean start
@@ -328,7 +328,7 @@ def test_divergence_with_noise_stays_equivalent(wheel_model):
     sync.step(zero)
     u = native.unwrapped
     dof = u.model.joint(u.plant.params.arm.joints[0].name).dofadr[0]
-    u._qvel[0, dof] = 1e12
+    u.core.physics.qvel[0, dof] = 1e12
     sync.envs[0].unwrapped.data.qvel[dof] = 1e12
     for t in range(6):
         out_n, out_s = native.step(zero), sync.step(zero)
@@ -346,6 +346,6 @@ def test_returned_info_is_not_kept():
     truth = info["base_pose"][1].copy()
     info["base_pose"][:] = 999.0
     u = env.unwrapped
-    u._qvel[1, u.model.joint(u.plant.params.arm.joints[0].name).dofadr[0]] = 1e12
+    u.core.physics.qvel[1, u.model.joint(u.plant.params.arm.joints[0].name).dofadr[0]] = 1e12
     _, _, terminated, _, info2 = env.step(zero)
     assert terminated[1] and np.array_equal(info2["base_pose"][1], truth)

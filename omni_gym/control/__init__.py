@@ -13,11 +13,11 @@ __all__ = ["BaselinePolicy", "NominalModel", "VehicleComputedTorque", "WholeBody
 
 
 def _unwrapped(env: Any) -> Any:
-    """The omni_gym env under any wrappers; for a vector env, its first sub-env's."""
+    """The omni_gym env under any wrappers (single or native vector: both have the ``core``); for
+    another vector env, its first sub-env's."""
     if isinstance(env, gym.vector.VectorEnv):
-        template = getattr(env.unwrapped, "env", None)
-        if isinstance(template, gym.Env):  # omni_gym's batched env: its single-env template
-            return template.unwrapped
+        if hasattr(env.unwrapped, "core"):  # omni_gym's native vector env
+            return env.unwrapped
         envs = getattr(env, "envs", None)
         if envs is not None:  # SyncVectorEnv (and vector wrappers forwarding .envs)
             return envs[0].unwrapped
@@ -34,28 +34,29 @@ def make_baseline(env: Any, **gains: Any) -> BaselinePolicy:
     body, ``anticipate=True`` sets ``preview_at`` from an env with ``reference_preview`` (the
     anticipating expert of :class:`WholeBodyComputedTorque`).
     """
-    from omni_gym.envs.base_tracking_v0 import YoubotBaseTrackingEnv
-    from omni_gym.envs.whole_body_tracking_v0 import YoubotWholeBodyTrackingEnv
+    from omni_gym.envs.base_tracking_v0 import BaseTrackingCore
+    from omni_gym.envs.whole_body_tracking_v0 import WholeBodyCore
 
-    base = _unwrapped(env)
+    env_type = type(_unwrapped(env)).__name__
+    base = getattr(_unwrapped(env), "core", None)
     kind = type(base)
-    if not issubclass(kind, (YoubotBaseTrackingEnv, YoubotWholeBodyTrackingEnv)):
-        raise TypeError(f"no baseline for {kind.__name__}; expected an omni_gym youBot environment")
+    if not issubclass(kind, (BaseTrackingCore, WholeBodyCore)):
+        raise TypeError(f"no baseline for {env_type}; expected an omni_gym youBot environment")
     scale, mode, params = base.action_scale, base.action_mode, base.params
-    if issubclass(kind, YoubotBaseTrackingEnv):
+    if issubclass(kind, BaseTrackingCore):
         if gains.pop("anticipate", False):
             raise ValueError("anticipate is for the whole-body env (its reference_preview); the vehicle's "
                              "controller has no such option")
         return VehicleComputedTorque(scale, mode, params, arm_q=params.arm.home_q, **gains)
-    if issubclass(kind, YoubotWholeBodyTrackingEnv):
+    if issubclass(kind, WholeBodyCore):
         gains.setdefault("observation_size", base.observation_space.shape[0])  # more with base-frame or preview errors
         anticipate = gains.pop("anticipate", False)
         if not isinstance(anticipate, bool):
             raise ValueError(f"anticipate must be true or false; got {anticipate!r}")
         if anticipate:
-            if base._preview_at is None:
+            if base.preview_at is None:
                 raise ValueError("anticipate=True needs the env's reference_preview (> 0 s): the observation has no "
                                  "preview of the reference to anticipate")
-            gains["preview_at"] = base._preview_at
+            gains["preview_at"] = base.preview_at
         return WholeBodyComputedTorque(scale, mode, params, **gains)
-    raise TypeError(f"no baseline for {kind.__name__}; expected an omni_gym youBot environment")
+    raise TypeError(f"no baseline for {env_type}; expected an omni_gym youBot environment")

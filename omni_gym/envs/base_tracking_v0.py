@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 from gymnasium.utils import EzPickle
 
 from omni_gym._checks import check_vector
-from omni_gym.envs.youbot_env import YoubotEnv, reward_weights
+from omni_gym.envs.core import YoubotCore
+from omni_gym.envs.youbot_env import YoubotEnv
+from omni_gym.plant import YoubotPlant
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import BaseTrackingTask
+from omni_gym.tasks import BaseTrackingTask, pose_errors
 
-__all__ = ["YoubotBaseTrackingEnv", "BASE_OBSERVATION_STRUCTURE"]
-
-_EMPTY = np.zeros(0)
+__all__ = ["YoubotBaseTrackingEnv", "BaseTrackingCore", "BASE_OBSERVATION_STRUCTURE"]
 
 BASE_OBSERVATION_STRUCTURE: dict[str, int] = {
     "base_pose": 3,
@@ -116,7 +115,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     - v0: initial release (omni_gym 0.1.0).
     """
 
-    _reward_keys = ("reward_position", "reward_orientation", "reward_effort")
+    core_class: type[YoubotCore]  # BaseTrackingCore, set below
 
     def __init__(
         self,
@@ -148,80 +147,79 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
             camera_name,
             **mismatch,
         )
-        # task and reward arguments first: a bad one fails before the model is built
-        task = BaseTrackingTask(tracking_end, origin_tolerance)
-        weights = reward_weights(position_weight, orientation_weight, effort_weight, tracking_reward_start)
+        super().__init__(
+            render_mode=render_mode, width=width, height=height, camera_name=camera_name,
+            wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip, physics_dt=physics_dt,
+            episode_duration=episode_duration, tracking_end=tracking_end, origin_tolerance=origin_tolerance,
+            arm_q=arm_q, position_weight=position_weight, orientation_weight=orientation_weight,
+            effort_weight=effort_weight, divergence_penalty=divergence_penalty,
+            tracking_reward_start=tracking_reward_start, reset_noise_scale=reset_noise_scale, params=params,
+            **mismatch,
+        )
+
+
+class BaseTrackingCore(YoubotCore):
+    """The vehicle task over N robots: the §6 reference, the pose errors, the 28-entry observation
+    (:class:`YoubotBaseTrackingEnv`'s docstring) and its reward terms."""
+
+    def __init__(self, n: int = 1, *, tracking_end: float = 25.0, origin_tolerance: float = 0.005,
+                 arm_q: tuple[float, ...] | None = None, params: YoubotParams = DEFAULT_PARAMS,
+                 position_weight: float = 1.0, orientation_weight: float = 0.5, **kwargs: Any) -> None:
+        # task arguments first: a bad one fails before the model is built
+        self.task = BaseTrackingTask(tracking_end, origin_tolerance)
         if arm_q is not None:
             params = _with_home(params, arm_q)
-        super().__init__(
-            arm="fixed", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
-            physics_dt=physics_dt, episode_duration=episode_duration,
-            reset_noise_scale=reset_noise_scale, divergence_penalty=divergence_penalty, params=params,
-            reference_markers=1, render_mode=render_mode, width=width, height=height,
-            camera_name=camera_name, **mismatch,
-        )
-        self._sensing = self.mismatch.obs_noise_std > 0 or self.mismatch.encoder_counts is not None
-        self.task = task
-        self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start = weights
-        self.observation_structure = dict(BASE_OBSERVATION_STRUCTURE)
-        n_obs = sum(self.observation_structure.values())
-        self.observation_space = self._observation_space(n_obs)
-        self._ref = None
+        super().__init__(n, arm="fixed", params=params, position_weight=position_weight,
+                         orientation_weight=orientation_weight, **kwargs)
+        self._set_observation(dict(BASE_OBSERVATION_STRUCTURE))
+        self.stage = np.ones(self.n, dtype=int)
+        """Each row's stage of the reference (1 lemniscate, 2 return, 3 circle)."""
+        self.reference = np.zeros((self.n, 9))
+        """Each row's reference at the last observation: pose, velocity, acceleration (world frame)."""
 
-    # ------------------------------------------------------------------ task hooks
-    def _reset_task(self) -> None:
-        self.task.reset()
+    def _reset_task(self, ids: np.ndarray) -> None:
+        self.stage[ids] = 1
 
-    def _observe(self) -> np.ndarray:
-        p = self.plant
-        planar = p.planar_state()
-        if p.ideal:  # J_bᵀ ν from the state just read, rather than reading it again
-            c, s = math.cos(planar[2]), math.sin(planar[2])
-            wheel_rates = p.mapping.wheel_speeds((c * planar[3] + s * planar[4], -s * planar[3] + c * planar[4],
-                                                  planar[5]))
-        else:
-            wheel_rates = p.data.qvel[p._wheel_dof]
-        true = planar
-        if self._sensing:
-            planar, _, _, wheel_rates = self._measure(planar, _EMPTY, _EMPTY, wheel_rates)
-        x, y, yaw, vx, vy, wz = planar
-        ref = self.task.reference(p.data.time, (x, y))  # the stage switch sees what the robot measures
-        e, de = self.task.errors((x, y, yaw), (vx, vy, wz), ref)
-        c, s = math.cos(yaw), math.sin(yaw)
-        bvx, bvy = c * vx + s * vy, -s * vx + c * vy
-        wheels = wheel_rates.tolist()
+    def _observe(self, ids: np.ndarray) -> np.ndarray:
+        ph = self.physics
+        qvel = self.rows(ph.qvel, ids)
+        true = self.plant.planar_states(self.rows(ph.qpos, ids), qvel)
+        twist = YoubotPlant.body_twists(true)
+        wheel_rates = self.wheel_speeds(qvel, twist)
+        planar, obs_twist = true, twist
+        if self.sensing:
+            planar, _, _, wheel_rates = self.measure(ids, true, np.zeros((ids.size, 0)), np.zeros((ids.size, 0)),
+                                                     wheel_rates)
+            obs_twist = YoubotPlant.body_twists(planar)
+        stage = self.stage[ids]
+        ref = self.task.references(ph.time[ids], stage, planar[:, :2])  # the switch sees the measurement
+        self.stage[ids] = stage
+        self.reference[ids] = ref
+        e = pose_errors(planar, ref)
+        obs = np.empty((ids.size, 28))
+        obs[:, 0:6] = planar
+        obs[:, 6:9] = obs_twist
+        obs[:, 9:13] = wheel_rates
+        obs[:, 13:22] = ref
+        obs[:, 22:25] = e
+        obs[:, 25:28] = planar[:, 3:6] - ref[:, 3:6]
         # rewards and info report the true state; the observation holds the measured one
-        self._ref, self._true = ref, true
-        self._err = self.task.errors(true[:3], true[3:], ref)[0] if self._sensing else e
-        return np.array([x, y, yaw, vx, vy, wz, bvx, bvy, wz, *wheels, *ref.position, *ref.velocity,
-                         *ref.acceleration, *e, *de])
+        self._true, self._true_twist = true, twist
+        self._twist_now[ids] = twist
+        self._err = pose_errors(true, ref) if self.sensing else e
+        return obs
 
-    def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
+    def _step_info(self, ids, applied):
         e = self._err
-        pos_err = math.hypot(e[0], e[1])
-        ori_err = abs(e[2])
-        a = applied["clipped_action"]
-        tracking = 1.0 if self.plant.data.time >= self.tracking_reward_start else 0.0
-        rewards = {
-            "reward_position": -self.position_weight * pos_err * tracking,
-            "reward_orientation": -self.orientation_weight * ori_err * tracking,
-            "reward_effort": -self.effort_weight * float(a @ a) / a.size,
-        }
-        x, y, yaw, vx, vy, wz = self._true
-        c, s = math.cos(yaw), math.sin(yaw)
-        info = {
-            "base_pose": np.array([x, y, yaw]),
-            "base_twist": np.array([c * vx + s * vy, -s * vx + c * vy, wz]),
-            "reference": np.array(self._ref.position),
-            "stage": self._ref.stage,
-            "position_error": pos_err,
-            "orientation_error": ori_err,
-            "time": self.plant.time,
-        }
-        return rewards, info
+        task_info = {"reference": self.reference[ids, :3].copy(), "stage": self.stage[ids].copy()}
+        return self._common_info(ids, np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2]), self._true, self._true_twist,
+                                 applied, task_info)
 
-    def _marker_positions(self) -> list[np.ndarray]:
-        return [np.array([self._ref.position[0], self._ref.position[1], 0.01])]
+    def marker_position(self, i: int) -> np.ndarray:
+        return np.array([self.reference[i, 0], self.reference[i, 1], 0.01])
+
+
+YoubotBaseTrackingEnv.core_class = BaseTrackingCore
 
 
 def _with_home(params: YoubotParams, arm_q: Any) -> YoubotParams:

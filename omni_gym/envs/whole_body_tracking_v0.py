@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import math
+import copy
 from typing import Any
 
 import mujoco
@@ -10,12 +10,15 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from omni_gym._checks import check_number
-from omni_gym.envs.youbot_env import YoubotEnv, reward_weights
+from omni_gym.envs.core import YoubotCore
+from omni_gym.envs.youbot_env import YoubotEnv
+from omni_gym.physics import make_physics
+from omni_gym.plant import YoubotPlant
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import WholeBodyTask, quat_error, to_heading_frame
+from omni_gym.tasks import WholeBodyTask, quat_errors, to_heading_frame
 
 __all__ = [
-    "YoubotWholeBodyTrackingEnv", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE",
+    "YoubotWholeBodyTrackingEnv", "WholeBodyCore", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE",
     "PREVIEW_ERROR_STRUCTURE", "PREVIEW_BASE_FRAME_ERROR_STRUCTURE", "whole_body_observation_structure",
 ]
 
@@ -189,7 +192,7 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
       ``reference_preview`` kwargs (default off, which leaves the observation as it was).
     """
 
-    _reward_keys = ("reward_position", "reward_orientation", "reward_effort")
+    core_class: type[YoubotCore]  # WholeBodyCore, set below
 
     def __init__(
         self,
@@ -224,151 +227,164 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
             orientation_weight, effort_weight, divergence_penalty, tracking_reward_start, reset_noise_scale,
             include_base_frame_errors, reference_preview, params, render_mode, width, height, camera_name, **mismatch,
         )
-        # task and reward arguments first: a bad one fails before the model is built
-        task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
-        weights = reward_weights(position_weight, orientation_weight, effort_weight, tracking_reward_start)
+        super().__init__(
+            render_mode=render_mode, width=width, height=height, camera_name=camera_name,
+            wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip, physics_dt=physics_dt,
+            episode_duration=episode_duration, regulation_end=regulation_end, setpoint=setpoint,
+            setpoint_quat=setpoint_quat, tracking_height=tracking_height, tracking_quat=tracking_quat,
+            position_weight=position_weight, orientation_weight=orientation_weight, effort_weight=effort_weight,
+            divergence_penalty=divergence_penalty, tracking_reward_start=tracking_reward_start,
+            reset_noise_scale=reset_noise_scale, include_base_frame_errors=include_base_frame_errors,
+            reference_preview=reference_preview, params=params, **mismatch,
+        )
+
+
+class WholeBodyCore(YoubotCore):
+    """The whole-body task over N robots: the §5 reference of the end effector, its pose errors, the
+    observation (:class:`YoubotWholeBodyTrackingEnv`'s docstring) and its reward terms."""
+
+    kinematics = True  # site poses and body velocities of the new state after each step
+
+    def __init__(self, n: int = 1, *, regulation_end: float = 15.0, setpoint=(5.0, 3.0, 0.4),
+                 setpoint_quat=(0.7065, 0.0, 0.7065, 0.0), tracking_height: float = 0.4,
+                 tracking_quat=(1.0, 0.0, 0.0, 0.0), orientation_weight: float = 0.2,
+                 include_base_frame_errors: bool = False, reference_preview: float = 0.0, **kwargs: Any) -> None:
+        # task arguments first: a bad one fails before the model is built
+        self.task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
         if not isinstance(include_base_frame_errors, (bool, np.bool_)):
             raise TypeError(f"include_base_frame_errors must be True or False; got {include_base_frame_errors!r}")
-        reference_preview = check_number("reference_preview", reference_preview, low=0.0,
-                                         high=MAX_REFERENCE_PREVIEW, unit="s")
-        super().__init__(
-            arm="joints", wheel_model=wheel_model, action_mode=action_mode, frame_skip=frame_skip,
-            physics_dt=physics_dt, episode_duration=episode_duration,
-            reset_noise_scale=reset_noise_scale, divergence_penalty=divergence_penalty, params=params,
-            reference_markers=1, render_mode=render_mode, width=width, height=height,
-            camera_name=camera_name, **mismatch,
-        )
-        self._sensing = self.mismatch.obs_noise_std > 0 or self.mismatch.encoder_counts is not None
-        self._scratch = mujoco.MjData(self.model) if self._sensing else None
-        self.task = task
-        self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start = weights
+        self.reference_preview = check_number("reference_preview", reference_preview, low=0.0,
+                                              high=MAX_REFERENCE_PREVIEW, unit="s")
         self.include_base_frame_errors = bool(include_base_frame_errors)
-        self.reference_preview = float(reference_preview)
-        self.observation_structure = whole_body_observation_structure(self.include_base_frame_errors,
-                                                                      self.reference_preview)
-        n_obs = sum(self.observation_structure.values())
-        names = list(self.observation_structure)
-        #: index of the preview block in the observation (the batched env writes it there too); None: off
-        self._preview_at = (sum(self.observation_structure[k] for k in names[:names.index("preview_position_error")])
-                            if self.reference_preview > 0 else None)
-        self.observation_space = self._observation_space(n_obs)
-        self._obs = np.zeros(n_obs)
+        super().__init__(n, arm="joints", orientation_weight=orientation_weight, **kwargs)
+        structure = whole_body_observation_structure(self.include_base_frame_errors, self.reference_preview)
+        self._set_observation(structure)
+        names = list(structure)
+        self.preview_at = (sum(structure[k] for k in names[:names.index("preview_position_error")])
+                           if self.reference_preview > 0 else None)
+        """Index of the preview block in the observation; None: no preview."""
+        ph, m = self.physics, self.model
+        self._site_xpos, self._site_xquat = ph.output("site_xpos"), ph.output("site_xquat")
+        self._cvel, self._subtree_com = ph.output("cvel"), ph.output("subtree_com")
+        self._site = self.plant.ee_site
+        self._site_body = int(m.site_bodyid[self._site])
+        self._site_root = int(m.body_rootid[self._site_body])
+        self.reference_position = np.zeros((self.n, 3))
+        """Each row's end-effector reference at the last observation (world frame, m)."""
+        self._n_obs = self.observation_space.shape[0]
+        if self.sensing:
+            # forward kinematics of the measured state, on a copy of the model without contacts
+            scratch_model = copy.copy(m)
+            scratch_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+            self._scratch = make_physics(scratch_model, self.n, "batch" if self.n > 1 else "data", ph.nthread)
+            self._scratch_fields = tuple(self._scratch.output(f) for f in
+                                         ("site_xpos", "site_xquat", "cvel", "subtree_com"))
 
-    # ------------------------------------------------------------------ task hooks
-    def _reset_task(self) -> None:
-        self.task.reset()
+    def _ee_state(self, ids: np.ndarray, site_xpos, site_xquat, cvel, subtree_com):
+        """End-effector position, quaternion (w ≥ 0) and velocity (linear, angular; world frame)."""
+        pos = site_xpos[ids, self._site]
+        quat = site_xquat[ids, self._site]  # (a copy: fancy index)
+        flip = quat[:, 0] < 0
+        if flip.any():
+            quat[flip] *= -1.0
+        v = cvel[ids, self._site_body]  # (angular, linear) at the subtree centre of mass of the root
+        r = pos - subtree_com[ids, self._site_root]
+        vel = np.empty((ids.size, 6))
+        vel[:, 3:] = v[:, :3]
+        wx, wy, wz, rx, ry, rz = v[:, 0], v[:, 1], v[:, 2], r[:, 0], r[:, 1], r[:, 2]
+        vel[:, 0] = wy * rz - wz * ry  # ω × r (np.cross costs ~10× these six lines on small batches)
+        vel[:, 1] = wz * rx - wx * rz
+        vel[:, 2] = wx * ry - wy * rx
+        vel[:, :3] += v[:, 3:]
+        return pos, quat, vel
 
-    def _observe(self) -> np.ndarray:
-        p = self.plant
-        planar = p.planar_state()
-        joints, joint_rates = p.data.qpos[p._arm_qpos], p.data.qvel[p._arm_dof]
-        wheel_rates = p.wheel_speeds()
-        if self._sensing:
-            planar, joints, joint_rates, wheel_rates = self._measure(planar, joints, joint_rates, wheel_rates)
-        pose, vel = np.array(planar[:3]), np.array(planar[3:])
-        true_pose = np.array(p.planar_state()[:3]) if self._sensing else pose
-        true_ee = p.ee_pose()
-        if self._sensing:
-            # what the robot can know: the end effector by forward kinematics of the measured joints
-            ee_pos, ee_quat, ee_vel = self._measured_ee(planar, joints, joint_rates)
+    def _measured_ee(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray):
+        """What the robot can know: the end effector by forward kinematics of the measured state."""
+        p, ph = self.plant, self.physics
+        qpos, qvel = ph.qpos[ids].copy(), ph.qvel[ids].copy()
+        a, b = p.base_qpos, p.base_dof
+        if p.ideal:
+            qpos[:, a: a + 3] = planar[:, :3]
+            qvel[:, b: b + 3] = planar[:, 3:6]
         else:
-            ee_pos, ee_quat = true_ee
-            ee_vel = p.ee_velocity()
-        if ee_quat[0] < 0:
-            ee_quat = -ee_quat
-        ref = self.task.reference(p.time)
-        e_pos = ee_pos - ref.position
-        e_ori = quat_error(ee_quat, ref.quat)
-        o = self._obs
-        o[0:3] = pose
-        o[3:8] = joints
-        o[8:11] = vel
-        o[11:16] = joint_rates
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        o[16] = c * vel[0] + s * vel[1]
-        o[17] = -s * vel[0] + c * vel[1]
-        o[18] = vel[2]
-        o[19:23] = wheel_rates
-        o[23:26] = ee_pos
-        o[26:30] = ee_quat
-        o[30:36] = ee_vel
-        o[36:39] = ref.position
-        o[39:43] = ref.quat
-        o[43:49] = ref.velocity
-        o[49:55] = ref.acceleration
-        o[55:58] = e_pos
-        o[58:61] = e_ori
-        o[61:67] = ee_vel - ref.velocity
+            qpos[:, a: a + 2] = planar[:, :2]
+            qpos[:, a + 3: a + 7] = np.stack([np.cos(planar[:, 2] / 2), np.zeros(ids.size), np.zeros(ids.size),
+                                              np.sin(planar[:, 2] / 2)], axis=1)
+            qvel[:, b: b + 2] = planar[:, 3:5]  # (z velocity stays the true one)
+            qvel[:, b + 3: b + 5] = 0.0
+            qvel[:, b + 5] = planar[:, 5]
+        qpos[:, p.arm_qpos] = joints
+        qvel[:, p.arm_dof] = joint_rates
+        self._scratch.qpos[ids], self._scratch.qvel[ids] = qpos, qvel
+        self._scratch.forward(ids, kinematics_only=True)
+        return self._ee_state(ids, *self._scratch_fields)
+
+    def _observe(self, ids: np.ndarray) -> np.ndarray:
+        p, ph, task = self.plant, self.physics, self.task
+        qpos, qvel = self.rows(ph.qpos, ids), self.rows(ph.qvel, ids)
+        true_planar = p.planar_states(qpos, qvel)
+        true_twist = YoubotPlant.body_twists(true_planar)
+        joints, joint_rates = qpos[:, p.arm_qpos], qvel[:, p.arm_dof]
+        wheel_rates = self.wheel_speeds(qvel, true_twist)
+        planar, twist = true_planar, true_twist
+        if self.sensing:
+            planar, joints, joint_rates, wheel_rates = self.measure(ids, true_planar, joints, joint_rates, wheel_rates)
+            twist = YoubotPlant.body_twists(planar)
+        true_ee = self._ee_state(ids, self._site_xpos, self._site_xquat, self._cvel, self._subtree_com)
+        ee_pos, ee_quat, ee_vel = self._measured_ee(ids, planar, joints, joint_rates) if self.sensing else true_ee
+        time = ph.time[ids]
+        ref_pos, ref_quat, ref_vel, ref_acc, stage = task.references(time)
+        e_pos = ee_pos - ref_pos
+        e_ori = quat_errors(ee_quat, ref_quat)
+        o = np.empty((ids.size, self._n_obs))
+        o[:, 0:3] = planar[:, :3]
+        o[:, 3:8] = joints
+        o[:, 8:11] = planar[:, 3:6]
+        o[:, 11:16] = joint_rates
+        o[:, 16:19] = twist
+        o[:, 19:23] = wheel_rates
+        o[:, 23:26] = ee_pos
+        o[:, 26:30] = ee_quat
+        o[:, 30:36] = ee_vel
+        o[:, 36:39] = ref_pos
+        o[:, 39:43] = ref_quat
+        o[:, 43:49] = ref_vel
+        o[:, 49:55] = ref_acc
+        o[:, 55:58] = e_pos
+        o[:, 58:61] = e_ori
+        o[:, 61:67] = ee_vel - ref_vel
         if self.include_base_frame_errors:  # the four error 3-vectors, turned by −ψ
-            o[67:79] = to_heading_frame(o[55:67].reshape(4, 3), pose[2]).ravel()
-        if self._preview_at is not None:  # the pose errors against the reference h s ahead
-            k = self._preview_at
-            ahead = self.task.reference(p.time + self.reference_preview)
-            o[k: k + 3] = ee_pos - ahead.position
-            o[k + 3: k + 6] = quat_error(ee_quat, ahead.quat)
+            o[:, 67:79] = to_heading_frame(o[:, 55:67].reshape(-1, 4, 3), planar[:, 2:3]).reshape(-1, 12)
+        if self.preview_at is not None:  # the pose errors against the reference h s ahead
+            k = self.preview_at
+            ahead_pos, ahead_quat = task.references(time + self.reference_preview)[:2]
+            o[:, k: k + 3] = ee_pos - ahead_pos
+            o[:, k + 3: k + 6] = quat_errors(ee_quat, ahead_quat)
             if self.include_base_frame_errors:
-                o[k + 6: k + 12] = to_heading_frame(o[k: k + 6].reshape(2, 3), pose[2]).ravel()
+                o[:, k + 6: k + 12] = to_heading_frame(o[:, k: k + 6].reshape(-1, 2, 3),
+                                                       planar[:, 2:3]).reshape(-1, 6)
         # rewards and info report the true state; the observation holds the measured one
-        self._ref, self._pose = ref, true_pose
-        if self._sensing:
-            tq = true_ee[1] if true_ee[1][0] >= 0 else -true_ee[1]
-            self._ee = (true_ee[0], tq)
-            self._e_pos, self._e_ori = true_ee[0] - ref.position, quat_error(tq, ref.quat)
+        self.reference_position[ids] = ref_pos
+        self._stage_now = stage
+        self._true_planar, self._true_twist = true_planar, true_twist
+        self._twist_now[ids] = true_twist
+        if self.sensing:
+            self._ee = (true_ee[0], true_ee[1])
+            self._e_pos, self._e_ori = true_ee[0] - ref_pos, quat_errors(true_ee[1], ref_quat)
         else:
             self._ee = (ee_pos, ee_quat)
             self._e_pos, self._e_ori = e_pos, e_ori
-        return o.copy()
+        return o
 
-    def _measured_ee(self, planar: tuple[float, ...], joints: np.ndarray, joint_rates: np.ndarray):
-        """End-effector pose and velocity by forward kinematics of the measured state (scratch data)."""
-        p, d = self.plant, self._scratch
-        d.qpos[:] = p.data.qpos
-        d.qvel[:] = p.data.qvel
-        x, y, yaw, vx, vy, wz = planar
-        a, b = p._base_qpos, p._base_dof
-        if p.ideal:
-            d.qpos[a: a + 3] = (x, y, yaw)
-            d.qvel[b: b + 3] = (vx, vy, wz)
-        else:
-            d.qpos[a: a + 2] = (x, y)
-            d.qpos[a + 3: a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-            d.qvel[b: b + 2] = (vx, vy)
-            d.qvel[b + 3: b + 6] = (0.0, 0.0, wz)
-        d.qpos[p._arm_qpos] = joints
-        d.qvel[p._arm_dof] = joint_rates
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_comPos(self.model, d)
-        site = p._ee_site
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, d.site_xmat[site])
-        jac = np.zeros((6, self.model.nv))
-        mujoco.mj_jacSite(self.model, d, jac[:3], jac[3:], site)
-        return d.site_xpos[site].copy(), quat, jac @ d.qvel
+    def _step_info(self, ids, applied):
+        pos_err = np.sqrt((self._e_pos * self._e_pos).sum(axis=1))
+        ori_err = np.sqrt((self._e_ori * self._e_ori).sum(axis=1))
+        task_info = {"ee_position": self._ee[0].copy(), "ee_quat": self._ee[1].copy(),
+                     "reference": self.reference_position[ids].copy(), "stage": self._stage_now.copy()}
+        return self._common_info(ids, pos_err, ori_err, self._true_planar, self._true_twist, applied, task_info)
 
-    def _task_step(self, obs: np.ndarray, applied: dict[str, Any]) -> tuple[dict[str, float], dict[str, Any]]:
-        ex, ey, ez = self._e_pos.tolist()
-        ox, oy, oz = self._e_ori.tolist()
-        pos_err = math.sqrt(ex * ex + ey * ey + ez * ez)
-        ori_err = math.sqrt(ox * ox + oy * oy + oz * oz)
-        a = applied["clipped_action"]
-        tracking = 1.0 if self.plant.data.time >= self.tracking_reward_start else 0.0
-        rewards = {
-            "reward_position": -self.position_weight * pos_err * tracking,
-            "reward_orientation": -self.orientation_weight * ori_err * tracking,
-            "reward_effort": -self.effort_weight * float(a @ a) / a.size,
-        }
-        info = {
-            "base_pose": self._pose,
-            "base_twist": self.plant.base_twist() if self._sensing else obs[16:19].copy(),
-            "ee_position": self._ee[0],
-            "ee_quat": self._ee[1],
-            "reference": self._ref.position,
-            "stage": self._ref.stage,
-            "position_error": pos_err,
-            "orientation_error": ori_err,
-            "time": self.plant.time,
-        }
-        return rewards, info
+    def marker_position(self, i: int) -> np.ndarray:
+        return self.reference_position[i].copy()
 
-    def _marker_positions(self) -> list[np.ndarray]:
-        return [self._ref.position]
+
+YoubotWholeBodyTrackingEnv.core_class = WholeBodyCore

@@ -7,6 +7,14 @@ step's whole observation and numeric info, in float64 (the test compares to 1e-9
 
     python -m tests.golden.record            # writes tests/golden/rollouts.npz
 
+The rollouts were recorded at e2d2efe, before the one core, through that main's batched env
+(``vector=True``: a vector env of one, reset by hand). Its single env computed the same quantities in
+another order (J_b⁺ as a matrix-vector product, the end-effector velocity from ``mj_jacSite`` rather
+than ``cvel``); the closed loop amplifies those last-bit differences to up to 6e-8 over 600 steps
+(rollers vehicle and ideal whole body), so a golden can only hold one of the two orders at 1e-9. The
+one core follows the batched path, and ``tests/test_golden.py`` holds both the single env and the
+vector env to it.
+
 Re-record only for a change of behaviour that is meant (a bug fixed), and say which in the commit.
 """
 
@@ -32,10 +40,32 @@ def case_name(env_id: str, wheel_model: str, scenario: str, seed: int) -> str:
     return f"{env_id.split('/')[1]}|{wheel_model}|{scenario}|{seed}"
 
 
-def rollout(env_id: str, wheel_model: str, scenario: str, seed: int) -> dict[str, np.ndarray]:
-    """One golden rollout of a single env (see the module docstring), as flat named arrays."""
-    env = gym.make(env_id, wheel_model=wheel_model, episode_duration=DURATION, **load_scenario(scenario, env_id))
-    policy = make_baseline(env)
+class _VectorOfOne:
+    """A native vector env of one sub-env behind the single env's API (reset by hand, no autoreset)."""
+
+    def __init__(self, env_id: str, **kwargs) -> None:
+        self.venv = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point",
+                                 autoreset_mode="disabled", **kwargs)
+
+    def reset(self, seed=None):
+        obs, info = self.venv.reset(seed=seed)
+        return obs[0], {k: v[0] for k, v in info.items() if not k.startswith("_") and k != "scenario"}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.venv.step(action[None])
+        return obs[0], reward[0], terminated[0], truncated[0], {k: v[0] for k, v in info.items()
+                                                                  if not k.startswith("_")}
+
+    def close(self):
+        self.venv.close()
+
+
+def rollout(env_id: str, wheel_model: str, scenario: str, seed: int, vector: bool = False) -> dict[str, np.ndarray]:
+    """One golden rollout (see the module docstring) of a single env, or with ``vector`` of a native vector
+    env of one, as flat named arrays."""
+    kwargs = dict(wheel_model=wheel_model, episode_duration=DURATION, **load_scenario(scenario, env_id))
+    env = _VectorOfOne(env_id, **kwargs) if vector else gym.make(env_id, **kwargs)
+    policy = make_baseline(env.venv if vector else env)
     obs, info = env.reset(seed=seed)
     rows: dict[str, list[np.ndarray]] = {"obs": [obs], "reward": [], "terminated": [], "truncated": []}
     sparse_info: dict[str, list[np.ndarray]] = {}
@@ -67,7 +97,7 @@ def main() -> None:
     for env_id, wheel_model, scenario in CASES:
         for seed in SEEDS:
             name = case_name(env_id, wheel_model, scenario, seed)
-            for k, v in rollout(env_id, wheel_model, scenario, seed).items():
+            for k, v in rollout(env_id, wheel_model, scenario, seed, vector=True).items():
                 arrays[f"{name}|{k}"] = v
             print("recorded", name)
     np.savez_compressed(OUT, **arrays)

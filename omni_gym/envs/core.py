@@ -1,0 +1,487 @@
+"""The env core: N ≥ 1 youBots, every layer of the step written once over (N, ·) arrays.
+
+Data flows through one path, for all N robots at once (a single env is a core with N = 1):
+
+``"wrench"`` mode (default)
+    normalised action → generalized base force F = a ⊙ F_max (Fx, Fy in N, Mz in N·m) and arm
+    torques τ_q = a ⊙ τ_q,max → wheel torques τ_m = J_b⁺ F (eq. 34) → if any τ_m,i leaves what the
+    motor gives at its speed (±τ_max and the back-EMF envelope), τ_m is scaled down as a whole
+    (keeping the wrench's direction; ``info["action_clipped"]``, ``info["torque_scale"]``) → motor
+    strength, envelope → plant.
+``"wheel_torque"`` mode
+    normalised action → wheel torques τ_m = a ⊙ τ_max (and arm torques) → plant.
+
+F_max is what the wheels can deliver along each axis alone: 4·τ_max/r for Fx and Fy, and
+4·τ_max·(a+b)/r for Mz. ``info["generalized_force"]`` is what was actually applied: J_b τ_m and τ_q.
+
+Then the physics (:mod:`omni_gym.physics`: ``mujoco.batch`` for the vector envs, one ``MjData`` for the
+single env) advances ``frame_skip`` steps; the sensing model (encoders, observation noise, action
+delay) and the task (:class:`BaseTrackingCore`, :class:`WholeBodyCore` in the env files: reference,
+errors, observation layout, reward terms) make the observation, reward and info. Per-episode model
+mismatch (payload, floor and gearbox friction) lives in per-simulation model fields, motor strengths
+in arrays. A simulation whose step raised a bad-state warning, or whose observation left ±OBS_BOUND,
+diverged: its episode terminates with the last finite observation and info.
+
+Each row draws its start pose, scenario and observation noise from its own generator (``rngs[i]``),
+so that row i of a batch seeded s + i sees what a single env seeded s + i sees.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from omni_gym._checks import as_real_array, check_number
+from omni_gym.envs.mismatch import Mismatch
+from omni_gym.physics import make_physics
+from omni_gym.plant import YoubotPlant, payload_inertia
+from omni_gym.robot.mjcf import WHEEL_MODELS
+from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
+
+__all__ = ["ACTION_MODES", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE", "YoubotCore", "reward_weights"]
+
+ACTION_MODES = ("wrench", "wheel_torque")
+
+OBS_BOUND = 1.0e4
+"""Every observation entry lies in [−OBS_BOUND, OBS_BOUND] (SI units); beyond it the state counts as
+diverged. Finite bounds keep Gymnasium's and SB3's checkers quiet; real values are far inside."""
+
+PHYSICS_DT_RANGE = (1.0e-5, 0.01)
+"""Accepted ``physics_dt`` (s); the default is 0.002 s. Up to 0.01 s the baseline tracks the vehicle's path
+on the rollers plant as at the default (mean position error over 5 s: 0.046 m at 0.002 s, 0.051 m at
+0.01 s), beyond it the roller contacts are resolved too coarsely (0.078 m at 0.02 s, 0.44 m at 0.04 s).
+Below 1e-5 s the rollers plant's settling at construction (0.2 s of simulated time) takes over 20 000
+steps (1e-300 never ended)."""
+
+MAX_RESET_NOISE_SCALE = 1.0
+"""Largest ``reset_noise_scale``: ±1 m on x, y and ±1 rad on ψ and the joints, far beyond any sensible
+start, and keeps the reset observation well inside ±OBS_BOUND."""
+
+COULOMB_SMOOTHING = 0.01
+"""Wheel speed (rad/s) over which the ideal plant's gearbox Coulomb friction rises (tanh(ω/0.01)), so that
+it does not chatter at rest (the rollers plant has MuJoCo's frictionloss on the hinges)."""
+
+
+def reward_weights(position_weight: Any, orientation_weight: Any, effort_weight: Any,
+                   tracking_reward_start: Any) -> tuple[float, float, float, float]:
+    """The reward arguments checked: finite weights (any sign), tracking_reward_start ≥ 0 (inf: never)."""
+    return (check_number("position_weight", position_weight), check_number("orientation_weight", orientation_weight),
+            check_number("effort_weight", effort_weight),
+            check_number("tracking_reward_start", tracking_reward_start, low=0.0, allow_inf=True, unit="s"))
+
+
+class YoubotCore(abc.ABC):
+    """N youBots of one env kind (see the module docstring); the task subclasses add the observation.
+
+    Args:
+        n: number of robots N.
+        backend: ``"batch"`` (``mujoco.batch``) or ``"data"`` (one MjData, N = 1).
+        nthread: physics threads of the batch backend.
+        max_episode_steps: truncate after this many steps too (the vector envs' TimeLimit); None: off.
+        arm: ``"joints"`` or ``"fixed"``; the rest as the envs' arguments.
+    """
+
+    reward_keys = ("reward_position", "reward_orientation", "reward_effort")
+    """Names of the task's ``reward_*`` terms (zeroed when the simulation diverges)."""
+    kinematics = False
+    """Whether the task reads site poses and body velocities of the new state after each step."""
+
+    def __init__(self, n: int = 1, *, backend: str = "batch", nthread: int = 1, max_episode_steps: int | None = None,
+                 arm: str, wheel_model: str = "rollers", action_mode: str = "wrench", frame_skip: int = 5,
+                 physics_dt: float = 0.002, episode_duration: float = 30.0, reset_noise_scale: float = 0.01,
+                 divergence_penalty: float = 100.0, params: YoubotParams = DEFAULT_PARAMS,
+                 position_weight: float = 1.0, orientation_weight: float = 0.5, effort_weight: float = 0.01,
+                 tracking_reward_start: float = 0.0, **mismatch: Any) -> None:
+        if wheel_model not in WHEEL_MODELS:
+            raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r}; valid: {', '.join(ACTION_MODES)}")
+        if isinstance(frame_skip, bool) or not (isinstance(frame_skip, (int, np.integer)) and frame_skip >= 1):
+            raise ValueError(f"frame_skip must be an integer ≥ 1, got {frame_skip!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
+                max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+        physics_dt = check_number("physics_dt", physics_dt, low=PHYSICS_DT_RANGE[0], high=PHYSICS_DT_RANGE[1],
+                                  unit="s")
+        self.episode_duration = check_number("episode_duration", episode_duration, low=0.0, low_open=True,
+                                             allow_inf=True, unit="s")
+        self.reset_noise_scale = check_number("reset_noise_scale", reset_noise_scale, low=0.0,
+                                              high=MAX_RESET_NOISE_SCALE)
+        self.divergence_penalty = check_number("divergence_penalty", divergence_penalty)
+        self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start = \
+            reward_weights(position_weight, orientation_weight, effort_weight, tracking_reward_start)
+        self.n = n = int(n)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.wheel_model, self.action_mode, self.frame_skip = wheel_model, action_mode, int(frame_skip)
+        self.params = dataclasses.replace(params, timestep=float(physics_dt))
+        self.plant = p = YoubotPlant(self.params, wheel_model, arm, reference_markers=1)
+        self.model = p.model
+        self.physics = make_physics(p.model, n, backend, nthread, data=p.data if backend == "data" else None)
+        """The simulations (:mod:`omni_gym.physics`): the one seam to another physics backend."""
+        self.dt = self.frame_skip * p.dt
+        self.n_arm = p.n_arm
+
+        b = self.params.base
+        tau_max = b.wheel_torque_limit
+        lever = abs(b.wheel_positions[0][0]) + abs(b.wheel_positions[0][1])
+        self.wrench_scale = np.array([4 * tau_max / b.wheel_radius, 4 * tau_max / b.wheel_radius,
+                                      4 * tau_max * lever / b.wheel_radius])
+        """F_max: (Fx, Fy, Mz) of action ±1 in wrench mode (N, N, N·m)."""
+        arm_scale = p.arm_torque_limits
+        if action_mode == "wrench":
+            self.action_scale = np.concatenate([self.wrench_scale, arm_scale])
+        else:
+            self.action_scale = np.concatenate([np.full(4, tau_max), arm_scale])
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_scale.size,), dtype=np.float32)
+        self.mismatch = mm = Mismatch.from_kwargs(mismatch, has_arm=self.n_arm > 0)
+        self.sensing = mm.obs_noise_std > 0 or mm.encoder_counts is not None
+        """Whether the observation is what the sensors report (noise, encoders) rather than the true state."""
+        self.encoder_resolution = None
+        """The angle (rad) of one encoder count of each wheel and arm joint, at the output; None: no encoders."""
+        if mm.encoder_counts:
+            gears = [b.wheel_gear_ratio] * 4 + [j.gear for j in self.params.arm.joints[: self.n_arm]]
+            self.encoder_resolution = 2 * np.pi / (mm.encoder_counts * np.asarray(gears))
+        self._jb, self._jb_t = p.mapping.J_b, np.ascontiguousarray(p.mapping.J_b.T)
+        self._jb_pinv_t = np.ascontiguousarray(p.mapping.J_b_pinv.T)
+        self.rngs: list[np.random.Generator | None] = [None] * n
+        """Each row's generator: its start pose, scenario and observation noise."""
+        self.scenarios: list[dict[str, Any]] = [{} for _ in range(n)]
+        """Each row's mismatch of the current episode."""
+
+        # per-simulation model fields, only where the scenario can change them
+        ph = self.physics
+        self._payload_body = p.model.body(f"payload_{mm.payload_location}").id
+        self._payload_fields = None
+        if mm.payload_mass.high > 0 or any(mm.payload_offset):
+            self._payload_fields = (ph.expand("body_mass"), ph.expand("body_ipos"), ph.expand("body_inertia"))
+        self._friction = ph.expand("geom_friction") if (mm.floor_friction is not None and not p.ideal) else None
+        self._floor_geom = p.model.geom("floor").id
+        self._dof_friction = None
+        if not p.ideal and (mm.wheel_friction.high > 0 or mm.wheel_viscous_friction.high > 0):
+            self._dof_friction = (ph.expand("dof_frictionloss"), ph.expand("dof_damping"))
+        self._wheel_strength = np.ones((n, 4))
+        self._arm_strength = np.ones((n, self.n_arm))
+        self._wheel_coulomb = np.zeros(n)
+        self._any_coulomb = False
+        self._wheel_damping = np.full(n, b.wheel_damping)
+        self._twist_now = np.zeros((n, 3))  # true body twist at the last observation of each row
+
+        # per-episode state, one row per robot
+        self.all_rows = np.arange(n)
+        self.elapsed = np.zeros(n)
+        """Episode time of each row (s)."""
+        self.steps = np.zeros(n, dtype=int)
+        self._delay = np.zeros(n, dtype=int)
+        self._delay_len = mm.action_delay[1] + 1
+        self._delay_buf = np.zeros((n, self._delay_len, self.action_space.shape[0]))
+        self._encoder_prev = np.zeros((n, 4 + self.n_arm)) if self.encoder_resolution is not None else None
+        self._ideal_wheel_angles = np.zeros((n, 4))
+        self._time_tol = 1e-6 * p.dt + 1e-12
+        self.last_obs: np.ndarray | None = None
+        self._last_info: dict[str, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ task hooks
+    observation_structure: dict[str, int]
+    observation_space: spaces.Box
+
+    def _set_observation(self, structure: dict[str, int]) -> None:
+        self.observation_structure = structure
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(sum(structure.values()),), dtype=np.float64)
+        self.last_obs = np.zeros((self.n, self.observation_space.shape[0]))
+
+    def _reset_task(self, ids: np.ndarray) -> None:
+        """Reset the task state of rows ``ids``."""
+
+    @abc.abstractmethod
+    def _observe(self, ids: np.ndarray) -> np.ndarray:
+        """The observations (len(ids), n_obs) of rows ``ids`` at their current state; caches what
+        :meth:`_step_info` reports (the true errors, the reference)."""
+
+    @abc.abstractmethod
+    def _step_info(self, ids: np.ndarray, applied: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Rewards and info of the rows just observed (:meth:`_common_info` with the task's errors)."""
+
+    @abc.abstractmethod
+    def marker_position(self, i: int) -> np.ndarray:
+        """Where row i's reference marker goes (world frame, m)."""
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, ids: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """New episodes in rows ``ids`` (their ``rngs`` set): the start pose and scenario drawn, the task
+        reset. Returns the observations of every row (the others as last observed) and the info of rows
+        ``ids`` ((len(ids), ...) arrays)."""
+        p, mm, noise = self.plant, self.mismatch, self.reset_noise_scale
+        qpos = np.empty((ids.size, self.model.nq))
+        changed_const: list[int] = []
+        for row, i in enumerate(ids):
+            rng = self.rngs[i]
+            pose = rng.uniform(-noise, noise, size=3)
+            arm_q = None
+            if self.n_arm:
+                arm_q = np.asarray(self.params.arm.home_q) + rng.uniform(-noise, noise, size=self.n_arm)
+            sc = mm.draw(rng, self.n_arm)
+            self.scenarios[i] = sc
+            if self._apply_scenario(int(i), sc):
+                changed_const.append(int(i))
+            qpos[row] = p.initial_qpos(pose, arm_q)
+            self._delay[i] = sc["action_delay"]
+        if changed_const:  # a new mass: recompute the model's constants (mj_setConst), before the reset
+            self.physics.set_const(np.asarray(changed_const))
+        if ids.size:
+            self.physics.reset(ids, qpos)
+        self.elapsed[ids] = 0.0
+        self.steps[ids] = 0
+        self._delay_buf[ids] = 0.0
+        self._reset_task(ids)
+        with np.errstate(all="ignore"):
+            obs = self._observe(ids)
+        idle = {"wheel_torques": np.zeros((ids.size, 4)), "arm_torques": np.zeros((ids.size, self.n_arm)),
+                "action_clipped": np.zeros(ids.size, dtype=bool), "torque_scale": np.ones(ids.size),
+                "clipped_action": np.zeros((ids.size, *self.action_space.shape))}
+        _, info = self._step_info(ids, idle)
+        self.last_obs[ids] = obs
+        self._remember(info, ids)
+        return self.last_obs.copy(), info
+
+    def _remember(self, info: dict[str, np.ndarray], ids: np.ndarray) -> None:
+        """Keep rows ``ids`` of ``info``: what a divergence on their next step reports."""
+        if not self._last_info:
+            self._last_info = {k: np.zeros((self.n, *v.shape[1:]), dtype=v.dtype) for k, v in info.items()}
+        for k, v in info.items():
+            self._last_info[k][ids] = v
+
+    def _apply_scenario(self, i: int, sc: dict[str, Any]) -> bool:
+        """Set row i's drawn mismatch on its simulation; True if its masses changed."""
+        p, mm = self.plant, self.mismatch
+        changed = False
+        if self._payload_fields is not None:
+            mass_f, ipos_f, inertia_f = self._payload_fields
+            body = self._payload_body
+            mass = max(float(sc["payload_mass"]), 1e-9)
+            if not (mass_f[i, body] == mass and np.array_equal(ipos_f[i, body], mm.payload_offset)):
+                mass_f[i, body] = mass
+                ipos_f[i, body] = mm.payload_offset
+                inertia_f[i, body] = payload_inertia(mass)
+                changed = True
+        if self._friction is not None:
+            mu = sc["floor_friction"]
+            self._friction[i, self._floor_geom, 0] = mu
+            self._friction[i, p.roller_geoms, 0] = mu
+        viscous = self.params.base.wheel_damping + sc["wheel_viscous_friction"]
+        if self._dof_friction is not None:
+            self._dof_friction[0][i, p.wheel_dof] = sc["wheel_friction"]
+            self._dof_friction[1][i, p.wheel_dof] = viscous
+        self._wheel_coulomb[i], self._wheel_damping[i] = sc["wheel_friction"], viscous
+        self._any_coulomb = bool(self._wheel_coulomb.any())
+        s = sc["motor_strength"]
+        self._wheel_strength[i], self._arm_strength[i] = s[:4], s[4:]
+        return changed
+
+    # ------------------------------------------------------------------ step
+    def check_actions(self, actions: Any) -> np.ndarray:
+        """The actions (N, n_act) as float64, with an error naming any bad entry."""
+        shape = (self.n, *self.action_space.shape)
+        if isinstance(actions, np.ndarray) and actions.dtype in (np.float64, np.float32) and actions.shape == shape:
+            a = np.asarray(actions, dtype=np.float64)  # the usual input: no conversion checks needed
+        else:
+            a = as_real_array(actions, "actions", shape)
+        if not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a)).tolist()
+            raise ValueError(f"actions have non-finite entries at (env, index) {bad}")
+        return a
+
+    def step(self, a: np.ndarray, ids: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Step rows ``ids`` (default: all) with checked actions ``a`` (N, n_act; other rows' are ignored).
+
+        Returns the observations (N, n_obs; rows not stepped as last observed), rewards, terminated and
+        truncated (N,; False where not stepped) and the info of every row (N, ...; zero where not stepped).
+        """
+        n = self.n
+        every = ids is None
+        if every:
+            ids = self.all_rows
+        # delayed actions: row i acts on the action of delay_i steps ago (zeros before that)
+        if self._delay_len > 1:
+            k = self.steps[ids] % self._delay_len
+            self._delay_buf[ids, k] = a[ids]
+            back = (self.steps[ids] - self._delay[ids]) % self._delay_len
+            delayed = np.where((self.steps[ids] >= self._delay[ids])[:, None], self._delay_buf[ids, back], 0.0)
+            a = a.copy()
+            a[ids] = delayed
+        if every:
+            self.steps += 1
+            self.elapsed += self.dt
+        else:
+            self.steps[ids] += 1
+            self.elapsed[ids] += self.dt
+
+        applied = self._apply_actions(a)
+        ph = self.physics
+        t_end = ph.time + self.dt
+        bad0 = ph.bad_warnings()
+        if ids.size:
+            ph.step(None if every else ids, self.frame_skip, self.kinematics)
+        healthy = (ph.bad_warnings() == bad0) & (np.abs(ph.time - t_end) < self._time_tol)
+        truncated = self.elapsed >= self.episode_duration - 1e-9
+        if self.max_episode_steps is not None:
+            truncated |= self.steps >= self.max_episode_steps
+        # a row whose physics step failed is not observed (no noise drawn, no task state advanced); one
+        # observed beyond the observation bound diverged too
+        everyone = every and bool(healthy.all())
+        seen = ids if everyone else ids[healthy[ids]]
+        with np.errstate(all="ignore"):
+            obs = self._observe(seen)
+        in_bound = np.abs(obs).max(axis=1, initial=0.0) <= OBS_BOUND
+        terminated = np.zeros(n, dtype=bool)
+        rewards_seen, info_seen = self._step_info(seen, applied if everyone else {k: v[seen] for k, v in applied.items()})
+        if everyone and in_bound.all():  # the usual step: every row stepped and observed
+            self.last_obs[:] = obs
+            self._remember(info_seen, seen)
+            return obs, rewards_seen, terminated, truncated, info_seen
+        reward = np.zeros(n)
+        reward[seen] = rewards_seen
+        good = seen[in_bound]
+        diverged = np.union1d(ids[~healthy[ids]], seen[~in_bound])
+        self.last_obs[good] = obs[in_bound]
+        obs_all = self.last_obs.copy()
+        info = {k: np.zeros((n, *v.shape[1:]), dtype=v.dtype) for k, v in info_seen.items()}
+        for k, v in info_seen.items():
+            info[k][seen] = v
+        if diverged.size:  # the last finite observation and info; the episode ends here
+            for k, arr in info.items():
+                arr[diverged] = self._last_info[k][diverged]
+            for k in ("wheel_torques", "arm_torques", "action_clipped", "torque_scale", "clipped_action"):
+                info[k][diverged] = applied[k][diverged]
+            info["generalized_force"][diverged] = np.concatenate(
+                [applied["wheel_torques"][diverged] @ self._jb_t, applied["arm_torques"][diverged]], axis=1)
+            for k in self.reward_keys:
+                info[k][diverged] = 0.0
+            info["diverged"][diverged] = True
+            info["reward_divergence"][diverged] = -self.divergence_penalty
+            info["time"][diverged] = self.elapsed[diverged]
+            reward[diverged] = -self.divergence_penalty
+            terminated[diverged] = True
+        truncated &= ~terminated
+        if not every:
+            truncated[np.setdiff1d(self.all_rows, ids)] = False
+        self._remember({k: v[good] for k, v in info.items()}, good)
+        return obs_all, reward, terminated, truncated, info
+
+    def wheel_speeds(self, qvel: np.ndarray, twist: np.ndarray) -> np.ndarray:
+        """Wheel speeds (N, 4): J_bᵀ ν of the body twists on the ideal plant, the hinge rates with rollers."""
+        if self.plant.ideal:
+            return twist @ self._jb
+        return qvel[:, self.plant.wheel_dof]
+
+    def _apply_actions(self, action: np.ndarray) -> dict[str, np.ndarray]:
+        """The action path of the module docstring, for every row; writes the controls."""
+        p = self.plant
+        a = np.clip(action, -1.0, 1.0)
+        clipped = (a != action).any(axis=1)
+        cmd = a * self.action_scale
+        # the ideal plant's wheel speeds come from the body twist of the current state, which is the one
+        # observed last (every row is observed after each step or reset that it goes through)
+        speeds = self.wheel_speeds(self.physics.qvel, self._twist_now)
+        lo, hi = p.wheel_torque_envelope(speeds)
+        if self.action_mode == "wrench":
+            tau = cmd[:, :3] @ self._jb_pinv_t
+            # the largest s ≤ 1 with s·τ inside [lo, hi] (hi ≥ 0 ≥ lo: each ratio divides by a nonzero τ)
+            ratio = np.divide(hi, tau, out=np.ones_like(tau), where=tau > hi)
+            np.divide(lo, tau, out=ratio, where=tau < lo)
+            scale = ratio.min(axis=1)
+            cut = scale < 1.0
+            if cut.any():
+                tau = np.where(cut[:, None], tau * scale[:, None], tau)
+                clipped |= cut
+            arm = cmd[:, 3:]
+        else:
+            scale = np.ones(self.n)
+            tau = cmd[:, :4]
+            arm = cmd[:, 4:]
+        delivered = tau * self._wheel_strength  # a weak motor (strength s < 1) delivers s·τ
+        tau = np.clip(delivered, lo, hi)
+        clipped |= (tau != delivered).any(axis=1)
+        ctrl = self.physics.ctrl
+        if p.ideal:  # the wrench J_b τ on the planar joints, less the gearbox friction
+            drive = tau - self._wheel_damping[:, None] * speeds
+            if self._any_coulomb:
+                drive -= self._wheel_coulomb[:, None] * np.tanh(speeds / COULOMB_SMOOTHING)
+            ctrl[:, p.wrench_act] = drive @ self._jb_t
+        else:
+            ctrl[:, p.wheel_act] = tau
+        if self.n_arm:
+            lim = p.arm_torque_limits
+            ctrl[:, p.arm_act] = np.minimum(np.maximum(arm * self._arm_strength, -lim), lim)
+        return {"wheel_torques": tau, "arm_torques": arm, "action_clipped": clipped, "torque_scale": scale,
+                "clipped_action": a}
+
+    # ------------------------------------------------------------------ sensing
+    def measure(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
+                wheel_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the robots' sensors report: with ``encoder_counts`` the wheel and joint angles quantised
+        at the motor (rates by differencing over the control period; the ideal plant's wheel angles by
+        integrating J_bᵀ ν), and with ``obs_noise_std`` Gaussian noise on every entry, drawn from each
+        row's own generator."""
+        mm = self.mismatch
+        start = self.elapsed[ids] == 0
+        if self.encoder_resolution is not None:
+            res = self.encoder_resolution
+            if self.plant.ideal:
+                angles = np.where(start[:, None], 0.0, self._ideal_wheel_angles[ids] + wheel_rates * self.dt)
+                self._ideal_wheel_angles[ids] = angles
+            else:
+                angles = self.physics.qpos[ids][:, self.plant.wheel_qpos]
+            counts = np.floor(np.concatenate([angles, joints], axis=1) / res) * res
+            prev = np.where(start[:, None], counts, self._encoder_prev[ids])
+            rates = (counts - prev) / self.dt
+            self._encoder_prev[ids] = counts
+            wheel_rates, joints = rates[:, :4], counts[:, 4:]
+            joint_rates = np.where(start[:, None], joint_rates * 0.0, rates[:, 4:])
+            wheel_rates = np.where(start[:, None], wheel_rates * 0.0, wheel_rates)
+        if mm.obs_noise_std > 0:
+            std, k = mm.obs_noise_std, joints.shape[1]
+            # the one per-row loop of the step: each row's noise comes from its own generator
+            draws = np.zeros((ids.size, 6 + 2 * k + 4))
+            for row, i in enumerate(ids):
+                draws[row] = self.rngs[i].normal(0.0, std, 6 + 2 * k + 4)
+            planar = planar + draws[:, :6]
+            joints = joints + draws[:, 6: 6 + k]
+            joint_rates = joint_rates + draws[:, 6 + k: 6 + 2 * k]
+            wheel_rates = wheel_rates + draws[:, 6 + 2 * k:]
+        return planar, joints, joint_rates, wheel_rates
+
+    def rows(self, arr: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """``arr[ids]``, or ``arr`` itself (no copy) when ``ids`` is every row; read it, do not write."""
+        return arr if ids is self.all_rows else arr[ids]
+
+    # ------------------------------------------------------------------ info
+    def _common_info(self, ids: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray, planar: np.ndarray,
+                     twist: np.ndarray, applied: dict[str, np.ndarray], task_info: dict[str, np.ndarray]
+                     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The reward terms and the info every task reports: the true base pose and twist, the errors,
+        the time, divergence flags, the applied action and generalized force."""
+        a = applied["clipped_action"]
+        time = self.physics.time[ids]  # a copy (fancy index)
+        w_pos, w_ori = -self.position_weight, -self.orientation_weight
+        if self.tracking_reward_start > 0:
+            gate = (time >= self.tracking_reward_start).astype(float)
+            w_pos, w_ori = w_pos * gate, w_ori * gate
+        r_pos, r_ori = w_pos * pos_err, w_ori * ori_err
+        r_eff = (a * a).sum(axis=1) * (-self.effort_weight / a.shape[1])
+        info = {"base_pose": planar[:, :3].copy(), "base_twist": twist, **task_info,
+                "position_error": pos_err, "orientation_error": ori_err, "time": time,
+                "reward_position": r_pos, "reward_orientation": r_ori, "reward_effort": r_eff,
+                "reward_divergence": np.zeros(ids.size), "diverged": np.zeros(ids.size, dtype=bool)}
+        info.update(applied)
+        force = np.empty((ids.size, 3 + self.n_arm))
+        np.matmul(applied["wheel_torques"], self._jb_t, out=force[:, :3])
+        force[:, 3:] = applied["arm_torques"]
+        info["generalized_force"] = force
+        reward = r_pos + r_ori
+        reward += r_eff
+        return reward, info
