@@ -2,8 +2,10 @@
 
 Both envs × both plants × the ``nominal`` and ``all`` scenarios × 3 seeds, 600 control steps each with
 4 s episodes (one reset at step 400), the paper's controller (``make_baseline``) acting. Each rollout
-keeps every step's reward, termination, truncation, stage and RMS-relevant errors, and every 10th
-step's whole observation and numeric info, in float64 (the test compares to 1e-9):
+keeps every step's action, reward, termination, truncation, stage and errors, and every 10th step's
+whole observation and numeric info, in float64. ``tests/test_golden.py`` replays the recorded actions
+(so that the env is held alone, to 1e-9) and checks the controller on the recorded observations (to
+the float32 rounding of its actions):
 
     python -m tests.golden.record            # writes tests/golden/rollouts.npz
 
@@ -60,18 +62,21 @@ class _VectorOfOne:
         self.venv.close()
 
 
-def rollout(env_id: str, wheel_model: str, scenario: str, seed: int, vector: bool = False) -> dict[str, np.ndarray]:
+def rollout(env_id: str, wheel_model: str, scenario: str, seed: int, vector: bool = False,
+            actions: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """One golden rollout (see the module docstring) of a single env, or with ``vector`` of a native vector
-    env of one, as flat named arrays."""
+    env of one, as flat named arrays; the baseline acts, or with ``actions`` (STEPS, n_act) they are replayed."""
     kwargs = dict(wheel_model=wheel_model, episode_duration=DURATION, **load_scenario(scenario, env_id))
     env = _VectorOfOne(env_id, **kwargs) if vector else gym.make(env_id, **kwargs)
     policy = make_baseline(env.venv if vector else env)
     obs, info = env.reset(seed=seed)
-    rows: dict[str, list[np.ndarray]] = {"obs": [obs], "reward": [], "terminated": [], "truncated": []}
+    rows: dict[str, list[np.ndarray]] = {"obs": [obs], "action": [], "reward": [], "terminated": [], "truncated": []}
     sparse_info: dict[str, list[np.ndarray]] = {}
     dense_info: dict[str, list[np.ndarray]] = {k: [] for k in EVERY_STEP}
     for t in range(STEPS):
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        action = policy(obs) if actions is None else actions[t].astype(np.float32)
+        rows["action"].append(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         rows["reward"].append(np.float64(reward))
         rows["terminated"].append(np.bool_(terminated))
         rows["truncated"].append(np.bool_(truncated))
