@@ -381,7 +381,7 @@ def test_vehicle_only_model_has_no_task_jacobian():
     nominal = NominalModel(arm="fixed")
     assert nominal.nv == 3 and not nominal.has_arm
     dyn = nominal.dynamics(np.array([0.1, 0.2, 0.3]), np.array([0.1, -0.2, 0.5]))
-    assert dyn.J.shape == (0, 3) and dyn.Jdot_qdot.shape == (0,)
+    assert dyn.J is None and dyn.Jdot_qdot is None and dyn.ee_position is None  # no end effector to control
     assert dyn.H.shape == (3, 3) and dyn.h.shape == (3,) and dyn.D.shape == (3,)
 
 
@@ -434,20 +434,35 @@ def test_body_wrench_reproduces_generalized_force_in_plant(seed):
 
 
 @pytest.mark.parametrize("arm", ["joints", "fixed"])
-def test_dynamics_batch_equals_dynamics(arm):
-    """mujoco.batch's H, h, J, the cdof_dot-based J̇q̇ and the site pose agree with the per-state MuJoCo
-    calls (mj_fullM, mj_rne, mj_jacSite, mj_jacDot) to rounding."""
+def test_dynamics_equals_mujocos_per_state_calls(arm):
+    """mujoco.batch's H, h, J, the cdof_dot-based J̇q̇ and the site pose agree with MuJoCo's per-state
+    functions (mj_fullM, mj_rne, mj_jacSite, mj_jacDot, the site frame) to rounding."""
     model = NominalModel(arm=arm)
+    m, d = model.model, mujoco.MjData(model.model)
+    site = m.site("ee").id
     rng = np.random.default_rng(1)
     q = rng.uniform(-1.5, 1.5, (7, model.nv))
     qd = rng.uniform(-3.0, 3.0, (7, model.nv))
-    batch = model.dynamics_batch(q, qd)
+    batch = model.dynamics(q, qd)
     for i in range(7):
-        one = model.dynamics(q[i], qd[i])
-        np.testing.assert_allclose(batch.H[i], one.H, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(batch.h[i], one.h, rtol=0, atol=1e-12)
+        d.qpos[:], d.qvel[:] = q[i], qd[i]
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+        H, h = np.zeros((m.nv, m.nv)), np.zeros(m.nv)
+        mujoco.mj_fullM(m, d, H)
+        mujoco.mj_rne(m, d, 0, h)
+        np.testing.assert_allclose(batch.H[i], H, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.h[i], h, rtol=0, atol=1e-12)
         if arm == "joints":
-            np.testing.assert_allclose(batch.J[i], one.J, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(batch.Jdot_qdot[i], one.Jdot_qdot, rtol=0, atol=1e-11)
-            np.testing.assert_allclose(batch.ee_position[i], one.ee_position, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(batch.ee_quat[i], one.ee_quat, rtol=0, atol=1e-12)
+            J, Jdot = np.zeros((6, m.nv)), np.zeros((6, m.nv))
+            mujoco.mj_jacSite(m, d, J[:3], J[3:], site)
+            mujoco.mj_jacDot(m, d, Jdot[:3], Jdot[3:], d.site_xpos[site], m.site_bodyid[site])
+            quat = np.empty(4)
+            mujoco.mju_mat2Quat(quat, d.site_xmat[site])
+            np.testing.assert_allclose(batch.J[i], J, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(batch.Jdot_qdot[i], Jdot @ qd[i], rtol=0, atol=1e-11)
+            np.testing.assert_allclose(batch.ee_position[i], d.site_xpos[site], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(batch.ee_quat[i], quat * np.sign(quat[0]), rtol=0, atol=1e-12)
+    one = model.dynamics(q[3], qd[3])  # one state: the same without the N axis
+    assert one.H.shape == (model.nv, model.nv) and one.h.shape == (model.nv,)
+    np.testing.assert_array_equal(one.H, batch.H[3])

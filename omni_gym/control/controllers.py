@@ -24,7 +24,7 @@ from omni_gym.control.nominal import NominalModel
 from omni_gym.envs.base_tracking_v0 import BASE_OBSERVATION_STRUCTURE
 from omni_gym.envs.whole_body_tracking_v0 import WHOLE_BODY_OBSERVATION_STRUCTURE
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import quat_error, quat_errors
+from omni_gym.tasks import quat_errors
 
 __all__ = ["BaselinePolicy", "VehicleComputedTorque", "WholeBodyComputedTorque", "damped_pinv"]
 
@@ -73,22 +73,10 @@ class BaselinePolicy(abc.ABC):
         self.n_act = self.action_scale.size
         self.last_info: dict[str, Any] = {}
 
-    @abc.abstractmethod
-    def _act_one(self, obs: np.ndarray) -> np.ndarray:
-        """One finite observation → one normalised action."""
-
-    def _to_action(self, wrench: np.ndarray, arm_torques: np.ndarray, mapping) -> np.ndarray:
-        """SI base wrench (body frame) and arm torques → normalised action of the env's action mode."""
-        if self.action_mode == "wrench":
-            cmd = np.concatenate([wrench, arm_torques])
-        else:
-            cmd = np.concatenate([mapping.wheel_torques(wrench), arm_torques])
-        a = cmd / self.action_scale
-        self.last_info["saturated"] = bool(np.any(np.abs(a) > 1.0))
-        return np.clip(a, -1.0, 1.0)
-
     def _to_actions(self, wrench: np.ndarray, arm_torques: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        """:meth:`_to_action` of N rows; rows with ``ok`` False (non-finite observations) act zero."""
+        """SI base wrenches (N, 3; body frame) and arm torques (N, n_arm) → normalised actions of the env's
+        action mode (wheel torques through J_b⁺, eq. 34); rows with ``ok`` False (non-finite
+        observations) act zero."""
         if self.action_mode == "wrench":
             cmd = np.concatenate([wrench, arm_torques], axis=1)
         else:
@@ -102,34 +90,23 @@ class BaselinePolicy(abc.ABC):
         return a
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (N, n_act) float32 for observations (N, n_obs); one observation (n_obs,) is a batch of
+        one (its action (n_act,), and ``last_info`` that row's). A non-finite observation acts zero."""
         obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim not in (1, 2) or obs.shape[-1] != self.n_obs:
+            raise ValueError(f"observation has shape {obs.shape}; expected ({self.n_obs},) or (N, {self.n_obs})")
+        if obs.ndim == 2 and obs.shape[0] == 0:
+            return np.zeros((0, self.n_act), dtype=np.float32)
+        with np.errstate(all="ignore"):  # a row that overflows is zeroed in _to_actions
+            act = self._act_batch(np.atleast_2d(obs)).astype(np.float32)
         if obs.ndim == 1:
-            return self._safe(obs).astype(np.float32)
-        if obs.ndim == 2:
-            if obs.shape[0] == 0 and obs.shape[1] == self.n_obs:
-                return np.zeros((0, self.n_act), dtype=np.float32)
-            if obs.shape[1] != self.n_obs:
-                raise ValueError(f"observations have shape {obs.shape}; expected (N, {self.n_obs}) or ({self.n_obs},)")
-            with np.errstate(all="ignore"):  # a row that overflows is zeroed in _to_actions
-                return self._act_batch(obs).astype(np.float32)
-        raise ValueError(f"observation must have shape ({self.n_obs},) or (N, {self.n_obs}); got {obs.shape}")
-
-    def _act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """A batch (N, n_obs) → (N, n_act); one observation at a time unless a subclass does better."""
-        return np.stack([self._safe(o) for o in obs])
-
-    def _safe(self, obs: np.ndarray) -> np.ndarray:
-        if obs.shape != (self.n_obs,):
-            raise ValueError(f"observation has shape {obs.shape}; expected ({self.n_obs},)")
-        if not np.isfinite(obs).all():
-            self.last_info = {"invalid_observation": True}
-            return np.zeros(self.n_act)
-        with np.errstate(all="ignore"):  # an overflow gives inf, zeroed below
-            act = self._act_one(obs)
-        if not np.isfinite(act).all():  # cannot happen with damped inverses; never pass NaN on
-            self.last_info["invalid_action"] = True
-            return np.zeros(self.n_act)
+            self.last_info = {k: v[0].item() if v.ndim == 1 else v[0] for k, v in self.last_info.items()}
+            return act[0]
         return act
+
+    @abc.abstractmethod
+    def _act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Observations (N, n_obs) → normalised actions (N, n_act), filling ``last_info`` with (N, ...) arrays."""
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
@@ -169,27 +146,16 @@ class VehicleComputedTorque(BaselinePolicy):
         self.model = NominalModel(params, arm="fixed", arm_q=arm_q, include_wheel_inertia=include_wheel_inertia)
         self._s = _slices(BASE_OBSERVATION_STRUCTURE)
 
-    def _act_one(self, obs: np.ndarray) -> np.ndarray:
-        s = self._s
-        q, qd = obs[s["base_pose"]], obs[s["base_velocity"]]
-        e, de = obs[s["pose_error"]], obs[s["velocity_error"]]
-        acc = obs[s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
-        dyn = self.model.dynamics(q, qd)
-        Q = dyn.H @ acc + dyn.h + dyn.D * qd
-        wrench = NominalModel.base_force_to_body_wrench(Q, q[2])
-        self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc}
-        return self._to_action(wrench, np.zeros(0), self.model.mapping)
-
     def _act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """The same law for N observations in one pass: H and h of all N states from one
-        ``mujoco.batch`` call (:meth:`NominalModel.dynamics_batch`), the rest array operations."""
+        """The law for N observations in one pass: H and h of all N states from one ``mujoco.batch`` call
+        (:meth:`NominalModel.dynamics`), the rest array operations."""
         s = self._s
         ok = np.isfinite(obs).all(axis=1)
         o = np.where(ok[:, None], obs, 0.0)
         q, qd = o[:, s["base_pose"]], o[:, s["base_velocity"]]
         acc = o[:, s["reference_acceleration"]] - self.kd * o[:, s["velocity_error"]] \
             - self.kp * o[:, s["pose_error"]]  # eq. (44)
-        dyn = self.model.dynamics_batch(q, qd)
+        dyn = self.model.dynamics(q, qd)
         Q = np.einsum("nij,nj->ni", dyn.H, acc) + dyn.h + dyn.D * qd
         wrench = _body_wrenches(Q, q[:, 2])
         self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc}
@@ -286,67 +252,14 @@ class WholeBodyComputedTorque(BaselinePolicy):
         self.model = NominalModel(params, arm="joints", include_wheel_inertia=include_wheel_inertia)
         self._s = _slices(WHOLE_BODY_OBSERVATION_STRUCTURE)
 
-    @staticmethod
-    def _clamp(v: np.ndarray, limit: float) -> np.ndarray:
-        n = float(np.linalg.norm(v))
-        return v if n <= limit else v * (limit / n)
-
-    def _act_one(self, obs: np.ndarray) -> np.ndarray:
-        s = self._s
-        q, qd = obs[s["q"]], obs[s["qdot"]]
-        dyn = self.model.dynamics(q, qd)
-        H, J = dyn.H, dyn.J
-        # task error: position, and orientation on the quaternion group
-        e_pos, e_ori = dyn.ee_position - obs[s["reference_position"]], quat_error(dyn.ee_quat, obs[s["reference_quat"]])
-        if self.preview_at is not None and not (obs[s["reference_velocity"]].any()
-                                                or obs[s["reference_acceleration"]].any()):
-            k = self.preview_at  # a setpoint: aim at the reference h s ahead (anticipation)
-            e_pos, e_ori = obs[k:k + 3], obs[k + 3:k + 6]
-        e = np.concatenate([self._clamp(e_pos, self.max_position_error),
-                            self._clamp(e_ori, self.max_orientation_error)])
-        de = J @ qd - obs[s["reference_velocity"]]
-        acc_ref = obs[s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
-        # joint-limit clamping: a joint inside `limit_margin` of its limit is taken out of the task
-        # (its Jacobian column faded to 0) and held by the limit term below, so an infeasible
-        # reference drives the arm to the best pose it can reach instead of into its stops
-        qa, qda = q[3:], qd[3:]
-        lo, hi = self.ranges[:, 0], self.ranges[:, 1]
-        margin = self.limit_margin
-        closeness = np.clip((margin - np.minimum(qa - lo, hi - qa)) / margin, 0.0, 1.0)
-        weights = np.ones(8)
-        weights[3:] = 1.0 - closeness
-        Jw = J * weights
-        Hinv = np.linalg.inv(H)
-        A = Jw @ Hinv @ Jw.T  # inverse task-space inertia
-        # damp only near singularities: λ² fades in as A's smallest eigenvalue drops below ε
-        lam_min = float(np.linalg.eigvalsh(A)[0])
-        mu_damp = self.damping**2 * max(0.0, 1.0 - lam_min / self.singular_threshold) ** 2
-        Lam = np.linalg.inv(A + mu_damp * np.eye(6))
-        Q = Jw @ Hinv                                                            # eq. (42)
-        mu = Q @ (dyn.h + dyn.D * qd) - dyn.Jdot_qdot
-        tau_task = Jw.T @ (Lam @ (acc_ref + mu))                                 # eq. (43)
-        # null-space posture and joint-limit term (the 2 redundant DOF)
-        acc0 = np.zeros(8)
-        acc0[:3] = -self.kd_posture * qd[:3]
-        acc0[3:] = (1.0 - closeness) * (self.kp_posture * (self.posture - qa)) - self.kd_posture * qda
-        acc0[3:] += self.kp_limit * (np.maximum(lo + margin - qa, 0.0) - np.maximum(qa - hi + margin, 0.0))
-        Jbar = Hinv @ Jw.T @ Lam
-        # τ_0 = H·acc0 + h + D q̇ realises acc0 in the null space; with the task part this is
-        # τ = Jᵀ Λ (ë_ref − J̇q̇) + h + D q̇ + Nᵀ H acc0, the operational-space form of eq. (43)
-        tau_null = (np.eye(8) - Jw.T @ Jbar.T) @ (H @ acc0 + dyn.h + dyn.D * qd)
-        tau = tau_task + tau_null
-        wrench = NominalModel.base_force_to_body_wrench(tau[:3], q[2])
-        self.last_info = {"generalized_force": tau, "wrench": wrench, "task_error": e}
-        return self._to_action(wrench, tau[3:], self.model.mapping)
-
     def _act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """:meth:`_act_one` for N observations in one pass: the nominal model of all N states from one
-        ``mujoco.batch`` call (:meth:`NominalModel.dynamics_batch`), the law as stacked linear algebra."""
+        """The law (class docstring) for N observations in one pass: the nominal model of all N states from
+        one ``mujoco.batch`` call (:meth:`NominalModel.dynamics`), the law as stacked linear algebra."""
         s, n = self._s, obs.shape[0]
         ok = np.isfinite(obs).all(axis=1)
         o = np.where(ok[:, None], obs, 0.0)
         q, qd = o[:, s["q"]], o[:, s["qdot"]]
-        dyn = self.model.dynamics_batch(q, qd)
+        dyn = self.model.dynamics(q, qd)
         H, J = dyn.H, dyn.J
         e_pos = dyn.ee_position - o[:, s["reference_position"]]
         e_ori = quat_errors(dyn.ee_quat, o[:, s["reference_quat"]])

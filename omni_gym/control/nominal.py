@@ -18,9 +18,13 @@ For q = (x, y, ψ, q_a) and q̇ = (ẋ, ẏ, ψ̇, q̇_a):
 - h(q, q̇): Coriolis, centrifugal and gravity forces, ``mujoco.mj_rne`` with q̈ = 0 — eq. (36);
 - D: the diagonal viscous friction ``model.dof_damping`` — eq. (36);
 - x = f(q): end-effector position and quaternion of site ``ee`` — eq. (38);
-- J (geometric, 6×n: linear then angular velocity, world frame), ``mujoco.mj_jacSite``;
+- J (geometric, 6×n: linear then angular velocity, world frame), ``mj_jac`` at the site;
 - J_a (analytic, 7×n, eq. 39): ṗ = J_p q̇ and θ̇ = ½ ω ⊗ θ, i.e. J_a = [J_p; ½ E(θ) J_ω];
-- J̇q̇: ``mujoco.mj_jacDot`` times q̇.
+- J̇q̇: the site's acceleration at q̈ = 0 from MuJoCo's ``cdof_dot`` (equal to ``mj_jacDot`` times q̇).
+
+:meth:`NominalModel.dynamics` evaluates them for N states in one ``mujoco.batch`` call (the controllers
+are batched; one observation is a batch of one); the single-state helpers (``inertia``, ``bias``,
+``ee_pose``, the Jacobians) call MuJoCo's ``mj_fullM``, ``mj_rne`` and ``mj_jacSite`` directly.
 
 Generalized forces are world-frame for the base slides (Q_x, Q_y) and about z for ψ; the plant's body
 wrench is F = (R(ψ)ᵀ (Q_x, Q_y), Q_ψ) (:meth:`NominalModel.base_force_to_body_wrench`).
@@ -40,7 +44,7 @@ from omni_gym.plant import wheel_inertia_armature, youbot_force_mapping
 from omni_gym.robot.mjcf import build_mjcf
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["BatchDynamics", "NominalModel", "Dynamics", "quat_rate_matrix"]
+__all__ = ["NominalModel", "Dynamics", "quat_rate_matrix"]
 
 
 def quat_rate_matrix(quat: np.ndarray) -> np.ndarray:
@@ -51,32 +55,19 @@ def quat_rate_matrix(quat: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Dynamics:
-    """The nominal model evaluated at one state (arrays owned by the caller after return)."""
+    """The nominal model at N states (arrays with a leading N axis, dropped for one state given as 1-D);
+    the end-effector fields are set only for a model with the arm on joints."""
 
     H: np.ndarray
-    """Inertia matrix (n×n), eq. (36)."""
+    """Inertia matrices (N, n, n), eq. (36)."""
     h: np.ndarray
-    """Coriolis, centrifugal and gravity forces (n), eq. (36)."""
+    """Coriolis, centrifugal and gravity forces (N, n), eq. (36)."""
     D: np.ndarray
     """Viscous friction coefficients (n), the diagonal of eq. (36)'s D."""
-    J: np.ndarray
-    """Geometric end-effector Jacobian (6×n), linear then angular, world frame; empty (0×n) without arm."""
-    Jdot_qdot: np.ndarray
-    """J̇ q̇ (6)."""
-    ee_position: np.ndarray
-    ee_quat: np.ndarray
-
-
-@dataclass
-class BatchDynamics:
-    """The nominal model at N states (arrays with a leading N axis); the end-effector fields are set only
-    for a model with the arm on joints."""
-
-    H: np.ndarray
-    h: np.ndarray
-    D: np.ndarray
     J: np.ndarray | None = None
+    """Geometric end-effector Jacobians (N, 6, n), linear then angular, world frame."""
     Jdot_qdot: np.ndarray | None = None
+    """J̇ q̇ (N, 6)."""
     ee_position: np.ndarray | None = None
     ee_quat: np.ndarray | None = None
 
@@ -124,34 +115,19 @@ class NominalModel:
         mujoco.mj_fwdVelocity(m, d)
 
     def dynamics(self, q: np.ndarray, qdot: np.ndarray) -> Dynamics:
-        """H, h, D, J, J̇q̇ and the end-effector pose at (q, q̇)."""
-        m, d = self.model, self.data
-        self.set_state(q, qdot)
-        mujoco.mj_fullM(m, d, self._H)
-        mujoco.mj_rne(m, d, 0, self._h)
-        pos = d.site_xpos[self._site].copy()
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, d.site_xmat[self._site])
-        if quat[0] < 0:
-            quat = -quat
-        if self.has_arm:
-            mujoco.mj_jacSite(m, d, self._jac[:3], self._jac[3:], self._site)
-            mujoco.mj_jacDot(m, d, self._jacdot[:3], self._jacdot[3:], pos, self._body)
-            J, Jdq = self._jac.copy(), self._jacdot @ qdot
-        else:
-            J, Jdq = np.zeros((0, self.nv)), np.zeros(0)
-        return Dynamics(self._H.copy(), self._h.copy(), m.dof_damping.copy(), J, Jdq, pos, quat)
+        """H, h, D, J, J̇q̇ and the end-effector pose at N states (N, n) at once (eq. 36–39), from one
+        ``mujoco.batch`` call; one state (n,) gives the fields of that state without the N axis.
 
-    def dynamics_batch(self, q: np.ndarray, qdot: np.ndarray) -> BatchDynamics:
-        """:meth:`dynamics` of N states at once (eq. 36–39), from one ``mujoco.batch`` call.
-
-        The same MuJoCo quantities: H from MuJoCo's sparse mass matrix ``M``, h = ``qfrc_bias`` (mj_rne
+        MuJoCo's quantities: H from MuJoCo's sparse mass matrix ``M``, h = ``qfrc_bias`` (mj_rne
         without accelerations), the site pose, J from ``Batch.jac`` (mj_jac at the site, as
         mj_jacSite). J̇q̇, which ``mujoco.batch`` has no call for, is the end effector's acceleration at
         q̈ = 0 from MuJoCo's ``cdof_dot`` and ``cvel``: the spatial acceleration Σ_j cdof_dot_j q̇_j over
         the dofs that move the end-effector body, shifted to the site (a_p = a_O + α × (p − O) + ω × v_p,
         O the subtree centre of mass the com-based vectors refer to); it equals mj_jacDot·q̇ (tested).
         """
+        if np.ndim(q) == 1:
+            one = self.dynamics(np.asarray(q)[None], np.asarray(qdot)[None])
+            return Dynamics(*(v if k == "D" or v is None else v[0] for k, v in vars(one).items()))
         n = q.shape[0]
         m = self.model
         if getattr(self, "_batch", None) is None or self._batch.nsim != n:
@@ -174,7 +150,7 @@ class NominalModel:
         rows, cols = self._m_index
         H[:, rows, cols] = f["M"]
         H[:, cols, rows] = f["M"]
-        out = BatchDynamics(H, f["qfrc_bias"].copy(), m.dof_damping.copy())
+        out = Dynamics(H, f["qfrc_bias"].copy(), m.dof_damping.copy())
         if not self.has_arm:
             return out
         site, body = self._site, int(self._body)
