@@ -109,6 +109,73 @@ def _obs_space(base: spaces.Box, n_act: int, append: bool, index: np.ndarray | N
     return spaces.Box(low.astype(base.dtype), high.astype(base.dtype), dtype=base.dtype)
 
 
+class _Residual:
+    """The residual's arithmetic over N rows, written once for both wrappers: the baseline (and expert)
+    actions of the observations, the learner's view of them, the authority, and a = clip(b + α·g·r).
+    With ``one`` (the single env's wrapper, N = 1) the baseline and expert are called on one observation,
+    so that any policy of one observation serves there."""
+
+    def __init__(self, env: Any, n: int, one: bool, base_env: Any, single_obs_space: spaces.Box, n_act: int,
+                 baseline: BaselinePolicy | str | None, alpha: float, append_baseline_action: bool,
+                 residual_penalty: float, observation_keys: list[str] | None, expert: Any,
+                 authority: dict[str, Any] | None) -> None:
+        if baseline is None:
+            baseline = make_baseline(env)
+        elif baseline == "none":
+            baseline = None
+        elif isinstance(baseline, str):
+            raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
+        self.baseline = baseline
+        self.alpha = _check_alpha(alpha)
+        self.residual_penalty = _check_alpha(residual_penalty)
+        self.append_baseline_action = bool(append_baseline_action)
+        self.n, self.n_act, self.one = n, n_act, one
+        structure = getattr(base_env, "observation_structure", None)
+        self.index = _obs_index(structure, observation_keys)
+        self.observation_space = _obs_space(single_obs_space, n_act, self.append_baseline_action, self.index)
+        self.expert = _make_expert(env, expert, self.alpha)
+        self.authority = ResidualAuthority.from_options(authority, n, getattr(base_env, "dt", 0.01),
+                                                        structure or {}, _odometry(base_env))
+        self.base_action = np.zeros((n, n_act))
+        self.expert_residual = np.zeros((n, n_act))
+        self.g = np.ones(n)
+
+    def _call(self, policy: Any, obs: np.ndarray) -> np.ndarray:
+        if self.one:
+            return np.asarray(policy(obs[0]), dtype=np.float64).reshape(1, self.n_act)
+        return np.asarray(policy(obs), dtype=np.float64)
+
+    def baseline_actions(self, obs: np.ndarray) -> np.ndarray:
+        if self.baseline is None:
+            return np.zeros((obs.shape[0], self.n_act))
+        return self._call(self.baseline, obs)
+
+    def view(self, obs: np.ndarray, base_action: np.ndarray) -> np.ndarray:
+        """What the learner sees of observations (N, n_obs): the chosen entries and the baseline's action."""
+        seen = obs if self.index is None else obs[:, self.index]
+        if self.append_baseline_action:
+            return np.concatenate([seen, base_action], axis=1).astype(self.observation_space.dtype)
+        return seen
+
+    def augment(self, obs: np.ndarray) -> np.ndarray:
+        """New observations (N, n_obs): the baseline's (and expert's) actions and the authority for them,
+        and the learner's view."""
+        self.base_action = self.baseline_actions(obs)
+        if self.authority is not None:
+            self.g = self.authority(obs)
+        if self.expert is not None:
+            self.expert_residual = _expert_residual(self._call(self.expert, obs), self.base_action, self.alpha)
+        return self.view(obs, self.base_action)
+
+    def action(self, r: np.ndarray) -> np.ndarray:
+        """a = clip(b + α·g·r, −1, 1) for residuals (N, n_act) on the last augmented observations."""
+        return np.clip(self.base_action + self.alpha * self.g[:, None] * r, -1.0, 1.0).astype(np.float32)
+
+    def penalty(self, r: np.ndarray) -> np.ndarray:
+        """reward_residual = −β·mean(r²) per row."""
+        return -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1]
+
+
 class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """a = clip(baseline(obs) + α·r, −1, 1) on a single environment.
 
@@ -138,72 +205,42 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                                                  observation_keys=observation_keys, expert=expert,
                                                  authority=authority)
         gym.Wrapper.__init__(self, env)
-        if baseline is None:
-            baseline = make_baseline(env)
-        elif baseline == "none":
-            baseline = None
-        elif isinstance(baseline, str):
-            raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
-        self.baseline = baseline
-        self.alpha = _check_alpha(alpha)
-        self.residual_penalty = _check_alpha(residual_penalty)
-        self.append_baseline_action = bool(append_baseline_action)
         n_act = env.action_space.shape[0]
+        self.residual = res = _Residual(env, 1, True, env.unwrapped, env.observation_space, n_act, baseline, alpha,
+                                        append_baseline_action, residual_penalty, observation_keys, expert,
+                                        authority)
+        self.baseline, self.alpha, self.residual_penalty = res.baseline, res.alpha, res.residual_penalty
+        self.append_baseline_action, self.expert, self.authority = res.append_baseline_action, res.expert, res.authority
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
-        self._index = _obs_index(getattr(env.unwrapped, "observation_structure", None), observation_keys)
-        self.observation_space = _obs_space(env.observation_space, n_act, self.append_baseline_action, self._index)
-        self._base_action = np.zeros(n_act)
-        self.expert = _make_expert(env, expert, self.alpha)
-        self._expert_residual = np.zeros(n_act)
-        base_env = env.unwrapped
-        self.authority = ResidualAuthority.from_options(authority, 1, getattr(base_env, "dt", 0.01),
-                                                        getattr(base_env, "observation_structure", {}),
-                                                        _odometry(base_env))
-        self._g = 1.0
-
-    def _baseline(self, obs: np.ndarray) -> np.ndarray:
-        if self.baseline is None:
-            return np.zeros(self.action_space.shape)
-        return np.asarray(self.baseline(obs), dtype=np.float64)
-
-    def _augment(self, obs: np.ndarray) -> np.ndarray:
-        self._base_action = self._baseline(obs)
-        if self.authority is not None:
-            self._g = float(self.authority(obs[None])[0])
-        if self.expert is not None:
-            self._expert_residual = _expert_residual(self.expert(obs), self._base_action, self.alpha)
-        seen = obs if self._index is None else obs[self._index]
-        if self.append_baseline_action:
-            return np.concatenate([seen, self._base_action]).astype(self.observation_space.dtype)
-        return seen
+        self.observation_space = res.observation_space
 
     def reset(self, **kwargs: Any):
         """Reset the env; the observation carries the baseline's action when asked."""
         obs, info = self.env.reset(**kwargs)
         if self.authority is not None:
             self.authority.reset()
-        obs = self._augment(obs)
+        obs = self.residual.augment(np.asarray(obs)[None])[0]
         if self.expert is not None:
-            info["expert_residual"] = self._expert_residual
+            info["expert_residual"] = self.residual.expert_residual[0]
         return obs, info
 
     def step(self, action: Any):
         """Act with clip(baseline + α·residual, −1, 1); the info reports both parts."""
+        res = self.residual
         r = _check_residual(action, self.action_space.shape)
-        base, g = self._base_action, self._g
-        a = np.clip(base + self.alpha * g * r, -1.0, 1.0).astype(np.float32)
-        obs, reward, terminated, truncated, info = self.env.step(a)
+        base, g = res.base_action[0], float(res.g[0])
+        obs, reward, terminated, truncated, info = self.env.step(res.action(r[None])[0])
         info["baseline_action"] = base
         info["residual"] = r
         if self.authority is not None:
             info["residual_authority"] = g
         if self.residual_penalty:
-            penalty = -self.residual_penalty * float(r @ r) / r.size
+            penalty = float(res.penalty(r[None])[0])
             info["reward_residual"] = penalty
             reward = float(reward) + penalty
-        obs = self._augment(obs)
+        obs = res.augment(np.asarray(obs)[None])[0]
         if self.expert is not None:
-            info["expert_residual"] = self._expert_residual
+            info["expert_residual"] = res.expert_residual[0]
         return obs, reward, terminated, truncated, info
 
 
@@ -215,53 +252,26 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
                  observation_keys: list[str] | None = None, expert: Any = None,
                  authority: dict[str, Any] | None = None) -> None:
         super().__init__(env)
-        if baseline is None:
-            baseline = make_baseline(env)
-        elif baseline == "none":
-            baseline = None
-        elif isinstance(baseline, str):
-            raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
-        self.baseline = baseline
-        self.alpha = _check_alpha(alpha)
-        self.residual_penalty = _check_alpha(residual_penalty)
-        self.append_baseline_action = bool(append_baseline_action)
         n_act = env.single_action_space.shape[0]
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
-        self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
         base_env = env.unwrapped  # omni_gym's native vector env (its core's attributes read through)
         if not hasattr(base_env, "core") and getattr(env, "envs", None):
             base_env = env.envs[0].unwrapped  # a SyncVectorEnv of omni_gym envs
-        structure = getattr(base_env, "observation_structure", None)
-        self._index = _obs_index(structure, observation_keys)
-        self.single_observation_space = _obs_space(env.single_observation_space, n_act,
-                                                   self.append_baseline_action, self._index)
+        self.residual = res = _Residual(env, env.num_envs, False, base_env, env.single_observation_space, n_act, baseline,
+                                        alpha, append_baseline_action, residual_penalty, observation_keys, expert,
+                                        authority)
+        self.baseline, self.alpha, self.residual_penalty = res.baseline, res.alpha, res.residual_penalty
+        self.append_baseline_action, self.expert, self.authority = res.append_baseline_action, res.expert, res.authority
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
+        self.single_observation_space = res.observation_space
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, env.num_envs)
-        self._base_action = np.zeros((env.num_envs, n_act))
         self._autoreset = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         self._next_step = self._autoreset == gym.vector.AutoresetMode.NEXT_STEP
         self._restarting = np.zeros(env.num_envs, dtype=bool)
-        self.expert = _make_expert(env, expert, self.alpha)
-        self._expert_residual = np.zeros((env.num_envs, n_act))
-        self.authority = ResidualAuthority.from_options(authority, env.num_envs, getattr(base_env, "dt", 0.01),
-                                                        structure or {}, _odometry(base_env))
-        self._g = np.ones(env.num_envs)
-
-    def _augment(self, obs: np.ndarray) -> np.ndarray:
-        if self.baseline is None:
-            self._base_action = np.zeros((self.num_envs, self.single_action_space.shape[0]))
-        else:
-            self._base_action = np.asarray(self.baseline(obs), dtype=np.float64)
-        if self.authority is not None:
-            self._g = self.authority(obs)
-        if self.expert is not None:
-            self._expert_residual = _expert_residual(self.expert(obs), self._base_action, self.alpha)
-        seen = obs if self._index is None else obs[:, self._index]
-        if self.append_baseline_action:
-            return np.concatenate([seen, self._base_action], axis=1).astype(self.single_observation_space.dtype)
-        return seen
 
     def reset(self, **kwargs: Any):
         """Reset the vector env; observations carry the baseline's actions when asked."""
+        res = self.residual
         obs, info = self.env.reset(**kwargs)
         mask = (kwargs.get("options") or {}).get("reset_mask")  # a partial reset (autoreset disabled)
         rows = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
@@ -270,21 +280,21 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         if self.authority is not None:
             saved = self.authority.state() if not rows.all() else None
             self.authority.reset(rows)
-        obs = self._augment(obs)
+        obs = res.augment(obs)
         if saved is not None:  # the rows that go on keep their authority: no extra step of its filters
             self.authority.set_state(saved, ~rows)
-            self._g[~rows] = saved["g"][~rows]
+            res.g[~rows] = saved["g"][~rows]
         if self.expert is not None:
-            info = {**info, "expert_residual": self._expert_residual,
+            info = {**info, "expert_residual": res.expert_residual,
                     "_expert_residual": np.ones(self.num_envs, dtype=bool)}
         return obs, info
 
     def step(self, actions: Any):
         """Act with clip(baseline + α·residual, −1, 1) for every sub-env."""
+        res = self.residual
         r = _check_residual(actions, self.action_space.shape, "residual actions")
-        base, g = self._base_action, self._g
-        a = np.clip(base + self.alpha * g[:, None] * r, -1.0, 1.0).astype(np.float32)
-        obs, reward, terminated, truncated, info = self.env.step(a)
+        base, g = res.base_action, res.g
+        obs, reward, terminated, truncated, info = self.env.step(res.action(r))
         # with next-step autoreset, sub-envs that ended last step only restarted now: no residual acted
         acted = ~self._restarting
         info = dict(info)
@@ -298,7 +308,7 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
             if self._autoreset != gym.vector.AutoresetMode.DISABLED:
                 self.authority.reset(self._restarting.copy() if self._next_step else (terminated | truncated))
         if self.residual_penalty:
-            penalty = np.where(acted, -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1], 0.0)
+            penalty = np.where(acted, res.penalty(r), 0.0)
             info["reward_residual"], info["_reward_residual"] = penalty, acted.copy()
             reward = reward + penalty
             if "final_info" in info:  # same-step autoreset: the finished episodes' terms still sum up
@@ -306,19 +316,15 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
                 info["final_info"] = {**info["final_info"], "reward_residual": penalty.copy(),
                                       "_reward_residual": done.copy()}
         self._restarting = (terminated | truncated) if self._next_step else np.zeros(self.num_envs, dtype=bool)
-        if (self.append_baseline_action or self._index is not None) and "final_obs" in info:
+        if (self.append_baseline_action or res.index is not None) and "final_obs" in info:
             # same-step autoreset: the last observations of finished episodes, in this wrapper's space
             final = info["final_obs"].copy()
             for i in np.flatnonzero(info["_final_obs"]):
-                last = np.asarray(final[i])
-                seen = last if self._index is None else last[self._index]
-                if self.append_baseline_action:
-                    base_i = np.zeros(self._base_action.shape[1]) if self.baseline is None else self.baseline(last)
-                    seen = np.concatenate([seen, base_i])
-                final[i] = seen.astype(self.single_observation_space.dtype)
+                last = np.asarray(final[i])[None]
+                final[i] = res.view(last, res.baseline_actions(last))[0]
             info["final_obs"] = final
-        obs = self._augment(obs)
+        obs = res.augment(obs)
         if self.expert is not None:  # for the observations returned now (a restarted episode's first one too)
-            info["expert_residual"] = self._expert_residual
+            info["expert_residual"] = res.expert_residual
             info["_expert_residual"] = np.ones(self.num_envs, dtype=bool)
         return obs, reward, terminated, truncated, info
