@@ -52,7 +52,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["AUTHORITY_KEYS", "PREVIEW_REST", "SETTLE_LATCH", "ResidualAuthority", "authority_signals", "preview_signals"]
+__all__ = ["AUTHORITY_KEYS", "PREVIEW_REST", "SETTLE_LATCH", "ResidualAuthority", "authority_signals",
+           "preview_signals"]
 
 _LARGE = 1e6
 """What a non-finite reading counts as in the filters (m, m/s): it closes every ramp, and the filters

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -36,6 +37,8 @@ from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
 __all__ = [
     "AXES",
+    "drive",
+    "torque_driven",
     "VALIDATION_WRENCHES",
     "RATIO_TOL_FORCE",
     "RATIO_TOL_MOMENT",
@@ -205,6 +208,11 @@ def planar_twist_map(plant: YoubotPlant) -> np.ndarray:
     return G
 
 
+def _yaw(plant: YoubotPlant) -> float:
+    d = plant.data
+    return float(plant.planar_states(d.qpos[None], d.qvel[None])[0, 2])
+
+
 def _full_mass_matrix(plant: YoubotPlant) -> np.ndarray:
     m, d = plant.model, plant.data
     mujoco.mj_forward(m, d)
@@ -221,7 +229,7 @@ def effective_mass_ideal(plant: YoubotPlant) -> np.ndarray:
     """
     if not plant.ideal:
         raise ValueError("effective_mass_ideal needs the ideal model")
-    if abs(plant.base_pose()[2]) > 1e-12:
+    if abs(_yaw(plant)) > 1e-12:
         raise ValueError("effective_mass_ideal is defined at yaw 0; reset the plant first")
     b = plant.base_dof
     return _full_mass_matrix(plant)[b: b + 3, b: b + 3].copy()
@@ -233,7 +241,7 @@ def effective_mass_rollers(plant: YoubotPlant, wheel_spin: bool = True) -> np.nd
     ``wheel_spin=False`` zeroes the wheel rows of G: the inertia with the wheels locked to the
     chassis.
     """
-    if abs(plant.base_pose()[2]) > 1e-12:
+    if abs(_yaw(plant)) > 1e-12:
         raise ValueError("effective_mass_rollers is defined at yaw 0; reset the plant first")
     G = planar_twist_map(plant)
     if not wheel_spin:
@@ -263,19 +271,48 @@ def meff_mismatch(M_a: np.ndarray, M_b: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- push test
-def _push(plant: YoubotPlant, tau: np.ndarray, n_acc: int, n_total: int
-          ) -> tuple[np.ndarray, float]:
+_ROW = np.arange(1)
+
+
+def torque_driven(wheel_model: str, arm: str = "fixed", params: YoubotParams = DEFAULT_PARAMS) -> Any:
+    """One robot on the env core (:mod:`omni_gym.envs.core`) driven by wheel torques at the physics rate
+    (``action_mode="wheel_torque"``, ``frame_skip=1``), reset exactly at the start pose: the action path
+    every env step takes, motor envelope included."""
+    from omni_gym.envs.base_tracking_v0 import BaseTrackingCore
+    from omni_gym.envs.whole_body_tracking_v0 import WholeBodyCore
+
+    kind = BaseTrackingCore if arm == "fixed" else WholeBodyCore
+    core = kind(1, backend="data", wheel_model=wheel_model, action_mode="wheel_torque", frame_skip=1,
+                physics_dt=params.timestep, episode_duration=math.inf, reset_noise_scale=0.0, params=params)
+    core.rngs[0] = np.random.default_rng(0)
+    core.reset(_ROW)
+    return core
+
+
+def drive(core: Any, tau: np.ndarray, arm_torques: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """One physics step of a :func:`torque_driven` core with wheel torques τ (N·m) and arm torques (N·m;
+    default: the arm unactuated); its info (row 0)."""
+    p = core.plant
+    a = np.zeros((1, core.action_space.shape[0]))
+    a[0, :4] = np.asarray(tau) / p.wheel_torque_limit
+    if arm_torques is not None:
+        a[0, 4:] = np.asarray(arm_torques) / p.arm_torque_limits
+    _, _, terminated, _, info = core.step(a)
+    if terminated[0]:
+        raise RuntimeError(f"{core.wheel_model} plant diverged at t = {core.elapsed[0]:.3f} s")
+    return {k: v[0] for k, v in info.items()}
+
+
+def _push(core: Any, tau: np.ndarray, n_acc: int, n_total: int) -> tuple[np.ndarray, float]:
     """Constant wheel torques from rest: (body twist after n_acc steps, yaw after n_total steps)."""
-    plant.reset()
+    core.reset(_ROW)
     twist_acc = None
     for k in range(1, n_total + 1):
-        plant.set_torques(tau)
-        if not plant.step():
-            raise RuntimeError(f"{plant.wheel_model} plant diverged at t = {plant.time:.3f} s")
+        info = drive(core, tau)
         if k == n_acc:
-            twist_acc = plant.base_twist()
+            twist_acc = info["base_twist"].copy()
     assert twist_acc is not None
-    return twist_acc, float(plant.base_pose()[2])
+    return twist_acc, float(info["base_pose"][2])
 
 
 def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
@@ -328,11 +365,11 @@ def push_test(
     if np.any(np.abs(tau) > params.base.wheel_torque_limit):
         raise ValueError(f"wrench {tuple(F)} needs wheel torques {tau} beyond the limit")
 
-    twist_i, yaw_i = _push(ideal, tau, n_acc, n_total)
+    twist_i, yaw_i = _push(torque_driven("ideal", arm, params), tau, n_acc, n_total)
     if wheel_model == "ideal":
         twist, yaw, M_pred = twist_i, yaw_i, M_ideal
     elif wheel_model == "rollers":
-        twist, yaw = _push(rollers, tau, n_acc, n_total)
+        twist, yaw = _push(torque_driven("rollers", arm, params), tau, n_acc, n_total)
         M_pred = M_rollers
     else:
         raise ValueError(f"unknown wheel_model {wheel_model!r}")
@@ -429,14 +466,15 @@ def power_balance(
     (``mjENBL_ENERGY``), recomputed with ``mj_forward`` at the sampling instants.
     """
     F = np.asarray(wrench, dtype=float)
-    plant = YoubotPlant(params, wheel_model="rollers", arm=arm)
-    m, d = plant.model, plant.data
+    core = torque_driven("rollers", arm, params)
+    plant = core.plant
+    m, d = core.model, core.physics.data
     m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
     tau = plant.mapping.wheel_torques(F)
     dt = plant.dt
     n = int(round(duration / dt))
     n_win = max(1, int(round(window / dt)))
-    plant.reset()  # mj_forward: energy of the initial state
+    core.reset(_ROW)  # mj_forward: energy of the initial state
 
     def energies() -> tuple[float, float]:
         mujoco.mj_forward(m, d)
@@ -447,10 +485,8 @@ def power_balance(
     win_work, win_ke0 = 0.0, ke0
     min_win = math.inf
     for k in range(1, n + 1):
-        plant.set_torques(tau)
-        if not plant.step():
-            raise RuntimeError(f"rollers plant diverged at t = {plant.time:.3f} s")
-        p = float(tau @ plant.wheel_speeds()) * dt
+        drive(core, tau)
+        p = float(tau @ d.qvel[plant.wheel_dof]) * dt
         work += p
         win_work += p
         if k % n_win == 0:

@@ -256,9 +256,9 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         base_env = env.unwrapped  # omni_gym's native vector env (its core's attributes read through)
         if not hasattr(base_env, "core") and getattr(env, "envs", None):
             base_env = env.envs[0].unwrapped  # a SyncVectorEnv of omni_gym envs
-        self.residual = res = _Residual(env, env.num_envs, False, base_env, env.single_observation_space, n_act, baseline,
-                                        alpha, append_baseline_action, residual_penalty, observation_keys, expert,
-                                        authority)
+        self.residual = res = _Residual(env, env.num_envs, False, base_env, env.single_observation_space, n_act,
+                                        baseline, alpha, append_baseline_action, residual_penalty, observation_keys,
+                                        expert, authority)
         self.baseline, self.alpha, self.residual_penalty = res.baseline, res.alpha, res.residual_penalty
         self.append_baseline_action, self.expert, self.authority = res.append_baseline_action, res.expert, res.authority
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)

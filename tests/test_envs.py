@@ -326,7 +326,8 @@ def test_info_contents_and_reward_terms(make, env_id, wheel_model, action_mode):
     obs, info = env.reset(seed=0)
     t_prev = info["time"]
     for k, a in enumerate(random_actions(env, 30, seed=5)):
-        lo, hi = u.plant.wheel_torque_bounds()  # the motors' envelope at this step's wheel speeds
+        lo, hi = (v[0] for v in u.plant.wheel_torque_envelope(obs[sl["wheel_velocities"]][None]))  # at this
+        # step's wheel speeds (the observation is the true state: no sensing model here)
         obs, reward, terminated, truncated, info = env.step(a)
         assert not terminated and not truncated
         assert isinstance(reward, float) and math.isfinite(reward)
@@ -356,8 +357,17 @@ def test_info_contents_and_reward_terms(make, env_id, wheel_model, action_mode):
             assert np.all(np.abs(gf[3:]) <= u.plant.arm_torque_limits * (1 + 1e-12))
         assert np.all(np.abs(tau) <= limit * (1 + 1e-12)), f"step {k}: {tau} exceeds ±{limit}"
         # info agrees with the plant and the observation
-        np.testing.assert_allclose(info["base_pose"], u.plant.base_pose(), rtol=0, atol=1e-15)
-        np.testing.assert_allclose(info["base_twist"], u.plant.base_twist(), rtol=1e-12, atol=1e-12)
+        # against MuJoCo's own: base_link's frame and velocity in its local frame (mj_objectVelocity)
+        d, body = mujoco.MjData(u.model), u.model.body("base_link").id
+        d.qpos[:], d.qvel[:] = u.data.qpos, u.data.qvel
+        mujoco.mj_forward(u.model, d)
+        R = d.xmat[body].reshape(3, 3)
+        np.testing.assert_allclose(info["base_pose"], [*d.xpos[body][:2], math.atan2(R[1, 0], R[0, 0])], atol=1e-9)
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(u.model, d, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)  # (angular, linear), world
+        c, s_ = math.cos(info["base_pose"][2]), math.sin(info["base_pose"][2])  # the heading frame (x fwd, z up)
+        np.testing.assert_allclose(info["base_twist"], [c * vel[3] + s_ * vel[4], c * vel[4] - s_ * vel[3], vel[2]],
+                                   rtol=1e-9, atol=1e-9)
         np.testing.assert_array_equal(info["base_twist"], obs[sl["base_twist"]])
         np.testing.assert_array_equal(info["reference"], obs[sl["reference_position"]])
         if action_mode == "wheel_torque":
@@ -891,7 +901,7 @@ def test_whole_body_reference_preview(make, wheel_model, base_frame, sensing):
     for _ in range(90):
         np.testing.assert_array_equal(obs[:n_plain], o_plain)
         assert env.observation_space.contains(obs)
-        t = env.unwrapped.plant.time
+        t = env.unwrapped.data.time
         ahead = task.reference(t + h)
         np.testing.assert_allclose(obs[sl["preview_position_error"]], obs[sl["ee_position"]] - ahead.position,
                                    atol=1e-12)

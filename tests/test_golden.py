@@ -10,9 +10,9 @@ reset).
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
-import gymnasium as gym
 from golden.record import CASES, DURATION, EVERY, OUT, SEEDS, case_name, rollout
 
 from omni_gym.config import load_scenario

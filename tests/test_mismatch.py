@@ -39,7 +39,8 @@ def push(wheel_model: str = "ideal", action=(0.1, 0.0, 0.0), steps: int = 1, env
     a[: len(action)] = action
     for _ in range(steps):
         env.step(a)
-    v = np.array(env.unwrapped.plant.planar_state()[3:])
+    u = env.unwrapped
+    v = u.plant.planar_states(u.data.qpos[None], u.data.qvel[None])[0, 3:]
     env.close()
     return v
 
@@ -197,9 +198,19 @@ def test_nominal_wheel_damping_survives_reset(wheel_model):
     params = dataclasses.replace(DEFAULT_PARAMS, base=dataclasses.replace(DEFAULT_PARAMS.base, wheel_damping=0.05))
     env = gym.make(BASE_ID, wheel_model=wheel_model, params=params)
     env.reset(seed=0)
-    plant = env.unwrapped.plant
-    damping = plant._wheel_damping if plant.ideal else plant.model.dof_damping[plant.wheel_dof]
-    np.testing.assert_allclose(damping, 0.05)
+    u = env.unwrapped
+    plant = u.plant
+    if not plant.ideal:  # MuJoCo's own damping at the wheel hinges
+        np.testing.assert_allclose(plant.model.dof_damping[plant.wheel_dof], 0.05)
+        return
+    # the ideal plant applies it: with zero torque, the wrench MuJoCo gets is J_b (−0.05 ω)
+    a = np.zeros(env.action_space.shape, np.float32)
+    a[0] = 0.5
+    for _ in range(20):
+        obs, *_ = env.step(a)
+    omega = obs[9:13]  # wheel speeds, J_bᵀ ν
+    env.step(np.zeros(env.action_space.shape, np.float32))
+    np.testing.assert_allclose(u.data.ctrl[plant.wrench_act], plant.mapping.J_b @ (-0.05 * omega), rtol=1e-9)
 
 
 # ========================================================================= motor strength
@@ -292,7 +303,7 @@ def test_encoder_counts_quantise_arm_joints():
     for step in range(8):
         k = obs[3:8] / res
         np.testing.assert_allclose(k, np.round(k), atol=1e-6)
-        true = plant.arm_q()
+        true = env.unwrapped.data.qpos[plant.arm_qpos]
         assert (np.abs(obs[3:8] - true) <= res + 1e-12).all()  # within one count of the truth
         if step:
             kw = obs[19:23] * env.unwrapped.dt / res_w  # wheel rates: differenced counts

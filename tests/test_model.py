@@ -18,6 +18,7 @@ import pytest
 from omni_gym.plant import YoubotPlant
 from omni_gym.robot.mjcf import ARM_MODES, WHEEL_MODELS, WHEEL_NAMES, build_mjcf
 from omni_gym.robot.params import DEFAULT_PARAMS
+from omni_gym.validation import drive, torque_driven
 
 P = DEFAULT_PARAMS
 COMBOS = list(itertools.product(WHEEL_MODELS, ARM_MODES))
@@ -63,12 +64,18 @@ def models() -> dict[tuple[str, str], tuple[mujoco.MjModel, list[str]]]:
     return {combo: _compile(build_mjcf(P, *combo)) for combo in COMBOS}
 
 
+def _pose(core) -> np.ndarray:
+    """The base pose (x, y, ψ) of a torque-driven core's robot."""
+    d = core.physics.data
+    return core.plant.planar_states(d.qpos[None], d.qvel[None])[0, :3]
+
+
 @pytest.fixture(scope="module")
 def rest_run():
     """A rollers plant with the arm on joints, 1 s at rest (see test_rest_*)."""
-    plant = YoubotPlant(P, wheel_model="rollers", arm="joints")
-    m, d = plant.model, plant.data
-    start = plant.base_pose()
+    core = torque_driven("rollers", "joints", P)
+    plant, m, d = core.plant, core.model, core.physics.data
+    start = _pose(core)
     start_height = float(d.xpos[m.body("base_link").id][2])
     floor = m.geom("floor").id
     roller_bodies = {m.body(f"roller_{n}_{k}").id
@@ -79,8 +86,7 @@ def rest_run():
     for _ in range(int(round(1.0 / plant.dt))):
         # hold the arm against gravity (qfrc_bias at rest) plus 1e-3 N·m of noise
         hold = d.qfrc_bias[plant.arm_dof] + 1e-3 * rng.standard_normal(plant.n_arm)
-        plant.set_torques(np.zeros(4), hold)
-        assert plant.step()
+        drive(core, np.zeros(4), hold)
         min_contacts = min(min_contacts, d.ncon)
         for c in d.contact[: d.ncon]:
             pair = {c.geom1, c.geom2}
@@ -88,7 +94,7 @@ def rest_run():
             if other is None or m.geom_bodyid[other] not in roller_bodies:
                 bad_contacts.add((m.geom(c.geom1).name or m.body(m.geom_bodyid[c.geom1]).name,
                                   m.geom(c.geom2).name or m.body(m.geom_bodyid[c.geom2]).name))
-    return dict(plant=plant, start=start, start_height=start_height, end=plant.base_pose(),
+    return dict(plant=plant, start=start, start_height=start_height, end=_pose(core),
                 end_height=float(d.xpos[m.body("base_link").id][2]), bad_contacts=bad_contacts,
                 min_contacts=min_contacts, warnings=[w.number for w in d.warning])
 
@@ -285,16 +291,15 @@ def test_rest_free_wheels_drift_is_small(rest_run):
 @pytest.mark.parametrize("arm", ["fixed", "joints"])
 def test_rest_base_does_not_creep_with_wheels_held(arm):
     """With the wheel motors holding their angles the roller contacts must not creep (1 mm, 1 mrad)."""
-    plant = YoubotPlant(P, wheel_model="rollers", arm=arm)
-    d = plant.data
-    start = plant.base_pose()
-    theta0 = plant.wheel_positions().copy()
+    core = torque_driven("rollers", arm, P)
+    plant, d = core.plant, core.physics.data
+    start = _pose(core)
+    theta0 = d.qpos[plant.wheel_qpos].copy()
     for _ in range(int(round(1.0 / plant.dt))):
-        hold = -2.0 * (plant.wheel_positions() - theta0) - 0.05 * plant.wheel_speeds()
+        hold = -2.0 * (d.qpos[plant.wheel_qpos] - theta0) - 0.05 * d.qvel[plant.wheel_dof]
         arm_hold = d.qfrc_bias[plant.arm_dof] if plant.n_arm else None
-        plant.set_torques(hold, arm_hold)
-        assert plant.step()
-    moved = plant.base_pose() - start
+        drive(core, hold, arm_hold)
+    moved = _pose(core) - start
     assert np.hypot(moved[0], moved[1]) < 1e-3, f"base crept {moved[:2] * 1e3} mm"
     assert abs(moved[2]) < 1e-3, f"base yawed {moved[2] * 1e3} mrad"
 
@@ -305,10 +310,10 @@ def test_rollers_follow_ideal_model(wrench, axis):
     """τ = J_b⁺F on the rollers moves the base like F applied directly (facts: 0.96–0.99)."""
     poses = {}
     for wheel_model in WHEEL_MODELS:
-        plant = YoubotPlant(P, wheel_model=wheel_model, arm="fixed")
-        plant.set_torques(plant.mapping.wheel_torques(np.array(wrench)))
-        assert plant.step(200)  # 0.4 s
-        poses[wheel_model] = plant.base_pose()
+        core = torque_driven(wheel_model, "fixed", P)
+        for _ in range(200):  # 0.4 s
+            drive(core, core.plant.mapping.wheel_torques(np.array(wrench)))
+        poses[wheel_model] = _pose(core)
     ratio = poses["rollers"][axis] / poses["ideal"][axis]
     assert 0.92 < ratio < 1.02, poses
     off = [k for k in range(2) if k != axis]
@@ -336,20 +341,23 @@ def test_bad_arm_q_length():
 
 
 @pytest.mark.parametrize("wheel_model", WHEEL_MODELS)
-def test_batched_planar_states_and_twists_match_the_scalar_ones(wheel_model):
-    """planar_states and body_twists (the batched env's) against planar_state and base_twist, yaw past ±π."""
+def test_planar_states_and_twists_are_mujocos_base_frame(wheel_model):
+    """planar_states and body_twists against base_link's frame and its velocity in its own frame from
+    MuJoCo (xmat, mj_objectVelocity), yaw past ±π."""
     plant = YoubotPlant(P, wheel_model=wheel_model, arm="fixed")
+    m, d, body = plant.model, plant.data, plant.model.body("base_link").id
     rng = np.random.default_rng(0)
-    qpos, qvel, expected_planar, expected_twist = [], [], [], []
     for yaw in (0.3, -2.9, 3.5, -7.0):
         plant.reset(base_pose=(1.0, -2.0, yaw))
         nv = 3 if plant.ideal else 6
-        plant.data.qvel[plant.base_dof: plant.base_dof + nv] = rng.normal(size=nv)
-        mujoco.mj_forward(plant.model, plant.data)
-        qpos.append(plant.data.qpos.copy())
-        qvel.append(plant.data.qvel.copy())
-        expected_planar.append(plant.planar_state())
-        expected_twist.append(plant.base_twist())
-    planar = plant.planar_states(np.array(qpos), np.array(qvel))
-    np.testing.assert_allclose(planar, np.array(expected_planar), atol=1e-12)
-    np.testing.assert_allclose(YoubotPlant.body_twists(planar), np.array(expected_twist), atol=1e-12)
+        d.qvel[plant.base_dof: plant.base_dof + nv] = rng.normal(size=nv)
+        mujoco.mj_forward(m, d)
+        planar = plant.planar_states(d.qpos[None], d.qvel[None])[0]
+        R = d.xmat[body].reshape(3, 3)
+        np.testing.assert_allclose(planar[:3], [*d.xpos[body][:2], math.atan2(R[1, 0], R[0, 0])], atol=1e-12)
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vel, 1)  # (angular, linear), local
+        np.testing.assert_allclose(YoubotPlant.body_twists(planar[None])[0], [vel[3], vel[4], vel[2]], atol=1e-12)
+        vel_world = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vel_world, 0)
+        np.testing.assert_allclose(planar[3:], [vel_world[3], vel_world[4], vel_world[2]], atol=1e-12)

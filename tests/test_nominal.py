@@ -292,7 +292,8 @@ def test_ee_pose_at_candle(arm_model):
     np.testing.assert_allclose(quat, [1.0, 0.0, 0.0, 0.0], atol=1e-9)
     plant = YoubotPlant(DEFAULT_PARAMS, wheel_model="ideal", arm="joints")
     plant.reset((0.0, 0.0, 0.0), np.zeros(5))
-    p_pos, p_quat = plant.ee_pose()
+    p_pos, p_quat = plant.data.site_xpos[plant.ee_site], np.empty(4)
+    mujoco.mju_mat2Quat(p_quat, plant.data.site_xmat[plant.ee_site])
     np.testing.assert_allclose(pos, p_pos, rtol=0, atol=1e-12)
     np.testing.assert_allclose(quat, p_quat * np.sign(p_quat[0]), rtol=0, atol=1e-12)
     # straight up: the tool tip is above the arm mount, at the height of the stacked links

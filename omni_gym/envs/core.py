@@ -193,6 +193,7 @@ class YoubotCore(abc.ABC):
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(sum(structure.values()),), dtype=np.float64)
         self.last_obs = np.zeros((self.n, self.observation_space.shape[0]))
 
+    @abc.abstractmethod
     def _reset_task(self, ids: np.ndarray) -> None:
         """Reset the task state of rows ``ids``."""
 
@@ -338,7 +339,8 @@ class YoubotCore(abc.ABC):
             obs = self._observe(seen)
         in_bound = np.abs(obs).max(axis=1, initial=0.0) <= OBS_BOUND
         terminated = np.zeros(n, dtype=bool)
-        rewards_seen, info_seen = self._step_info(seen, applied if everyone else {k: v[seen] for k, v in applied.items()})
+        rewards_seen, info_seen = self._step_info(seen, applied if everyone else
+                                                  {k: v[seen] for k, v in applied.items()})
         if everyone and in_bound.all():  # the usual step: every row stepped and observed
             self.last_obs[:] = obs
             self._remember(info_seen, seen)

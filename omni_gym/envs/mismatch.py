@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from omni_gym._checks import check_number
-from omni_gym.plant import PAYLOAD_LOCATIONS, YoubotPlant
+from omni_gym.plant import PAYLOAD_LOCATIONS
 
 __all__ = ["MAX_ACTION_DELAY", "MAX_OBS_NOISE_STD", "MISMATCH_KEYS", "Mismatch", "Range"]
 
@@ -162,14 +162,3 @@ class Mismatch:
             "motor_strength": np.asarray(self.motor_strength.draw(rng, 4 + n_arm), dtype=float),
             "action_delay": int(rng.integers(lo, hi + 1)) if hi > lo else lo,
         }
-
-    def apply(self, plant: YoubotPlant, values: dict[str, Any], nominal_friction: float) -> None:
-        """Set the drawn values on the plant (every episode, so earlier draws never linger)."""
-        plant.set_payload(values["payload_mass"], self.payload_location, self.payload_offset)
-        if not plant.ideal:
-            mu = values["floor_friction"]
-            plant.set_contact_friction(nominal_friction if mu is None else mu)
-        plant.set_wheel_friction(values["wheel_friction"],
-                                 plant.params.base.wheel_damping + values["wheel_viscous_friction"])
-        s = values["motor_strength"]
-        plant.set_motor_strength(s[:4], s[4:])

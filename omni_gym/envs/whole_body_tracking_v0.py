@@ -280,6 +280,9 @@ class WholeBodyCore(YoubotCore):
             self._scratch_fields = tuple(self._scratch.output(f) for f in
                                          ("site_xpos", "site_xquat", "cvel", "subtree_com"))
 
+    def _reset_task(self, ids: np.ndarray) -> None:
+        """Nothing: the whole-body reference is a function of time alone."""
+
     def _ee_state(self, ids: np.ndarray, site_xpos, site_xquat, cvel, subtree_com):
         """End-effector position, quaternion (w ≥ 0) and velocity (linear, angular; world frame)."""
         pos = site_xpos[ids, self._site]
