@@ -5,83 +5,44 @@
 - :class:`WholeBodyTask`: the mobile-manipulator simulation of §5 (end-effector setpoint, then a
   lemniscate at constant height and orientation).
 
-A task turns time (and, for the stage switch of §6, the robot's position) into a reference, and a state
-into errors and reward terms. Quaternions are (w, x, y, z).
+A task turns the times of N robots (and, for the stage switch of §6, their positions) into references;
+:func:`pose_errors` and :func:`quat_errors` turn states into errors. Every function works on N rows at
+once (one robot is a batch of one). Quaternions are (w, x, y, z).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from omni_gym._checks import check_number, check_vector
-from omni_gym.robot.mjcf import quat_mul
 
-__all__ = [
-    "MAX_TARGET_DISTANCE",
-    "BaseReference",
-    "BaseTrackingTask",
-    "EEReference",
-    "WholeBodyTask",
-    "quat_mul",
-    "quat_conj",
-    "quat_error",
-    "quat_errors",
-    "pose_errors",
-    "to_heading_frame",
-    "wrap_angle",
-]
+__all__ = ["MAX_TARGET_DISTANCE", "BaseTrackingTask", "WholeBodyTask", "pose_errors", "quat_errors", "to_heading_frame"]
 
 
 MAX_TARGET_DISTANCE = 1000.0
 """Largest |entry| of a whole-body setpoint and of the tracking height (m)."""
 
 
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [−π, π]."""
-    return math.remainder(a, 2.0 * math.pi)
-
-
 def pose_errors(planar: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Planar pose errors (N, 3) of states (N, ≥ 3) = (x, y, ψ, ...) against references (N, ≥ 3):
-    (x − x_d, y − y_d, wrap(ψ − ψ_d)), the yaw wrapped to [−π, π] (:func:`wrap_angle`)."""
+    (x − x_d, y − y_d, ψ − ψ_d), the yaw error wrapped to [−π, π]."""
     e = planar[:, :3] - ref[:, :3]
     two_pi = 2 * np.pi
     e[:, 2] = e[:, 2] - two_pi * np.round(e[:, 2] / two_pi)  # math.remainder: ties to even, as np.round
     return e
 
 
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    """Conjugate (inverse for unit quaternions) of q = (w, x, y, z)."""
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
-def quat_error(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
-    """Orientation error as a rotation vector in the world frame: log(q ⊗ q_d⁻¹) (rad).
+def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
+    """Orientation errors as rotation vectors in the world frame: log(q ⊗ q_d⁻¹) (rad), of pairs (N, 4),
+    (N, 4) → (N, 3).
 
     Its norm is the angle between the two orientations (≤ π, sign of q irrelevant). This replaces the
     paper's e = x − x_d on quaternion components (eq. 40), which is not an orientation error: it
-    depends on the quaternion's sign and its components are not angles.
+    depends on the quaternion's sign and its components are not angles. (MuJoCo's ``mju_subQuat`` is
+    the same logarithm for one pair, in q_d's frame; this one is batched and in the world frame.)
     """
-    w1, x1, y1, z1 = (float(v) for v in q)
-    w2, x2, y2, z2 = (float(v) for v in q_d)
-    # q ⊗ conj(q_d)
-    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
-    y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
-    z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
-    return np.array([k * x, k * y, k * z])
-
-
-def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
-    """:func:`quat_error` of many pairs at once: (N, 4), (N, 4) → (N, 3) rotation vectors (rad)."""
     w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     w2, x2, y2, z2 = q_d[:, 0], q_d[:, 1], q_d[:, 2], q_d[:, 3]
     w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
@@ -113,16 +74,6 @@ def to_heading_frame(v: np.ndarray, yaw: np.ndarray | float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- vehicle task (§6)
-@dataclass
-class BaseReference:
-    """Reference of the planar pose (x, y, yaw): position, velocity, acceleration (tuples of 3 floats)."""
-
-    position: tuple[float, float, float]
-    velocity: tuple[float, float, float]
-    acceleration: tuple[float, float, float]
-    stage: int
-
-
 class BaseTrackingTask:
     """The vehicle experiment of §6, three stages.
 
@@ -137,36 +88,13 @@ class BaseTrackingTask:
     def __init__(self, tracking_end: float = 25.0, origin_tolerance: float = 0.005) -> None:
         self.tracking_end = check_number("tracking_end", tracking_end, low=0.0, unit="s")
         self.origin_tolerance = check_number("origin_tolerance", origin_tolerance, low=0.0, low_open=True, unit="m")
-        self.stage = 1
-
-    def reset(self) -> None:
-        """Back to stage 1 (the lemniscate)."""
-        self.stage = 1
-
-    def reference(self, t: float, position: Sequence[float] | None = None) -> BaseReference:
-        """Reference at time t; ``position`` (x, y) of the base drives the stage 2 → 3 switch."""
-        if self.stage == 1 and t >= self.tracking_end:
-            self.stage = 2
-        if self.stage == 2 and position is not None and math.hypot(position[0], position[1]) < self.origin_tolerance:
-            self.stage = 3
-        return self.reference_at(t, self.stage)
-
-    @staticmethod
-    def reference_at(t: float, stage: int) -> BaseReference:
-        """Reference at time t in a given stage (pure function)."""
-        if stage == 1:
-            s2, c2, s, c = math.sin(t / 2), math.cos(t / 2), math.sin(t), math.cos(t)
-            return BaseReference((2 * s2, s, 0.0), (c2, c, 0.0), (-s2 / 2, -s, 0.0), 1)
-        if stage == 2:
-            return BaseReference((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 2)
-        s, c = math.sin(t), math.cos(t)
-        return BaseReference((c, s, 0.0), (-s, c, 0.0), (-c, -s, 0.0), 3)
 
     def references(self, t: np.ndarray, stage: np.ndarray, position: np.ndarray) -> np.ndarray:
-        """:meth:`reference` for many robots at once, each with its own stage.
+        """The reference of N robots at times ``t`` (N,), each in its own ``stage`` (N,) int (1 at an
+        episode's start), which the switches update in place: 1 → 2 at ``tracking_end``, 2 → 3 once the
+        base ``position`` (N, 2) is within ``origin_tolerance`` of the origin.
 
-        ``t`` (N,), ``stage`` (N,) int, updated in place by the same switches, ``position`` (N, 2).
-        Returns (N, 9): position, velocity and acceleration of the reference.
+        Returns (N, 9): position, velocity and acceleration of the reference pose (x, y, ψ).
         """
         stage[(stage == 1) & (t >= self.tracking_end)] = 2
         two = stage == 2
@@ -196,30 +124,6 @@ class BaseTrackingTask:
         t = t[rows]
         c, s = np.cos(t), np.sin(t)
         out[rows, 0], out[rows, 1], out[rows, 3], out[rows, 4], out[rows, 6], out[rows, 7] = c, s, -s, c, -c, -s
-
-    @staticmethod
-    def errors(
-        pose: Sequence[float], velocity: Sequence[float], ref: BaseReference
-    ) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """(e, ė): pose error (x − x_d, y − y_d, wrap(ψ − ψ_d)) and its rate, world frame."""
-        p, v = ref.position, ref.velocity
-        e = (pose[0] - p[0], pose[1] - p[1], wrap_angle(pose[2] - p[2]))
-        de = (velocity[0] - v[0], velocity[1] - v[1], velocity[2] - v[2])
-        return e, de
-
-
-# ----------------------------------------------------------------------------- whole-body task (§5)
-@dataclass
-class EEReference:
-    """End-effector reference: position, quaternion, linear and angular velocity and acceleration."""
-
-    position: np.ndarray
-    quat: np.ndarray
-    velocity: np.ndarray
-    """(6,): linear then angular velocity, world frame."""
-    acceleration: np.ndarray
-    """(6,): linear then angular acceleration, world frame."""
-    stage: int
 
 
 class WholeBodyTask:
@@ -262,23 +166,10 @@ class WholeBodyTask:
         a = a / scale  # no overflow in the norm of huge entries
         return a / np.linalg.norm(a)
 
-    def reset(self) -> None:
-        """Nothing to reset: the reference depends on time alone."""
-        pass
-
-    def reference(self, t: float) -> EEReference:
-        """The end-effector reference at time t (s): the setpoint, then the lemniscate."""
-        if t <= self.regulation_end:
-            return EEReference(self.setpoint.copy(), self.setpoint_quat.copy(), np.zeros(6), np.zeros(6), 1)
-        s2, c2, s, c = math.sin(t / 2), math.cos(t / 2), math.sin(t), math.cos(t)
-        p = np.array([4 + 2 * s2, 4 + s, self.tracking_height])
-        v = np.array([c2, c, 0.0, 0.0, 0.0, 0.0])
-        a = np.array([-s2 / 2, -s, 0.0, 0.0, 0.0, 0.0])
-        return EEReference(p, self.tracking_quat.copy(), v, a, 2)
-
     def references(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`reference` at many times (N,): position (N, 3), quat (N, 4), velocity and
-        acceleration (N, 6) and stage (N,)."""
+        """The end-effector reference at times ``t`` (N,): the setpoint until ``regulation_end``, then the
+        lemniscate. Returns position (N, 3), quat (N, 4), velocity and acceleration (N, 6; linear then
+        angular, world frame) and stage (N,)."""
         n = t.shape[0]
         regulating = t <= self.regulation_end
         pos, quat = np.broadcast_to(self.setpoint, (n, 3)).copy(), np.broadcast_to(self.setpoint_quat, (n, 4)).copy()

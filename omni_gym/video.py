@@ -72,10 +72,13 @@ def reference_path(env: gym.Env, n_points: int = 400) -> list[np.ndarray]:
         raise ValueError(f"n_points must be an integer ≥ 4, got {n_points!r}")
     u = _youbot(env)
     duration, task = u.episode_duration, u.task
-    spans: list[tuple[float, float, Callable[[float], Any]]] = []
+    spans: list[tuple[float, float, Callable[[np.ndarray], np.ndarray]]] = []
     if isinstance(task, BaseTrackingTask):
-        def stage(k: int) -> Callable[[float], Any]:
-            return lambda t: (*BaseTrackingTask.reference_at(t, k).position[:2], 0.01)
+        def stage(k: int) -> Callable[[np.ndarray], np.ndarray]:
+            def points(t: np.ndarray) -> np.ndarray:  # the stage held (the origin is never reached: far away)
+                xy = task.references(t, np.full(t.shape, k), np.full((t.size, 2), np.inf))[:, :2]
+                return np.column_stack([xy, np.full(t.size, 0.01)])
+            return points
 
         spans.append((0.0, min(duration, task.tracking_end, _LEMNISCATE_PERIOD), stage(1)))
         if duration > task.tracking_end:
@@ -83,7 +86,7 @@ def reference_path(env: gym.Env, n_points: int = 400) -> list[np.ndarray]:
     elif isinstance(task, WholeBodyTask):
         if duration > task.regulation_end:
             start = math.nextafter(task.regulation_end, math.inf)  # the first instant of stage 2
-            spans.append((start, min(duration, start + _LEMNISCATE_PERIOD), lambda t: task.reference(t).position))
+            spans.append((start, min(duration, start + _LEMNISCATE_PERIOD), lambda t: task.references(t)[0]))
     else:
         raise TypeError(f"no reference path known for the task {type(task).__name__}")
     spans = [s for s in spans if s[1] > s[0]]
@@ -91,7 +94,7 @@ def reference_path(env: gym.Env, n_points: int = 400) -> list[np.ndarray]:
     lines = []
     for t0, t1, ref in spans:
         n = max(2, round(n_points * (t1 - t0) / total))
-        lines.append(np.array([ref(t) for t in np.linspace(t0, t1, n)], dtype=float))
+        lines.append(np.asarray(ref(np.linspace(t0, t1, n)), dtype=float))
     return lines
 
 

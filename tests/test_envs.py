@@ -26,7 +26,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import omni_gym
-from omni_gym.tasks import quat_error
+from omni_gym.tasks import quat_errors
 
 pytestmark = pytest.mark.filterwarnings("error")
 
@@ -902,11 +902,11 @@ def test_whole_body_reference_preview(make, wheel_model, base_frame, sensing):
         np.testing.assert_array_equal(obs[:n_plain], o_plain)
         assert env.observation_space.contains(obs)
         t = env.unwrapped.data.time
-        ahead = task.reference(t + h)
-        np.testing.assert_allclose(obs[sl["preview_position_error"]], obs[sl["ee_position"]] - ahead.position,
+        ahead_pos, ahead_quat = (v[0] for v in task.references(np.array([t + h]))[:2])
+        np.testing.assert_allclose(obs[sl["preview_position_error"]], obs[sl["ee_position"]] - ahead_pos,
                                    atol=1e-12)
         np.testing.assert_allclose(obs[sl["preview_orientation_error"]],
-                                   quat_error(obs[sl["ee_quat"]], ahead.quat), atol=1e-12)
+                                   quat_errors(obs[sl["ee_quat"]][None], ahead_quat[None])[0], atol=1e-12)
         if base_frame:
             R = _rz(obs[sl["q"]][2])
             np.testing.assert_allclose(R @ obs[sl["preview_position_error_base"]],

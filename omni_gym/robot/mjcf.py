@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import mujoco
 import numpy as np
 
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
@@ -38,39 +39,34 @@ WHEEL_MODELS = ("rollers", "ideal")
 ARM_MODES = ("joints", "fixed")
 
 
-# ----------------------------------------------------------------------------- rotation helpers
+# ----------------------------------------------------------------------------- rotation helpers (MuJoCo's)
 def _quat_axis_angle(axis: Sequence[float], angle: float) -> np.ndarray:
     a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * a])
+    q = np.empty(4)
+    mujoco.mju_axisAngle2Quat(q, a / np.linalg.norm(a), float(angle))
+    return q
 
 
-def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product p ⊗ q of quaternions (w, x, y, z)."""
-    w1, x1, y1, z1 = p
-    w2, x2, y2, z2 = q
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
+    out = np.empty(4)
+    mujoco.mju_mulQuat(out, np.asarray(p, dtype=float), np.asarray(q, dtype=float))
+    return out
 
 
 def _quat_rpy(rpy: Sequence[float]) -> np.ndarray:
     """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
     r, p, y = rpy
-    return quat_mul(quat_mul(_quat_axis_angle((0, 0, 1), y), _quat_axis_angle((0, 1, 0), p)),
+    return _quat_mul(_quat_mul(_quat_axis_angle((0, 0, 1), y), _quat_axis_angle((0, 1, 0), p)),
                      _quat_axis_angle((1, 0, 0), r))
 
 
 def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    q = np.array([w, x, y, z])
-    return q / np.linalg.norm(q)
+    """The quaternion of a rotation matrix, w ≥ 0, its rounding residue (< 1e-15) zeroed for the file."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
+    q[np.abs(q) < 1e-15] = 0.0
+    return -q if q[0] < 0 else q
 
 
 def _v(x: Sequence[float] | np.ndarray) -> str:
@@ -168,7 +164,7 @@ def _link5_rotation_at_candle(params: YoubotParams) -> np.ndarray:
     """Orientation of arm link 5 in the base frame at the candle pose (q = 0)."""
     rot = np.eye(3)
     for j in params.arm.joints:
-        q = quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
+        q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
         rot = rot @ _quat_to_matrix(q)
     return rot
 
@@ -205,9 +201,9 @@ def _arm_xml(params: YoubotParams, arm: str, arm_q: Sequence[float]) -> str:
     n = a.n_joints
     for i, j in enumerate(a.joints):
         if arm == "joints":
-            q = quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
+            q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
         else:
-            q = quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d + arm_q[i]))
+            q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d + arm_q[i]))
         lines.append(f'<body name="arm_link_{i + 1}" pos="{_v(j.origin_xyz)}" quat="{_v(q)}">')
         if arm == "joints":
             lines.append(f'  <joint name="{j.name}" type="hinge" axis="{_v(j.axis)}" '
