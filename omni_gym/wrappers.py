@@ -176,7 +176,25 @@ class _Residual:
         return -self.residual_penalty * (r * r).sum(axis=1) / r.shape[1]
 
 
-class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
+class _ResidualSettings:
+    """The residual's settings on a wrapper, read and set through to its :class:`_Residual`."""
+
+    residual: _Residual
+
+    baseline = property(lambda self: self.residual.baseline, lambda self, v: setattr(self.residual, "baseline", v),
+                        doc="The policy the residual corrects (None: a zero baseline).")
+    alpha = property(lambda self: self.residual.alpha,
+                     lambda self, v: setattr(self.residual, "alpha", _check_alpha(v)), doc="The residual scale α.")
+    residual_penalty = property(lambda self: self.residual.residual_penalty,
+                                lambda self, v: setattr(self.residual, "residual_penalty", _check_alpha(v)),
+                                doc="β of ``reward_residual``.")
+    expert = property(lambda self: self.residual.expert, doc="The expert policy (None: none).")
+    authority = property(lambda self: self.residual.authority, doc="The residual authority (None: g = 1).")
+    append_baseline_action = property(lambda self: self.residual.append_baseline_action,
+                                      doc="Whether the observation carries the baseline's action.")
+
+
+class ResidualWrapper(_ResidualSettings, gym.Wrapper, gym.utils.RecordConstructorArgs):
     """a = clip(baseline(obs) + α·r, −1, 1) on a single environment.
 
     Args:
@@ -209,8 +227,6 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.residual = res = _Residual(env, 1, True, env.unwrapped, env.observation_space, n_act, baseline, alpha,
                                         append_baseline_action, residual_penalty, observation_keys, expert,
                                         authority)
-        self.baseline, self.alpha, self.residual_penalty = res.baseline, res.alpha, res.residual_penalty
-        self.append_baseline_action, self.expert, self.authority = res.append_baseline_action, res.expert, res.authority
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.observation_space = res.observation_space
 
@@ -244,7 +260,7 @@ class ResidualWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, reward, terminated, truncated, info
 
 
-class ResidualVectorWrapper(gym.vector.VectorWrapper):
+class ResidualVectorWrapper(_ResidualSettings, gym.vector.VectorWrapper):
     """The same on a Gymnasium vector env: one batched baseline call per step for all sub-envs."""
 
     def __init__(self, env: gym.vector.VectorEnv, baseline: BaselinePolicy | str | None = None, alpha: float = 0.3,
@@ -259,8 +275,6 @@ class ResidualVectorWrapper(gym.vector.VectorWrapper):
         self.residual = res = _Residual(env, env.num_envs, False, base_env, env.single_observation_space, n_act,
                                         baseline, alpha, append_baseline_action, residual_penalty, observation_keys,
                                         expert, authority)
-        self.baseline, self.alpha, self.residual_penalty = res.baseline, res.alpha, res.residual_penalty
-        self.append_baseline_action, self.expert, self.authority = res.append_baseline_action, res.expert, res.authority
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
         self.single_observation_space = res.observation_space

@@ -188,6 +188,23 @@ def test_the_authority_keeps_the_vehicle_residual_on_a_slippery_floor():
     assert safe["mean_authority"] < 1.0
 
 
+def test_the_shipped_whole_body_policy_holds_the_setpoint_under_sensor_noise():
+    """Physics: with delay_noise's 2 mm of observation noise the residual as trained holds the setpoint
+    about 8 mm off; the shipped one, whose settling latches off near the setpoint, within the issue's 1 mm
+    (median over the hold phase; 0.6 mm measured) while keeping the residual's gain on the approach."""
+    from omni_gym.config import load_scenario
+
+    job = {"scenario": "delay_noise", "mismatch": load_scenario("delay_noise", WB), "seed": 1_000_400,
+           "env_id": WB, "skip": 10.0, "expert": None,
+           "env_kwargs": load_run(PRETRAINED / "wholebody_residual_ppo_imitation").config.env_kwargs}
+    base = run_episode({**job, "policy": "baseline", "path": None})
+    raw = run_episode({**job, "policy": "raw", "path": PRETRAINED / "wholebody_residual_ppo_imitation"})
+    safe = run_episode({**job, "policy": "safe", "path": shipped_policies()[WB]})
+    assert raw["phase_median_position_error"]["hold"] > 3e-3
+    assert safe["phase_median_position_error"]["hold"] < 1e-3
+    assert safe["rms_position_error"] < 0.6 * base["rms_position_error"]
+
+
 def test_robustness_cli(tmp_path, capsys):
     out = tmp_path / "r"
     rc = robustness.main(["--env", BASE, "--policies", "baseline", f"safe:{shipped_policies()[BASE]}",
