@@ -20,6 +20,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from omni_gym import kernels
 from omni_gym.mapping import ForceMapping, mecanum_wheels
 from omni_gym.robot.mjcf import WHEEL_MODELS, WHEEL_NAMES, build_mjcf
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
@@ -178,39 +179,15 @@ class YoubotPlant:
         """(low, high) wheel torques (N·m) the motors give at wheel speeds (N, 4): ±τ_max, and in the
         driving direction τ_max·(1 − |ω|/ω₀), the torque-speed envelope of a current-controlled motor
         (back-EMF)."""
-        lim, k = self.wheel_torque_limit, self._inv_no_load
-        hi = lim * np.minimum(1.0, np.maximum(0.0, 1.0 - wheel_speeds * k))
-        lo = -lim * np.minimum(1.0, np.maximum(0.0, 1.0 + wheel_speeds * k))
-        return lo, hi
+        return kernels.motor_envelope(np.ascontiguousarray(wheel_speeds, dtype=float), self.wheel_torque_limit,
+                                      self._inv_no_load)
 
     def planar_states(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """(x, y, ψ, ẋ, ẏ, ψ̇) of base_link (world frame, ψ in (−π, π]) of states ``qpos`` (N, nq),
         ``qvel`` (N, nv) → (N, 6)."""
-        a, b = self.base_qpos, self.base_dof
-        out = np.empty((qpos.shape[0], 6))
-        if self.ideal:
-            out[:, :3] = qpos[:, a: a + 3]
-            out[:, 3:] = qvel[:, b: b + 3]
-            yaw = out[:, 2]
-            if np.abs(yaw).max(initial=0.0) > np.pi:  # (within ±π the wrap changes nothing)
-                out[:, 2] = yaw - 2 * np.pi * np.round(yaw / (2 * np.pi))  # math.remainder: ties to even
-            return out
-        qw, qx, qy, qz = qpos[:, a + 3], qpos[:, a + 4], qpos[:, a + 5], qpos[:, a + 6]
-        wx, wy, wz = qvel[:, b + 3], qvel[:, b + 4], qvel[:, b + 5]
-        out[:, :2] = qpos[:, a: a + 2]
-        out[:, 2] = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-        out[:, 3:5] = qvel[:, b: b + 2]
-        # free joint: angular velocity in the body frame; world z component = third row of R
-        out[:, 5] = 2 * (qx * qz - qw * qy) * wx + 2 * (qy * qz + qw * qx) * wy + (1 - 2 * (qx * qx + qy * qy)) * wz
-        return out
+        return kernels.planar_states(qpos, qvel, int(self.base_qpos), int(self.base_dof), self.ideal)
 
     @staticmethod
     def body_twists(planar: np.ndarray) -> np.ndarray:
         """(vx, vy, ωz) of base_link in the body frame of planar states (N, 6) = (x, y, ψ, ẋ, ẏ, ψ̇) → (N, 3)."""
-        c, s = np.cos(planar[:, 2]), np.sin(planar[:, 2])
-        vx, vy = planar[:, 3], planar[:, 4]
-        out = np.empty((planar.shape[0], 3))
-        out[:, 0] = c * vx + s * vy
-        out[:, 1] = c * vy - s * vx
-        out[:, 2] = planar[:, 5]
-        return out
+        return kernels.body_twists(planar)

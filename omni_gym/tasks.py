@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from omni_gym import kernels
 from omni_gym._checks import check_number, check_vector
 
 __all__ = ["MAX_TARGET_DISTANCE", "BaseTrackingTask", "WholeBodyTask", "pose_errors", "quat_errors", "to_heading_frame"]
@@ -28,10 +29,7 @@ MAX_TARGET_DISTANCE = 1000.0
 def pose_errors(planar: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Planar pose errors (N, 3) of states (N, ≥ 3) = (x, y, ψ, ...) against references (N, ≥ 3):
     (x − x_d, y − y_d, ψ − ψ_d), the yaw error wrapped to [−π, π]."""
-    e = planar[:, :3] - ref[:, :3]
-    two_pi = 2 * np.pi
-    e[:, 2] = e[:, 2] - two_pi * np.round(e[:, 2] / two_pi)  # math.remainder: ties to even, as np.round
-    return e
+    return kernels.pose_errors(planar, ref)
 
 
 def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
@@ -43,21 +41,7 @@ def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     depends on the quaternion's sign and its components are not angles. (MuJoCo's ``mju_subQuat`` is
     the same logarithm for one pair, in q_d's frame; this one is batched and in the world frame.)
     """
-    w1, x1, y1, z1 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    w2, x2, y2, z2 = q_d[:, 0], q_d[:, 1], q_d[:, 2], q_d[:, 3]
-    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    v = np.empty((q.shape[0], 3))
-    v[:, 0] = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
-    v[:, 1] = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
-    v[:, 2] = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
-    negative = w < 0.0
-    if negative.any():
-        sign = np.where(negative, -1.0, 1.0)
-        w, v = w * sign, v * sign[:, None]
-    s = np.sqrt((v * v).sum(axis=1))
-    small = s < 1e-12
-    k = np.where(small, 2.0, 2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
-    return v * k[:, None]
+    return kernels.quat_errors(np.asarray(q, dtype=float), np.asarray(q_d, dtype=float))
 
 
 def to_heading_frame(v: np.ndarray, yaw: np.ndarray | float) -> np.ndarray:
@@ -65,12 +49,10 @@ def to_heading_frame(v: np.ndarray, yaw: np.ndarray | float) -> np.ndarray:
 
     x and y turn by −yaw, z is kept; ``yaw`` broadcasts against ``v[..., 0]``.
     """
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.empty(np.shape(v))
-    out[..., 0] = c * v[..., 0] + s * v[..., 1]
-    out[..., 1] = c * v[..., 1] - s * v[..., 0]
-    out[..., 2] = v[..., 2]
-    return out
+    v = np.asarray(v, dtype=float)
+    yaw = np.broadcast_to(np.asarray(yaw, dtype=float), v.shape[:-1])
+    rows = kernels.to_heading_frame(np.ascontiguousarray(v).reshape(-1, 1, 3), np.ascontiguousarray(yaw).reshape(-1))
+    return rows.reshape(v.shape)
 
 
 # ----------------------------------------------------------------------------- vehicle task (§6)
@@ -96,34 +78,8 @@ class BaseTrackingTask:
 
         Returns (N, 9): position, velocity and acceleration of the reference pose (x, y, ψ).
         """
-        stage[(stage == 1) & (t >= self.tracking_end)] = 2
-        two = stage == 2
-        if two.any():
-            stage[two & (np.hypot(position[:, 0], position[:, 1]) < self.origin_tolerance)] = 3
-        out = np.zeros((t.shape[0], 9))  # stage 2 (back to the origin): all zeros
-        for value, curve in ((1, self._lemniscate_into), (3, self._circle_into)):
-            rows = stage == value
-            if rows.all():  # one stage for every robot (the usual case): no selection
-                curve(out, t, slice(None))
-                break
-            if rows.any():
-                curve(out, t, rows)
-        return out
-
-    @staticmethod
-    def _lemniscate_into(out: np.ndarray, t: np.ndarray, rows: slice | np.ndarray) -> None:
-        """Stage 1's reference at times ``t[rows]`` into ``out[rows]`` (columns as :meth:`references`)."""
-        t = t[rows]
-        s2, s = np.sin(t / 2), np.sin(t)
-        out[rows, 0], out[rows, 1], out[rows, 3], out[rows, 4] = 2 * s2, s, np.cos(t / 2), np.cos(t)
-        out[rows, 6], out[rows, 7] = -s2 / 2, -s
-
-    @staticmethod
-    def _circle_into(out: np.ndarray, t: np.ndarray, rows: slice | np.ndarray) -> None:
-        """Stage 3's reference at times ``t[rows]`` into ``out[rows]``."""
-        t = t[rows]
-        c, s = np.cos(t), np.sin(t)
-        out[rows, 0], out[rows, 1], out[rows, 3], out[rows, 4], out[rows, 6], out[rows, 7] = c, s, -s, c, -c, -s
+        return kernels.base_references(np.asarray(t, dtype=float), stage, np.asarray(position, dtype=float),
+                                       self.tracking_end, self.origin_tolerance)
 
 
 class WholeBodyTask:
@@ -170,18 +126,6 @@ class WholeBodyTask:
         """The end-effector reference at times ``t`` (N,): the setpoint until ``regulation_end``, then the
         lemniscate. Returns position (N, 3), quat (N, 4), velocity and acceleration (N, 6; linear then
         angular, world frame) and stage (N,)."""
-        n = t.shape[0]
-        regulating = t <= self.regulation_end
-        pos, quat = np.broadcast_to(self.setpoint, (n, 3)).copy(), np.broadcast_to(self.setpoint_quat, (n, 4)).copy()
-        vel, acc, stage = np.zeros((n, 6)), np.zeros((n, 6)), np.ones(n, dtype=int)
-        if regulating.all():  # one stage for every robot (the usual case): nothing to fill in
-            return pos, quat, vel, acc, stage
-        rows = slice(None) if not regulating.any() else ~regulating
-        tt = t[rows]
-        s2, s = np.sin(tt / 2), np.sin(tt)
-        pos[rows, 0], pos[rows, 1], pos[rows, 2] = 4 + 2 * s2, 4 + s, self.tracking_height
-        quat[rows] = self.tracking_quat
-        vel[rows, 0], vel[rows, 1] = np.cos(tt / 2), np.cos(tt)
-        acc[rows, 0], acc[rows, 1] = -s2 / 2, -s
-        stage[rows] = 2
-        return pos, quat, vel, acc, stage
+        return kernels.whole_body_references(np.asarray(t, dtype=float), self.regulation_end, self.setpoint,
+                                             self.setpoint_quat, self.tracking_height, self.tracking_quat)
+

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from omni_gym import kernels
 from omni_gym._checks import check_vector
 from omni_gym.envs.core import YoubotCore
 from omni_gym.envs.youbot_env import YoubotEnv
@@ -195,18 +196,11 @@ class BaseTrackingCore(YoubotCore):
         ref = self.task.references(ph.time[ids], stage, planar[:, :2])  # the switch sees the measurement
         self.stage[ids] = stage
         self.reference[ids] = ref
-        e = pose_errors(planar, ref)
-        obs = np.empty((ids.size, 28))
-        obs[:, 0:6] = planar
-        obs[:, 6:9] = obs_twist
-        obs[:, 9:13] = wheel_rates
-        obs[:, 13:22] = ref
-        obs[:, 22:25] = e
-        obs[:, 25:28] = planar[:, 3:6] - ref[:, 3:6]
+        obs = kernels.base_observation(planar, obs_twist, wheel_rates, ref)
         # rewards and info report the true state; the observation holds the measured one
         self._true, self._true_twist = true, twist
         self._twist_now[ids] = twist
-        self._err = pose_errors(true, ref) if self.sensing else e
+        self._err = pose_errors(true, ref) if self.sensing else obs[:, 22:25]
         return obs
 
     def _step_info(self, ids, applied):

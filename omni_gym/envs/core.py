@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from omni_gym import kernels
 from omni_gym._checks import as_real_array, check_number
 from omni_gym.envs.mismatch import Mismatch
 from omni_gym.physics import make_physics
@@ -146,7 +147,9 @@ class YoubotCore(abc.ABC):
             gears = [b.wheel_gear_ratio] * 4 + [j.gear for j in self.params.arm.joints[: self.n_arm]]
             self.encoder_resolution = 2 * np.pi / (mm.encoder_counts * np.asarray(gears))
         self._jb, self._jb_t = p.mapping.J_b, np.ascontiguousarray(p.mapping.J_b.T)
-        self._jb_pinv_t = np.ascontiguousarray(p.mapping.J_b_pinv.T)
+        none = np.zeros(0, dtype=np.int64)
+        self._wheel_act = none if p.wheel_act is None else p.wheel_act.astype(np.int64)
+        self._wrench_act = none if p.wrench_act is None else p.wrench_act.astype(np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * n
         """Each row's generator: its start pose, scenario and observation noise."""
         self.scenarios: list[dict[str, Any]] = [{} for _ in range(n)]
@@ -248,9 +251,16 @@ class YoubotCore(abc.ABC):
         self._remember(info, ids)
         return self.last_obs.copy(), info
 
+    copy_info = True
+    """Whether the info arrays a step returns reach the user as they are (the vector env): then the rows
+    kept for a divergence are copies. The single env copies its row out, so its core keeps references."""
+
     def _remember(self, info: dict[str, np.ndarray], ids: np.ndarray) -> None:
         """Keep rows ``ids`` of ``info``: what a divergence on their next step reports."""
-        if not self._last_info:
+        if not self.copy_info and ids.size == self.n:
+            self._last_info = info
+            return
+        if not self._last_info or self._last_info is info:
             self._last_info = {k: np.zeros((self.n, *v.shape[1:]), dtype=v.dtype) for k, v in info.items()}
         for k, v in info.items():
             self._last_info[k][ids] = v
@@ -381,44 +391,17 @@ class YoubotCore(abc.ABC):
         return qvel[:, self.plant.wheel_dof]
 
     def _apply_actions(self, action: np.ndarray) -> dict[str, np.ndarray]:
-        """The action path of the module docstring, for every row; writes the controls."""
+        """The action path of the module docstring, for every row (:func:`omni_gym.kernels.action_path`);
+        writes the controls."""
         p = self.plant
-        a = np.clip(action, -1.0, 1.0)
-        clipped = (a != action).any(axis=1)
-        cmd = a * self.action_scale
         # the ideal plant's wheel speeds come from the body twist of the current state, which is the one
         # observed last (every row is observed after each step or reset that it goes through)
         speeds = self.wheel_speeds(self.physics.qvel, self._twist_now)
-        lo, hi = p.wheel_torque_envelope(speeds)
-        if self.action_mode == "wrench":
-            tau = cmd[:, :3] @ self._jb_pinv_t
-            # the largest s ≤ 1 with s·τ inside [lo, hi] (hi ≥ 0 ≥ lo: each ratio divides by a nonzero τ)
-            ratio = np.divide(hi, tau, out=np.ones_like(tau), where=tau > hi)
-            np.divide(lo, tau, out=ratio, where=tau < lo)
-            scale = ratio.min(axis=1)
-            cut = scale < 1.0
-            if cut.any():
-                tau = np.where(cut[:, None], tau * scale[:, None], tau)
-                clipped |= cut
-            arm = cmd[:, 3:]
-        else:
-            scale = np.ones(self.n)
-            tau = cmd[:, :4]
-            arm = cmd[:, 4:]
-        delivered = tau * self._wheel_strength  # a weak motor (strength s < 1) delivers s·τ
-        tau = np.clip(delivered, lo, hi)
-        clipped |= (tau != delivered).any(axis=1)
-        ctrl = self.physics.ctrl
-        if p.ideal:  # the wrench J_b τ on the planar joints, less the gearbox friction
-            drive = tau - self._wheel_damping[:, None] * speeds
-            if self._any_coulomb:
-                drive -= self._wheel_coulomb[:, None] * np.tanh(speeds / COULOMB_SMOOTHING)
-            ctrl[:, p.wrench_act] = drive @ self._jb_t
-        else:
-            ctrl[:, p.wheel_act] = tau
-        if self.n_arm:
-            lim = p.arm_torque_limits
-            ctrl[:, p.arm_act] = np.minimum(np.maximum(arm * self._arm_strength, -lim), lim)
+        tau, arm, clipped, scale, a = kernels.action_path(
+            action, self.action_scale, self.action_mode == "wrench", p.mapping.J_b_pinv, speeds,
+            p.wheel_torque_limit, p._inv_no_load, self._wheel_strength, self._arm_strength, p.arm_torque_limits,
+            p.ideal, self._wheel_damping, self._wheel_coulomb, COULOMB_SMOOTHING, p.mapping.J_b, self.physics.ctrl,
+            self._wheel_act, self._wrench_act, p.arm_act, self.all_rows)
         return {"wheel_torques": tau, "arm_torques": arm, "action_clipped": clipped, "torque_scale": scale,
                 "clipped_action": a}
 
@@ -467,23 +450,14 @@ class YoubotCore(abc.ABC):
                      ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The reward terms and the info every task reports: the true base pose and twist, the errors,
         the time, divergence flags, the applied action and generalized force."""
-        a = applied["clipped_action"]
         time = self.physics.time[ids]  # a copy (fancy index)
-        w_pos, w_ori = -self.position_weight, -self.orientation_weight
-        if self.tracking_reward_start > 0:
-            gate = (time >= self.tracking_reward_start).astype(float)
-            w_pos, w_ori = w_pos * gate, w_ori * gate
-        r_pos, r_ori = w_pos * pos_err, w_ori * ori_err
-        r_eff = (a * a).sum(axis=1) * (-self.effort_weight / a.shape[1])
+        r_pos, r_ori, r_eff, reward, force = kernels.reward_terms(
+            pos_err, ori_err, applied["clipped_action"], time, self.position_weight, self.orientation_weight,
+            self.effort_weight, self.tracking_reward_start, applied["wheel_torques"], applied["arm_torques"], self._jb)
         info = {"base_pose": planar[:, :3].copy(), "base_twist": twist, **task_info,
                 "position_error": pos_err, "orientation_error": ori_err, "time": time,
                 "reward_position": r_pos, "reward_orientation": r_ori, "reward_effort": r_eff,
                 "reward_divergence": np.zeros(ids.size), "diverged": np.zeros(ids.size, dtype=bool)}
         info.update(applied)
-        force = np.empty((ids.size, 3 + self.n_arm))
-        np.matmul(applied["wheel_torques"], self._jb_t, out=force[:, :3])
-        force[:, 3:] = applied["arm_torques"]
         info["generalized_force"] = force
-        reward = r_pos + r_ori
-        reward += r_eff
         return reward, info

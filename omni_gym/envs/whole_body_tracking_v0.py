@@ -9,18 +9,21 @@ import mujoco
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from omni_gym import kernels
 from omni_gym._checks import check_number
 from omni_gym.envs.core import YoubotCore
 from omni_gym.envs.youbot_env import YoubotEnv
 from omni_gym.physics import make_physics
 from omni_gym.plant import YoubotPlant
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import WholeBodyTask, quat_errors, to_heading_frame
+from omni_gym.tasks import WholeBodyTask, quat_errors
 
 __all__ = [
     "YoubotWholeBodyTrackingEnv", "WholeBodyCore", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE",
     "PREVIEW_ERROR_STRUCTURE", "PREVIEW_BASE_FRAME_ERROR_STRUCTURE", "whole_body_observation_structure",
 ]
+
+_NONE = np.zeros((0, 3))
 
 #: The longest ``reference_preview`` (s).
 MAX_REFERENCE_PREVIEW = 10.0
@@ -285,21 +288,8 @@ class WholeBodyCore(YoubotCore):
 
     def _ee_state(self, ids: np.ndarray, site_xpos, site_xquat, cvel, subtree_com):
         """End-effector position, quaternion (w ≥ 0) and velocity (linear, angular; world frame)."""
-        pos = site_xpos[ids, self._site]
-        quat = site_xquat[ids, self._site]  # (a copy: fancy index)
-        flip = quat[:, 0] < 0
-        if flip.any():
-            quat[flip] *= -1.0
-        v = cvel[ids, self._site_body]  # (angular, linear) at the subtree centre of mass of the root
-        r = pos - subtree_com[ids, self._site_root]
-        vel = np.empty((ids.size, 6))
-        vel[:, 3:] = v[:, :3]
-        wx, wy, wz, rx, ry, rz = v[:, 0], v[:, 1], v[:, 2], r[:, 0], r[:, 1], r[:, 2]
-        vel[:, 0] = wy * rz - wz * ry  # ω × r (np.cross costs ~10× these six lines on small batches)
-        vel[:, 1] = wz * rx - wx * rz
-        vel[:, 2] = wx * ry - wy * rx
-        vel[:, :3] += v[:, 3:]
-        return pos, quat, vel
+        return kernels.ee_states(ids, site_xpos, site_xquat, cvel, subtree_com, self._site, self._site_body,
+                                 self._site_root)
 
     def _measured_ee(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray):
         """What the robot can know: the end effector by forward kinematics of the measured state."""
@@ -337,35 +327,15 @@ class WholeBodyCore(YoubotCore):
         ee_pos, ee_quat, ee_vel = self._measured_ee(ids, planar, joints, joint_rates) if self.sensing else true_ee
         time = ph.time[ids]
         ref_pos, ref_quat, ref_vel, ref_acc, stage = task.references(time)
-        e_pos = ee_pos - ref_pos
         e_ori = quat_errors(ee_quat, ref_quat)
-        o = np.empty((ids.size, self._n_obs))
-        o[:, 0:3] = planar[:, :3]
-        o[:, 3:8] = joints
-        o[:, 8:11] = planar[:, 3:6]
-        o[:, 11:16] = joint_rates
-        o[:, 16:19] = twist
-        o[:, 19:23] = wheel_rates
-        o[:, 23:26] = ee_pos
-        o[:, 26:30] = ee_quat
-        o[:, 30:36] = ee_vel
-        o[:, 36:39] = ref_pos
-        o[:, 39:43] = ref_quat
-        o[:, 43:49] = ref_vel
-        o[:, 49:55] = ref_acc
-        o[:, 55:58] = e_pos
-        o[:, 58:61] = e_ori
-        o[:, 61:67] = ee_vel - ref_vel
-        if self.include_base_frame_errors:  # the four error 3-vectors, turned by −ψ
-            o[:, 67:79] = to_heading_frame(o[:, 55:67].reshape(-1, 4, 3), planar[:, 2:3]).reshape(-1, 12)
+        ahead_pos = ahead_ori = _NONE
         if self.preview_at is not None:  # the pose errors against the reference h s ahead
-            k = self.preview_at
             ahead_pos, ahead_quat = task.references(time + self.reference_preview)[:2]
-            o[:, k: k + 3] = ee_pos - ahead_pos
-            o[:, k + 3: k + 6] = quat_errors(ee_quat, ahead_quat)
-            if self.include_base_frame_errors:
-                o[:, k + 6: k + 12] = to_heading_frame(o[:, k: k + 6].reshape(-1, 2, 3),
-                                                       planar[:, 2:3]).reshape(-1, 6)
+            ahead_ori = quat_errors(ee_quat, ahead_quat)
+        o = kernels.whole_body_observation(self._n_obs, planar, joints, joint_rates, twist, wheel_rates, ee_pos,
+                                           ee_quat, ee_vel, ref_pos, ref_quat, ref_vel, ref_acc, e_ori,
+                                           self.include_base_frame_errors,
+                                           -1 if self.preview_at is None else self.preview_at, ahead_pos, ahead_ori)
         # rewards and info report the true state; the observation holds the measured one
         self.reference_position[ids] = ref_pos
         self._stage_now = stage
@@ -376,7 +346,7 @@ class WholeBodyCore(YoubotCore):
             self._e_pos, self._e_ori = true_ee[0] - ref_pos, quat_errors(true_ee[1], ref_quat)
         else:
             self._ee = (ee_pos, ee_quat)
-            self._e_pos, self._e_ori = e_pos, e_ori
+            self._e_pos, self._e_ori = ee_pos - ref_pos, e_ori
         return o
 
     def _step_info(self, ids, applied):

@@ -50,8 +50,8 @@ def check_render_mode(render_mode: Any, modes: Sequence[str]) -> None:
 
 
 def _row(info: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Row 0 of a core's info: Python scalars for (N,) arrays, arrays for the rest."""
-    return {k: v[0].item() if v.ndim == 1 else v[0].copy() for k, v in info.items()}
+    """Row 0 of a core's info (N = 1): Python scalars for (1,) arrays, copies of the rows for the rest."""
+    return {k: v.item() if v.ndim == 1 else v[0].copy() for k, v in info.items()}
 
 
 class YoubotEnv(gym.Env):
@@ -69,6 +69,7 @@ class YoubotEnv(gym.Env):
                  camera_name: str | None = "track", **kwargs: Any) -> None:
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.core = core = self.core_class(1, backend="data", **kwargs)
+        core.copy_info = False  # each step's info row is copied out (_row)
         self.plant, self.model, self.data = core.plant, core.model, core.physics.data
         self.dt, self.frame_skip = core.dt, core.frame_skip
         self.action_space, self.observation_space = core.action_space, core.observation_space
