@@ -14,8 +14,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["action_path", "base_observation", "base_references", "body_twists", "ee_states", "motor_envelope",
-           "planar_states", "pose_errors", "quat_errors", "reward_terms", "to_heading_frame", "whole_body_observation",
-           "whole_body_references"]
+           "planar_states", "pose_errors", "quat_errors", "reward_terms", "step_outcome", "to_heading_frame",
+           "whole_body_observation", "whole_body_references", "within"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -380,3 +380,32 @@ def reward_terms(pos_err: np.ndarray, ori_err: np.ndarray, action: np.ndarray, t
         for j in range(n_arm):
             force[i, 3 + j] = arm[i, j]
     return r_pos, r_ori, r_eff, reward, force
+
+
+@njit(cache=True)
+def step_outcome(bad_before: np.ndarray, bad_after: np.ndarray, t_end: np.ndarray, t: np.ndarray, tolerance: float,
+                 elapsed: np.ndarray, duration: float, steps: np.ndarray, max_steps: int):
+    """Per row, after the physics step: healthy (no bad-state warning counted and the time advanced as
+    asked; MuJoCo resets a diverged simulation) and truncated (the episode's time, or ``max_steps`` > 0
+    steps, is up)."""
+    n = t.shape[0]
+    healthy, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        healthy[i] = bad_after[i] == bad_before[i] and abs(t[i] - t_end[i]) < tolerance
+        truncated[i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
+    return healthy, truncated
+
+
+@njit(cache=True)
+def within(obs: np.ndarray, bound: float) -> np.ndarray:
+    """Rows (N,) whose entries all lie in [−bound, bound] (NaN does not)."""
+    n = obs.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        ok = True
+        for k in range(obs.shape[1]):
+            if not abs(obs[i, k]) <= bound:
+                ok = False
+                break
+        out[i] = ok
+    return out

@@ -337,17 +337,16 @@ class YoubotCore(abc.ABC):
         bad0 = ph.bad_warnings()
         if ids.size:
             ph.step(None if every else ids, self.frame_skip, self.kinematics)
-        healthy = (ph.bad_warnings() == bad0) & (np.abs(ph.time - t_end) < self._time_tol)
-        truncated = self.elapsed >= self.episode_duration - 1e-9
-        if self.max_episode_steps is not None:
-            truncated |= self.steps >= self.max_episode_steps
+        healthy, truncated = kernels.step_outcome(bad0, ph.bad_warnings(), t_end, ph.time, self._time_tol,
+                                                  self.elapsed, self.episode_duration, self.steps,
+                                                  self.max_episode_steps or 0)
         # a row whose physics step failed is not observed (no noise drawn, no task state advanced); one
         # observed beyond the observation bound diverged too
         everyone = every and bool(healthy.all())
         seen = ids if everyone else ids[healthy[ids]]
         with np.errstate(all="ignore"):
             obs = self._observe(seen)
-        in_bound = np.abs(obs).max(axis=1, initial=0.0) <= OBS_BOUND
+        in_bound = kernels.within(obs, OBS_BOUND)
         terminated = np.zeros(n, dtype=bool)
         rewards_seen, info_seen = self._step_info(seen, applied if everyone else
                                                   {k: v[seen] for k, v in applied.items()})
