@@ -36,14 +36,18 @@ RUNS = [  # (config, vec env kind, n_envs)
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--ppo-steps", type=int, default=16384, help="env steps per PPO run")
-    p.add_argument("--sac-steps", type=int, default=4000, help="env steps per SAC run")
+    p.add_argument("--ppo-steps", type=int, default=16384, help="env steps per PPO run (0: no PPO rows)")
+    p.add_argument("--sac-steps", type=int, default=4000, help="env steps per SAC run (0: no SAC rows)")
     p.add_argument("--quick", action="store_true", help="SAC rows only, 64 steps each (a smoke test; a PPO "
                                                          "rollout alone is n_steps·n_envs ≥ 1024 steps)")
     args = p.parse_args(argv)
+    if args.ppo_steps < 0 or args.sac_steps < 0:
+        p.error(f"--ppo-steps and --sac-steps must be ≥ 0 (0 leaves the rows out); got {args.ppo_steps}, "
+                f"{args.sac_steps}")
     runs = [r for r in RUNS if "sac" in r[0]] if args.quick else RUNS
     if args.quick:
         args.sac_steps = 64
+    runs = [r for r in runs if (args.ppo_steps if "ppo" in r[0] else args.sac_steps) > 0]
     print("| config | envs | n_envs | env steps | wall s | s per 100k env steps | gradient steps |")
     print("|---|---|---|---|---|---|---|")
     for config, kind, n in runs:

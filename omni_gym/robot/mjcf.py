@@ -34,7 +34,7 @@ __all__ = ["WHEEL_NAMES", "WHEEL_MODELS", "ARM_MODES", "build_mjcf"]
 WHEEL_NAMES = ("fl", "fr", "rl", "rr")
 _PAYLOAD_INERTIAL = '<inertial pos="0 0 0" mass="1e-9" diaginertia="1e-12 1e-12 1e-12"/>'
 """Payload slots (``payload_base`` on top of the chassis, ``payload_ee`` at the tool tip) are welded,
-effectively massless bodies; :meth:`omni_gym.plant.YoubotPlant.set_payload` gives them a mass."""
+effectively massless bodies; the env core gives them a mass per episode (model mismatch)."""
 WHEEL_MODELS = ("rollers", "ideal")
 ARM_MODES = ("joints", "fixed")
 
