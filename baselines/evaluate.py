@@ -44,6 +44,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from baselines.common import EVAL_SEED_BASE, acting_wrapper_kwargs, load_run, make_env, run_files, write_json
@@ -127,6 +128,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="record the first N episodes (at most --episodes) per policy and scenario as MP4 "
                         "into <out>/videos/")
     return p.parse_args(argv)
+
+
+def check_env(env_id: str, env_kwargs: dict[str, Any], scenario: str) -> None:
+    """Build ``env_id`` with ``env_kwargs`` under ``scenario`` once, before the episodes run: a bad
+    argument, or one that the scenario sets too, fails here by name (ConfigError) instead of in a worker."""
+    mismatch = load_scenario(scenario, env_id)
+    clash = sorted(set(env_kwargs) & set(mismatch))
+    if clash:
+        raise ConfigError(f"--env-kwargs {clash} are also set by scenario {scenario!r}; drop them from one")
+    try:
+        gym.make(env_id, **env_kwargs, **mismatch).close()
+    except (TypeError, ValueError, gym.error.Error) as err:
+        raise ConfigError(f"--env {env_id} with --env-kwargs {env_kwargs} and scenario {scenario!r}: {err}") from None
 
 
 def load_learned(name: str, path: str, env_id: str,
@@ -241,8 +255,25 @@ def main(argv: list[str] | None = None) -> int:
         except RuntimeError as err:
             print(f"error: --video: {err}", file=sys.stderr)
             return 2
+    if args.episodes < 1:
+        print(f"error: --episodes must be ≥ 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    if args.workers < 1:
+        print(f"error: --workers must be ≥ 1, got {args.workers}", file=sys.stderr)
+        return 2
+    if len(set(args.scenarios)) != len(args.scenarios):
+        dup = sorted({s for s in args.scenarios if args.scenarios.count(s) > 1})
+        print(f"error: --scenarios repeats {dup}: the same seeds would count twice", file=sys.stderr)
+        return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:  # writable, tested by writing: before any episode runs
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        print(f"error: --out {out}: cannot write there ({err.strerror or err})", file=sys.stderr)
+        return 2
 
     # --- policies and the shared env settings -----------------------------------------------
     policies: list[tuple[str, str | None]] = []
@@ -251,11 +282,18 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for spec in args.policies:
             if spec in ("baseline", "expert"):
+                if (spec, None) in policies:
+                    raise ConfigError(f"policy {spec!r} is given twice")
                 policies.append((spec, None))
                 continue
             if ":" not in spec:
                 raise ConfigError(f"policy {spec!r}: expected 'baseline', 'expert' or NAME:PATH")
             name, path = spec.split(":", 1)
+            if name in ("baseline", "expert") or not name:
+                raise ConfigError(f"policy {spec!r}: {name!r} is reserved for the paper's controller and the "
+                                  "imitation expert; name a learned policy otherwise (NAME:PATH)")
+            if name in [n for n, _ in policies]:
+                raise ConfigError(f"policy {spec!r}: the name {name!r} is given twice; each policy needs its own")
             run, env_kwargs = load_learned(name, path, args.env, env_kwargs)
             policies.append((name, path))
             if expert is None:
@@ -265,8 +303,10 @@ def main(argv: list[str] | None = None) -> int:
                               "(wrapper_kwargs.expert in its config)")
         if env_kwargs is None:
             env_kwargs = json.loads(args.env_kwargs)
+            if not isinstance(env_kwargs, dict):
+                raise ConfigError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
         for s in args.scenarios:
-            load_scenario(s, args.env)
+            check_env(args.env, env_kwargs, s)
     except (ConfigError, json.JSONDecodeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -278,22 +318,35 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(jobs)} episodes ({len(policies)} policies × {len(args.scenarios)} scenarios × "
           f"{args.episodes} seeds) on {args.workers} worker(s)")
     t0 = time.time()
+    records: list[dict[str, Any]] = []
+
+    def save(complete: bool) -> None:  # as episodes finish: an interruption keeps what was done
+        write_json(out / "results.json", {"env": args.env, "env_kwargs": env_kwargs, "episodes": records,
+                                          "complete": complete, "wall_time_s": round(time.time() - t0, 1)})
+
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers) as pool:
-            records = list(pool.map(run_episode, jobs))
+            for record in pool.map(run_episode, jobs):
+                records.append(record)
+                save(False)
     else:
-        records = [run_episode(j) for j in jobs]
+        for job in jobs:
+            records.append(run_episode(job))
+            save(False)
     wall = time.time() - t0
 
     # --- results -----------------------------------------------------------------------------
-    write_json(out / "results.json", {"env": args.env, "env_kwargs": env_kwargs, "episodes": records,
-                                      "wall_time_s": round(wall, 1)})
+    save(True)
     table = results_table(records, [p for p, _ in policies], args.scenarios)
     (out / "results.md").write_text(table)
     print(table)
     print(f"wall time {wall:.0f} s → {out}")
     if not args.no_plots:
-        plot(records, [p for p, _ in policies], args.scenarios, out)
+        try:
+            plot(records, [p for p, _ in policies], args.scenarios, out)
+        except Exception as err:  # the results are written and printed: a figure must not lose them
+            print(f"warning: the plots failed ({type(err).__name__}: {err}); results.json and results.md are "
+                  "written", file=sys.stderr)
     if args.video:
         record_videos(jobs, args.video, out / "videos")
     return 0

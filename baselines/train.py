@@ -21,13 +21,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import shlex
+import shutil
 import signal
 import sys
 import time
 import zipfile
 import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -52,7 +55,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--n-timesteps", type=int, default=None, help="override the config's n_timesteps")
     p.add_argument("--seed", type=int, default=None, help="override the config's seed")
     p.add_argument("--n-envs", type=int, default=None, help="override the config's n_envs")
-    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
+    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out (its own "
+                   "config: only n_timesteps may differ)")
+    p.add_argument("--force", action="store_true", help="replace the run in a non-empty --out (its files are "
+                   "deleted); without it, training into a folder that holds a run is refused")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--vec-env", choices=["auto", "dummy", "subproc", "native"], default=None,
@@ -120,10 +126,6 @@ def _init_source(path: Path, normalize: bool) -> tuple[Path, Path | None]:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
-    from stable_baselines3 import PPO, SAC, TD3
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
-    from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
     # --- config -------------------------------------------------------------------------------
     overrides = {}
@@ -141,6 +143,31 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     out = Path(args.out or Path("runs") / Path(args.config).stem)
+    # --- the run folder belongs to one run: checked before anything in it is written -------------
+    problem = _check_run_folder(out, cfg, args.resume, args.force)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    if args.force and out.is_dir() and not args.resume:
+        shutil.rmtree(out)  # asked for: the old run is replaced
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _acquire_lock(out)
+    if isinstance(lock, str):
+        print(f"error: {lock}", file=sys.stderr)
+        return 2
+    try:
+        return _train(args, cfg, out, argv)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None) -> int:
+    """The training of :func:`main` into the run folder ``out`` (locked, checked)."""
+    from stable_baselines3 import PPO, SAC, TD3
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
+
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     if cfg.seed * cfg.n_envs + cfg.n_timesteps // 1000 + cfg.n_envs >= TRAIN_SEED_LIMIT:
         print(f"error: seed {cfg.seed} reaches into the evaluation seeds (≥ {TRAIN_SEED_LIMIT})", file=sys.stderr)
@@ -275,10 +302,11 @@ def main(argv: list[str] | None = None) -> int:
         model.policy.log_std.requires_grad_(False)
 
     # --- callbacks ------------------------------------------------------------------------------
-    callbacks = [
-        CheckpointCallback(save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1), save_path=str(out / "checkpoints"),
-                           save_replay_buffer=cfg.algo != "ppo", save_vecnormalize=cfg.normalize),
-    ]
+    callbacks = []
+    if cfg.checkpoint_freq > 0:  # 0: no periodic checkpoints (the final model is saved all the same)
+        callbacks.append(CheckpointCallback(save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1),
+                                            save_path=str(out / "checkpoints"), save_replay_buffer=cfg.algo != "ppo",
+                                            save_vecnormalize=cfg.normalize))
     if cfg.eval_freq > 0:
         evaluation = EvalCallback(eval_venv, n_eval_episodes=cfg.eval_episodes,
                                   eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
@@ -338,6 +366,77 @@ def main(argv: list[str] | None = None) -> int:
     eval_venv.close()
     return 130 if interrupted else 0
 
+
+
+_SAME_ON_RESUME_EXCEPT = ("n_timesteps",)
+"""Config keys a --resume may change (to train on past the first target)."""
+
+
+def _check_run_folder(out: Path, cfg: Any, resume: bool, force: bool) -> str | None:
+    """Why training into ``out`` must not start (None: it may): a file, another run's non-empty folder
+    without --resume or --force, or a --resume with a config other than the saved one."""
+    if out.exists() and not out.is_dir():
+        return f"--out {out} is a file, not a run folder"
+    holder = _lock_holder(out)
+    if holder is not None:
+        return f"--out {out}: another run (process {holder}) is writing into it"
+    if resume and force:
+        return "--resume continues a run and --force replaces it: give one"
+    existing = out.is_dir() and any(out.iterdir())
+    if existing and not (resume or force):
+        return (f"--out {out} already holds a run; --resume continues it (with its own config), --force "
+                "replaces it, or pick another --out")
+    saved = out / "config.yaml"
+    if resume and saved.is_file():
+        try:
+            old = yaml.safe_load(saved.read_text()) or {}
+        except yaml.YAMLError as err:
+            return f"--resume: {saved} does not parse ({err})"
+        new = yaml.safe_load(yaml.safe_dump({k: v for k, v in cfg.to_dict().items() if k != "scenario_kwargs"},
+                                            sort_keys=False))
+        differ = sorted(k for k in set(old) | set(new) if k not in _SAME_ON_RESUME_EXCEPT and old.get(k) != new.get(k))
+        if differ:
+            return (f"--resume: the config differs from the run's own ({saved}) in {differ}; a resume continues "
+                    "the same run (only n_timesteps may change)")
+    return None
+
+
+def _lock_holder(out: Path) -> int | None:
+    """The id of another live process holding ``out``'s lock, or None."""
+    try:
+        pid = int((out / ".lock").read_text().strip() or 0)
+    except (OSError, ValueError):
+        return None
+    return pid if pid and pid != os.getpid() and _alive(pid) else None
+
+
+def _acquire_lock(out: Path) -> Path | str:
+    """``out/.lock`` with this process's id, or why not: another live process holds it (a stale lock, of a
+    process that is gone, is taken over)."""
+    lock = out / ".lock"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            holder = _lock_holder(out)
+            if holder is not None:
+                return f"--out {out}: another run (process {holder}) is writing into it"
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return lock
+    return f"--out {out}: could not take its lock {lock}"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 def _evaluate_imitation(model, venv, eval_venv, evaluation, episodes: int, folder: Path) -> None:
     """Evaluate the model as ``evaluation`` (an EvalCallback) would, and enter the result as its first

@@ -40,11 +40,15 @@ from omni_gym.safety import ResidualAuthority
 __all__ = ["ResidualWrapper", "ResidualVectorWrapper"]
 
 
-def _check_alpha(alpha: float) -> float:
-    alpha = float(alpha)
-    if not (np.isfinite(alpha) and alpha >= 0):
-        raise ValueError(f"alpha must be finite and ≥ 0, got {alpha}")
-    return alpha
+def _check_alpha(alpha: float, name: str = "alpha") -> float:
+    """A finite number ≥ 0, or ValueError naming the argument ``name``."""
+    try:
+        value = float(alpha)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite number ≥ 0, got {alpha!r}") from None
+    if isinstance(alpha, bool) or not (np.isfinite(value) and value >= 0):
+        raise ValueError(f"{name} must be a finite number ≥ 0, got {alpha!r}")
+    return value
 
 
 def _check_residual(action: Any, shape: tuple[int, ...], noun: str = "residual action") -> np.ndarray:
@@ -127,7 +131,7 @@ class _Residual:
             raise ValueError(f"baseline must be a policy, None (the paper's controller) or 'none'; got {baseline!r}")
         self.baseline = baseline
         self.alpha = _check_alpha(alpha)
-        self.residual_penalty = _check_alpha(residual_penalty)
+        self.residual_penalty = _check_alpha(residual_penalty, "residual_penalty")
         self.append_baseline_action = bool(append_baseline_action)
         self.n, self.n_act, self.one = n, n_act, one
         structure = getattr(base_env, "observation_structure", None)
@@ -186,7 +190,8 @@ class _ResidualSettings:
     alpha = property(lambda self: self.residual.alpha,
                      lambda self, v: setattr(self.residual, "alpha", _check_alpha(v)), doc="The residual scale α.")
     residual_penalty = property(lambda self: self.residual.residual_penalty,
-                                lambda self, v: setattr(self.residual, "residual_penalty", _check_alpha(v)),
+                                lambda self, v: setattr(self.residual, "residual_penalty",
+                                                                 _check_alpha(v, "residual_penalty")),
                                 doc="β of ``reward_residual``.")
     expert = property(lambda self: self.residual.expert, doc="The expert policy (None: none).")
     authority = property(lambda self: self.residual.authority, doc="The residual authority (None: g = 1).")

@@ -944,3 +944,30 @@ def test_whole_body_base_frame_errors_validated():
         env_cls(wheel_model="ideal", include_base_frame_errors="yes")
     with pytest.raises(ValueError, match="observation_size"):
         omni_gym.control.WholeBodyComputedTorque(np.ones(8), observation_size=60)
+
+
+# ------------------------------------------------------------------ issue 18's smaller items
+def test_frame_skip_has_an_upper_bound():
+    from omni_gym.envs.core import MAX_FRAME_SKIP
+
+    with pytest.raises(ValueError, match=f"frame_skip must be an integer from 1 to {MAX_FRAME_SKIP}"):
+        gym.make(ENV_IDS[0], wheel_model="ideal", frame_skip=MAX_FRAME_SKIP + 1)
+
+
+def test_a_long_control_period_is_not_flagged_diverged():
+    """With 4·10⁵ physics steps per control step (the tolerance was absolute: 4·10⁵ additions of dt
+    round past it) a healthy step is healthy."""
+    env = gym.make(ENV_IDS[0], wheel_model="ideal", frame_skip=400_000, physics_dt=1e-5)
+    env.reset(seed=0)
+    for _ in range(2):
+        _, _, terminated, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        assert not terminated and info["diverged"] is False
+
+
+def test_residual_penalty_errors_name_it():
+    from omni_gym.wrappers import ResidualWrapper
+
+    with pytest.raises(ValueError, match="residual_penalty must be a finite number"):
+        ResidualWrapper(gym.make(ENV_IDS[0], wheel_model="ideal"), residual_penalty=-1)
+    with pytest.raises(ValueError, match="alpha must be a finite number"):
+        ResidualWrapper(gym.make(ENV_IDS[0], wheel_model="ideal"), alpha="big")

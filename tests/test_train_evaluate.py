@@ -150,6 +150,60 @@ def test_resume(trained, tmp_path):
     assert load_run(run).model.num_timesteps == 400
 
 
+# ======================================================= a run folder belongs to one run (issue 18)
+def _snapshot(run: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(run)): p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file()}
+
+
+def test_a_second_training_into_a_run_folder_is_refused_and_changes_nothing(trained, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    before = _snapshot(run)
+    cfg = tiny_config(tmp_path / "other", source="base_residual_ppo.yaml", n_timesteps=1024)
+    assert train.main(["--config", str(cfg), "--out", str(run), "--no-progress"]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert _snapshot(run) == before
+
+
+def test_resume_with_another_config_is_refused_before_anything_is_written(trained, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    before = _snapshot(run)
+    cfg = tiny_config(tmp_path / "other", source="base_residual_ppo.yaml")  # a PPO config on a SAC run
+    assert train.main(["--config", str(cfg), "--out", str(run), "--no-progress", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "differs from the run's own" in err and "algo" in err
+    assert _snapshot(run) == before and load_run(run).config.algo == "sac"
+
+
+def test_a_run_folder_in_use_is_refused(trained, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (run / ".lock").write_text(str(holder.pid))
+        rc = train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
+                         "--n-timesteps", "400"])
+        assert rc == 2 and f"another run (process {holder.pid})" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+    # the holder is gone: its lock is stale and the resume goes ahead
+    assert train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
+                       "--n-timesteps", "400"]) == 0
+    assert not (run / ".lock").exists() and info_of(run)["env_steps"] == 400
+
+
+def test_force_replaces_the_run_and_checkpoint_freq_zero_is_off(trained, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    cfg = tiny_config(tmp_path / "other", n_timesteps=200, checkpoint_freq=0, eval_freq=0)
+    assert train.main(["--config", str(cfg), "--out", str(run), "--no-progress", "--force"]) == 0
+    assert checkpoint_steps(run) == [] and info_of(run)["env_steps"] == 200  # no checkpoint at every step
+    assert not (run / "eval").exists()  # the old run's files went with it
+    assert load_run(run).model.num_timesteps == 200
+
+
 # ======================================================================= the policy at step 0
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
 def test_zero_init_actor_is_the_baseline(algo):
@@ -303,11 +357,78 @@ def test_evaluate_run_trained_on_other_env_id(trained, tmp_path, capsys):
     (["--scenarios", "paylod"], "unknown scenario"),
     (["--env-kwargs", "{bad json"], "error"),
     (["--policies", "baseline", "expert"], "none of the learned policies was trained with an expert"),
+    # checked before any episode runs (issue 18): none of these may run, pool or mislabel
+    (["--episodes", "0"], "--episodes must be ≥ 1"),
+    (["--workers", "0"], "--workers must be ≥ 1"),
+    (["--scenarios", "nominal", "nominal"], "repeats ['nominal']"),
+    (["--policies", "baseline", "baseline"], "given twice"),
+    (["--policies", "baseline:/some/run"], "reserved"),
+    (["--policies", "expert:/some/run"], "reserved"),
+    (["--env-kwargs", '{"floor_friction": 0.3}', "--scenarios", "friction"], "also set by scenario"),
+    (["--env-kwargs", '{"wheel_model": "tracks"}'], "unknown wheel_model"),
+    (["--env-kwargs", "[1, 2]"], "must be a JSON object"),
 ])
 def test_evaluate_bad_arguments(tmp_path, capsys, argv, pattern):
     rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(tmp_path), *argv])
     assert rc == 2
     assert pattern in capsys.readouterr().err
+
+
+def test_evaluate_two_policies_of_one_name_are_refused(trained, tmp_path, capsys):
+    rc = evaluate.main(["--env", BASE_ID, "--policies", f"res:{trained}", f"res:{trained}", "--episodes", "1",
+                        "--workers", "1", "--out", str(tmp_path)])
+    assert rc == 2 and "given twice" in capsys.readouterr().err
+    assert not (tmp_path / "results.json").exists()
+
+
+def test_evaluate_out_that_cannot_be_written_fails_before_any_episode(tmp_path, capsys):
+    as_file = tmp_path / "a_file"
+    as_file.write_text("x")
+    rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(as_file)])
+    assert rc == 2 and "cannot write there" in capsys.readouterr().err
+    read_only = tmp_path / "ro"
+    read_only.mkdir()
+    read_only.chmod(0o500)
+    try:
+        if os.access(read_only, os.W_OK):  # root writes anywhere: nothing to test then
+            pytest.skip("running as a user who can write to a read-only folder")
+        t0 = time.time()
+        rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(read_only)])
+        assert rc == 2 and "cannot write there" in capsys.readouterr().err
+        assert time.time() - t0 < 10  # no episode ran
+    finally:
+        read_only.chmod(0o700)
+
+
+def test_evaluate_writes_results_as_episodes_finish(tmp_path, monkeypatch):
+    """An interruption keeps what was done: results.json holds every finished episode, marked incomplete."""
+    done = []
+    real = evaluate.run_episode
+
+    def second_one_interrupted(job):
+        if len(done) == 1:
+            raise KeyboardInterrupt
+        done.append(job)
+        return real(job)
+
+    monkeypatch.setattr(evaluate, "run_episode", second_one_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate.main(["--env", BASE_ID, "--episodes", "2", "--workers", "1", "--no-plots", "--out", str(tmp_path),
+                       "--env-kwargs", '{"wheel_model": "ideal", "episode_duration": 0.3}'])
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["complete"] is False and len(data["episodes"]) == 1
+
+
+def test_evaluate_prints_the_table_when_a_plot_fails(tmp_path, monkeypatch, capsys):
+    def broken_plot(*args):
+        raise RuntimeError("no display")
+
+    monkeypatch.setattr(evaluate, "plot", broken_plot)
+    rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(tmp_path),
+                        "--env-kwargs", '{"wheel_model": "ideal", "episode_duration": 0.3}'])
+    out = capsys.readouterr()
+    assert rc == 0 and "| nominal | baseline |" in out.out and "the plots failed" in out.err
+    assert json.loads((tmp_path / "results.json").read_text())["complete"] is True
 
 
 def test_evaluate_baseline_alone_in_process(tmp_path):

@@ -43,7 +43,8 @@ from omni_gym.plant import YoubotPlant, payload_inertia
 from omni_gym.robot.mjcf import WHEEL_MODELS
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["ACTION_MODES", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE", "YoubotCore", "reward_weights"]
+__all__ = ["ACTION_MODES", "MAX_FRAME_SKIP", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE", "YoubotCore",
+           "reward_weights"]
 
 ACTION_MODES = ("wrench", "wheel_torque")
 
@@ -57,6 +58,9 @@ on the rollers plant as at the default (mean position error over 5 s: 0.046 m at
 0.01 s), beyond it the roller contacts are resolved too coarsely (0.078 m at 0.02 s, 0.44 m at 0.04 s).
 Below 1e-5 s the rollers plant's settling at construction (0.2 s of simulated time) takes over 20 000
 steps (1e-300 never ended)."""
+
+MAX_FRAME_SKIP = 1_000_000
+"""Largest ``frame_skip``: physics steps per control step (a million steps of 2 ms are 2,000 s of control period)."""
 
 MAX_RESET_NOISE_SCALE = 1.0
 """Largest ``reset_noise_scale``: ±1 m on x, y and ±1 rad on ψ and the joints, far beyond any sensible
@@ -101,8 +105,9 @@ class YoubotCore(abc.ABC):
             raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; valid: {', '.join(ACTION_MODES)}")
-        if isinstance(frame_skip, bool) or not (isinstance(frame_skip, (int, np.integer)) and frame_skip >= 1):
-            raise ValueError(f"frame_skip must be an integer ≥ 1, got {frame_skip!r}")
+        if isinstance(frame_skip, bool) or not (isinstance(frame_skip, (int, np.integer))
+                                                and 1 <= frame_skip <= MAX_FRAME_SKIP):
+            raise ValueError(f"frame_skip must be an integer from 1 to {MAX_FRAME_SKIP}, got {frame_skip!r}")
         if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
                 max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
@@ -183,7 +188,9 @@ class YoubotCore(abc.ABC):
         self._delay_buf = np.zeros((n, self._delay_len, self.action_space.shape[0]))
         self._encoder_prev = np.zeros((n, 4 + self.n_arm)) if self.encoder_resolution is not None else None
         self._ideal_wheel_angles = np.zeros((n, 4))
-        self._time_tol = 1e-6 * p.dt + 1e-12
+        # MuJoCo puts a diverged simulation's time back to 0: any tolerance far below a control period finds
+        # that, and one that scales with it stays above the rounding of frame_skip additions of dt
+        self._time_tol = 1e-6 * self.dt + 1e-12
         self.last_obs: np.ndarray | None = None
         self._last_info: dict[str, np.ndarray] = {}
 
