@@ -314,6 +314,8 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
                                   deterministic=True, verbose=0)
         if imitation is not None:  # the learning curve's first point: the policy the imitation stage left
             _evaluate_imitation(model, venv, eval_venv, evaluation, cfg.eval_episodes, out / "eval")
+        if latest:  # a resume keeps the run's evaluation record and its best model
+            _continue_evaluations(evaluation, out / "eval" / "evaluations.npz")
         callbacks.append(evaluation)
 
     # --- learn (Ctrl-C or SIGTERM: stop after the env step under way, save what there is) ------------
@@ -366,6 +368,20 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
     eval_venv.close()
     return 130 if interrupted else 0
 
+
+
+def _continue_evaluations(evaluation: Any, record: Path) -> None:
+    """Start a resumed run's EvalCallback from the run's own record (``evaluations.npz``): SB3's callback
+    writes only what it evaluated itself, so a resume would otherwise cut the learning curve to the points
+    after it, and replace the best model by the best of those."""
+    if not record.is_file():
+        return
+    with np.load(record) as data:
+        evaluation.evaluations_timesteps = [int(t) for t in data["timesteps"]]
+        evaluation.evaluations_results = [list(r) for r in data["results"]]
+        evaluation.evaluations_length = [list(r) for r in data["ep_lengths"]]
+    if evaluation.evaluations_results:
+        evaluation.best_mean_reward = float(max(np.mean(r) for r in evaluation.evaluations_results))
 
 
 _SAME_ON_RESUME_EXCEPT = ("n_timesteps",)

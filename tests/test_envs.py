@@ -971,3 +971,31 @@ def test_residual_penalty_errors_name_it():
         ResidualWrapper(gym.make(ENV_IDS[0], wheel_model="ideal"), residual_penalty=-1)
     with pytest.raises(ValueError, match="alpha must be a finite number"):
         ResidualWrapper(gym.make(ENV_IDS[0], wheel_model="ideal"), alpha="big")
+
+
+@pytest.mark.parametrize("kwargs, pattern", [
+    ({"width": 0}, "width must be an integer from 1 to"),
+    ({"height": "480"}, "height must be an integer"),
+    ({"camera_name": "topdown"}, "unknown camera_name 'topdown'"),
+])
+@pytest.mark.parametrize("vector", [False, True])
+def test_render_arguments_are_checked_at_construction(kwargs, pattern, vector):
+    with pytest.raises(ValueError, match=pattern):
+        if vector:
+            gym.make_vec(ENV_IDS[0], num_envs=2, vectorization_mode="vector_entry_point", wheel_model="ideal", **kwargs)
+        else:
+            gym.make(ENV_IDS[0], wheel_model="ideal", **kwargs)
+
+
+def test_stepping_after_a_divergence_needs_a_reset():
+    """Not a silent restart from MuJoCo's reset state: the episode is over until reset()."""
+    env = gym.make(ENV_IDS[0], wheel_model="ideal", disable_env_checker=True)
+    env.reset(seed=0)
+    u = env.unwrapped
+    u.data.qvel[u.plant.base_dof] = 1e12
+    _, _, terminated, _, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert terminated
+    with pytest.raises(gym.error.ResetNeeded, match="terminated"):
+        env.step(np.zeros(env.action_space.shape, np.float32))
+    env.reset(seed=1)
+    env.step(np.zeros(env.action_space.shape, np.float32))

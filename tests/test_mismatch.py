@@ -384,3 +384,9 @@ def test_weak_motors_are_not_reported_as_clipping(wheel_model):
     np.testing.assert_allclose(info["wheel_torques"], 0.9 * requested, rtol=1e-12)
     _, _, _, _, info = env.step(np.ones(3, np.float32))
     assert info["action_clipped"] is True
+
+
+@pytest.mark.parametrize("value", [["0.3", 0.5], [True, 1.0], [0.3, None]])
+def test_a_range_of_strings_or_booleans_is_refused(value):
+    with pytest.raises(ValueError, match="floor_friction must be a number or \\[low, high\\] of numbers"):
+        gym.make(BASE_ID, floor_friction=value)

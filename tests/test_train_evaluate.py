@@ -194,6 +194,20 @@ def test_a_run_folder_in_use_is_refused(trained, tmp_path, capsys):
     assert not (run / ".lock").exists() and info_of(run)["env_steps"] == 400
 
 
+def test_resume_keeps_the_evaluation_record(trained, tmp_path):
+    """The learning curve after a resume is the whole curve (it was cut to the points after the resume)."""
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    with np.load(run / "eval" / "evaluations.npz") as f:
+        before = list(f["timesteps"])
+    assert before and before[-1] <= 300
+    assert train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
+                       "--n-timesteps", "600"]) == 0
+    with np.load(run / "eval" / "evaluations.npz") as f:
+        after = list(f["timesteps"])
+    assert after[: len(before)] == before and len(after) > len(before) and after[-1] > 300
+
+
 def test_force_replaces_the_run_and_checkpoint_freq_zero_is_off(trained, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(trained, run)

@@ -61,10 +61,10 @@ class Range:
             if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
                 low = high = float(value)
             elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2:
-                try:
-                    low, high = float(value[0]), float(value[1])
-                except (TypeError, ValueError):
-                    raise ValueError(f"{name} must be a number or [low, high]; got {value!r}") from None
+                if not all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+                           for v in value):  # no strings or booleans: "0.3" or True is a mistake
+                    raise ValueError(f"{name} must be a number or [low, high] of numbers; got {value!r}")
+                low, high = float(value[0]), float(value[1])
             else:
                 raise ValueError(f"{name} must be a number or [low, high]; got {value!r}")
         except OverflowError:  # a Python int beyond the float range

@@ -29,7 +29,7 @@ from gymnasium.vector.utils import batch_space
 from omni_gym.envs.base_tracking_v0 import BaseTrackingCore
 from omni_gym.envs.core import YoubotCore
 from omni_gym.envs.whole_body_tracking_v0 import WholeBodyCore
-from omni_gym.envs.youbot_env import DEFAULT_CAMERA_CONFIG, add_render_geoms, check_render_mode
+from omni_gym.envs.youbot_env import DEFAULT_CAMERA_CONFIG, add_render_geoms, check_render_args, check_render_mode
 
 __all__ = ["YoubotVectorEnv", "YoubotBaseTrackingVectorEnv", "YoubotWholeBodyTrackingVectorEnv"]
 
@@ -80,6 +80,7 @@ class YoubotVectorEnv(VectorEnv):
         self.core = core = self.core_class(n, backend="batch", nthread=int(nthread),
                                            max_episode_steps=max_episode_steps, **kwargs)
         self.model = core.model
+        check_render_args(width, height, camera_name, core.model)
         self.render_mode, self.width, self.height, self.camera_name = render_mode, width, height, camera_name
         self.metadata = {"render_modes": ["rgb_array", "depth_array"],
                          "render_fps": max(1, int(round(1.0 / core.dt))), "autoreset_mode": self.autoreset_mode}

@@ -44,9 +44,25 @@ def add_render_geoms(renderer: Any, render_mode: str, geoms: Sequence[dict[str, 
             viewer.add_marker(**geom)
 
 
+MAX_FRAME_SIZE = 8192
+"""Largest ``width`` and ``height`` of a rendered frame (pixels)."""
+
+
 def check_render_mode(render_mode: Any, modes: Sequence[str]) -> None:
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"unknown render_mode {render_mode!r}; valid: {list(modes)}")
+
+
+def check_render_args(width: Any, height: Any, camera_name: Any, model: mujoco.MjModel) -> None:
+    """Frame size and camera checked at construction, not at the first render."""
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= MAX_FRAME_SIZE:
+            raise ValueError(f"{name} must be an integer from 1 to {MAX_FRAME_SIZE} pixels, got {v!r}")
+    if camera_name is not None:
+        cameras = [model.camera(i).name for i in range(model.ncam)]
+        if camera_name not in cameras:
+            raise ValueError(f"unknown camera_name {camera_name!r}; the model's cameras: {cameras} (or None: "
+                             "the free camera)")
 
 
 def _row(info: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -70,6 +86,7 @@ class YoubotEnv(gym.Env):
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.core = core = self.core_class(1, backend="data", **kwargs)
         core.copy_info = False  # each step's info row is copied out (_row)
+        check_render_args(width, height, camera_name, core.model)
         self.plant, self.model, self.data = core.plant, core.model, core.physics.data
         self.dt, self.frame_skip = core.dt, core.frame_skip
         self.action_space, self.observation_space = core.action_space, core.observation_space
@@ -83,6 +100,7 @@ class YoubotEnv(gym.Env):
         self._renderer = None
         self._mocap = self.model.body("ref_0").mocapid[0]
         self._started = False
+        self._terminated = False
 
     def __getattr__(self, name: str) -> Any:
         if name.startswith("_") or name == "core":
@@ -98,18 +116,22 @@ class YoubotEnv(gym.Env):
         self.core.rngs[0] = self.np_random
         obs, info = self.core.reset(_ROW)
         self.scenario = self.core.scenarios[0]
-        self._started = True
+        self._started, self._terminated = True, False
         return obs[0], {**_row(info), "scenario": dict(self.scenario)}
 
     def step(self, action: Any):
         """Apply one normalised action for ``frame_skip`` physics steps (the core's action path)."""
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if self._terminated:  # the simulation diverged: MuJoCo has reset it, the episode is over
+            raise gym.error.ResetNeeded("the episode terminated (the simulation diverged): call reset() before "
+                                        "stepping again")
         a = as_real_array(action, "action", self.action_space.shape)
         if not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"action has non-finite entries at indices {bad}: {a[bad].tolist()}")
         obs, reward, terminated, truncated, info = self.core.step(a[None])
+        self._terminated = bool(terminated[0])
         if self.render_mode == "human":
             self.render()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _row(info)
