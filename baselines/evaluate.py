@@ -114,7 +114,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--env", required=True, help="environment id")
     p.add_argument("--policies", nargs="+", default=["baseline"],
                    help="baseline, expert (a learned policy's imitation expert) and/or NAME:PATH, PATH a run "
-                        "folder or a checkpoint (RUN/checkpoints/rl_model_<N>_steps.zip)")
+                        "folder or a checkpoint (RUN/checkpoints/rl_model_<N>_steps.zip). Loading a policy "
+                        "unpickles its model.zip and vecnormalize.pkl, which can run code: load only folders "
+                        "you trust")
     p.add_argument("--scenarios", nargs="+", default=["nominal"], help="scenario names (configs/scenarios)")
     p.add_argument("--episodes", type=int, default=5, help="episodes per policy and scenario")
     p.add_argument("--seed", type=int, default=0, help="first evaluation seed offset")

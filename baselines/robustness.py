@@ -158,7 +158,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", required=True, help="environment id")
     p.add_argument("--policies", nargs="+", default=["baseline"],
-                   help="baseline and/or NAME:PATH (a run folder or checkpoint, as in baselines.evaluate)")
+                   help="baseline and/or NAME:PATH (a run folder or checkpoint, as in baselines.evaluate; "
+                        "loading one unpickles its files, which can run code: load only folders you trust)")
     p.add_argument("--factor", help=f"the factor to sweep: {', '.join(FACTORS)}")
     p.add_argument("--values", nargs="+", type=float, help="the factor's values")
     p.add_argument("--preset", action="store_true", help="every factor over its default sweep (preset_values)")
