@@ -35,13 +35,18 @@ The rule, per robot and control step (each part optional):
    slip on the floor. Filtering keeps the zero-mean chatter of a late loop out and the sustained slip
    of a wheel asked for more traction than the floor gives in. On a floor more slippery than any in
    training, a residual that raised the gains asks for that traction first.
-5. **Trips** (``trip_factor`` ∈ [0, 1), at ``trip_error``, m, default ``error_high``): each time the
+5. **Slip trip** (``slip_trip``, m/s; needs the odometry): once the filtered slip s̄ reaches
+   ``slip_trip``, the episode's ceiling c drops to 0: on a floor far more slippery than any in training
+   the robot is the baseline's for the rest of the episode (the slip ramp's filter; without a ramp the
+   filter runs for the trip alone).
+6. **Trips** (``trip_factor`` ∈ [0, 1), at ``trip_error``, m, default ``error_high``): each time the
    error reaches ``trip_error`` while the residual acts (g ≥ 0.5) after the robot had tracked closely
    (e ≤ trip_error/2 since the last trip), the episode's ceiling c multiplies by ``trip_factor``: a
    residual that keeps causing excursions loses its authority for the rest of the episode.
-6. **Rise rate** (``rise_time``, s): g rises by at most dt/rise_time per step; it falls at once.
+7. **Rise rate** (``rise_time``, s): g rises by at most dt/rise_time per step; it falls at once.
 
-g_t = min(g_e, g_s, g_v, g_slip, c, g_{t−1} + dt/rise_time). ``reset(rows)`` starts rows' episodes at g = 0 with the
+g_t = min(g_e, g_s, g_v, g_slip, c, g_{t−1} + dt/rise_time), the ceiling c lowered by trips.
+``reset(rows)`` starts rows' episodes at g = 0 with the
 ceiling at 1 (so the residual ramps in over ``rise_time``).
 """
 
@@ -67,6 +72,7 @@ SETTLE_LATCH = 0.25
 
 AUTHORITY_KEYS = ("error_low", "error_high", "settle_error", "settle_speed", "velocity_error_low",
                   "velocity_error_high", "velocity_filter_time", "slip_low", "slip_high", "slip_filter_time",
+                  "slip_trip",
                   "trip_factor", "trip_error", "rise_time")
 """The options of :class:`ResidualAuthority` (a mapping of these is ``wrapper_kwargs.authority``)."""
 
@@ -135,6 +141,8 @@ class ResidualAuthority:
         velocity_filter_time: its low-pass time constant (s, default 0.5).
         slip_low, slip_high: the slip ramp (m/s); both or neither; needs ``odometry``.
         slip_filter_time: its low-pass time constant (s, default 0.3).
+        slip_trip: filtered slip (m/s) at which the residual is off for the rest of the episode; needs
+            ``odometry``.
         odometry: (4, 3) matrix taking wheel speeds (rad/s) to the base twist (vx, vy, ωz): the env's
             ``plant.mapping.J_b_pinv`` (ν = ω·J_b⁺, the transpose of eq. 34's map).
         trip_factor: ceiling factor per trip (needs the error ramp).
@@ -148,7 +156,7 @@ class ResidualAuthority:
                  velocity_error_high: float | None = None, velocity_filter_time: float = 0.5,
                  slip_low: float | None = None, slip_high: float | None = None, slip_filter_time: float = 0.3,
                  odometry: np.ndarray | None = None, trip_factor: float | None = None, trip_error: float | None = None,
-                 rise_time: float = 0.0) -> None:
+                 rise_time: float = 0.0, slip_trip: float | None = None) -> None:
         self.n, self.dt = int(n), float(dt)
         self._err, self._vel, self._verr = authority_signals(structure)
         self._preview = preview_signals(structure)
@@ -167,11 +175,13 @@ class ResidualAuthority:
             raise ValueError("authority: slip_low and slip_high go together")
         self.slip_low = None if slip_low is None else _positive("slip_low", slip_low, allow_zero=True)
         self.slip_high = None if slip_high is None else _positive("slip_high", slip_high)
-        if self.slip_low is not None:
-            if not self.slip_low < self.slip_high:
-                raise ValueError(f"authority: slip_low ({slip_low}) must be below slip_high ({slip_high})")
+        if self.slip_low is not None and not self.slip_low < self.slip_high:
+            raise ValueError(f"authority: slip_low ({slip_low}) must be below slip_high ({slip_high})")
+        self.slip_trip = None if slip_trip is None else _positive("slip_trip", slip_trip)
+        self._slipping = self.slip_low is not None or self.slip_trip is not None
+        if self._slipping:
             if odometry is None or np.shape(odometry) != (4, 3):
-                raise ValueError("authority: the slip ramp needs the wheels' odometry matrix (4, 3)")
+                raise ValueError("authority: the slip ramp and trip need the wheels' odometry matrix (4, 3)")
             self._wheels, self._twist = slip_signals(structure)
             self._odometry = np.asarray(odometry, dtype=float)
         self.slip_filter_time = _positive("slip_filter_time", slip_filter_time)
@@ -264,11 +274,17 @@ class ResidualAuthority:
             self.velocity_error = np.where(self._filtering, self.velocity_error + k * (v - self.velocity_error), 0.0)
             g = np.minimum(g, np.clip((self.velocity_error_high - self.velocity_error)
                                       / (self.velocity_error_high - self.velocity_error_low), 0.0, 1.0))
-        if self.slip_high is not None:
+        if self._slipping:
             d = np.nan_to_num(obs[:, self._wheels] @ self._odometry - obs[:, self._twist], nan=_LARGE,
                               posinf=_LARGE, neginf=-_LARGE)[:, :2]
             self._slip += min(1.0, self.dt / self.slip_filter_time) * (d - self._slip)
-            g = np.minimum(g, np.clip((self.slip_high - self.slip) / (self.slip_high - self.slip_low), 0.0, 1.0))
+            slip = self.slip
+            if self.slip_high is not None:
+                g = np.minimum(g, np.clip((self.slip_high - slip) / (self.slip_high - self.slip_low), 0.0, 1.0))
+            if self.slip_trip is not None:
+                tripped = slip >= self.slip_trip
+                self.ceiling[tripped] = 0.0
+                g = np.minimum(g, self.ceiling)
         if self.settle_error is not None:
             at_rest = np.linalg.norm(obs[:, self._vel], axis=1) < self.settle_speed
             if self._preview is not None:  # p_d(t + h) − p_d(t) = (p − p_d(t)) − (p − p_d(t + h))

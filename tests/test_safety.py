@@ -42,6 +42,28 @@ def test_error_ramp_and_rise_rate():
     assert a.g[0] == 0.0 and a.ceiling[0] == 1.0
 
 
+def test_a_slip_trip_hands_the_episode_to_the_baseline():
+    """Wheel speeds whose odometry says 2 m/s forward while the base stands still: the filtered slip rises
+    past slip_trip, and the residual stays off until the next episode, even once the wheels grip."""
+    from omni_gym.plant import youbot_force_mapping
+
+    mapping = youbot_force_mapping()
+    a = ResidualAuthority(2, 0.01, BASE_OBSERVATION_STRUCTURE, slip_trip=1.8, slip_filter_time=0.1,
+                          odometry=mapping.J_b_pinv)
+    slipping = _obs(0.0, n=2)
+    slipping[0, _OFF["wheel_velocities"]: _OFF["wheel_velocities"] + 4] = mapping.J_b.T @ np.array([2.0, 0.0, 0.0])
+    for _ in range(100):
+        g = a(slipping)
+    assert g[0] == 0.0 and g[1] == 1.0 and a.slip[0] > 1.8
+    for _ in range(100):
+        g = a(_obs(0.0, n=2))  # gripping again: the trip holds for the episode
+    assert g[0] == 0.0 and a.slip[0] < 0.1
+    a.reset(np.array([True, False]))
+    assert a(_obs(0.0, n=2))[0] == 1.0
+    with pytest.raises(ValueError, match="odometry"):
+        ResidualAuthority(1, 0.01, BASE_OBSERVATION_STRUCTURE, slip_trip=1.8)
+
+
 def test_trips_lower_the_ceiling_for_the_episode():
     a = ResidualAuthority(2, 0.01, BASE_OBSERVATION_STRUCTURE, error_low=0.05, error_high=0.15, trip_factor=0.5)
     a(_obs(0.3, n=2))  # the start transient: above error_high before ever tracking is no trip
@@ -203,6 +225,22 @@ def test_the_shipped_whole_body_policy_holds_the_setpoint_under_sensor_noise():
     assert raw["phase_median_position_error"]["hold"] > 3e-3
     assert safe["phase_median_position_error"]["hold"] < 1e-3
     assert safe["rms_position_error"] < 0.6 * base["rms_position_error"]
+
+
+def test_the_shipped_whole_body_policy_hands_a_very_slippery_floor_to_the_baseline():
+    """Physics: on a floor of friction 0.2 (training went down to 0.5) the residual's faster approach
+    slides; the shipped policy's slip trip (the wheels' odometry against the measured twist) hands the
+    episode to the paper's controller, within the issue's 1.1× (1.00× measured on this seed, where the
+    settling alone gave 1.82×)."""
+    job = {"scenario": "fr0.2", "mismatch": robustness.mismatch_at(WB, "floor_friction", 0.2), "seed": 1_000_203,
+           "env_id": WB, "skip": 10.0, "expert": None,
+           "env_kwargs": load_run(PRETRAINED / "wholebody_residual_ppo_imitation").config.env_kwargs}
+    base = run_episode({**job, "policy": "baseline", "path": None})["rms_position_error"]
+    raw = run_episode({**job, "policy": "raw", "path": PRETRAINED / "wholebody_residual_ppo_imitation"})
+    safe = run_episode({**job, "policy": "safe", "path": shipped_policies()[WB]})
+    assert raw["rms_position_error"] > 1.2 * base
+    assert safe["rms_position_error"] < 1.1 * base
+    assert safe["mean_authority"] < 0.5
 
 
 def test_robustness_cli(tmp_path, capsys):

@@ -51,6 +51,7 @@ wrapper_kwargs:
   authority:
     settle_error: 0.02
     settle_speed: 0.001
+    slip_trip: 1.6
 initial_std: 0.1
 fixed_std: true
 seed: 0
