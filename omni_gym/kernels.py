@@ -65,15 +65,20 @@ def body_twists(planar: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _envelope(speed: float, limit: float, inv_no_load: float) -> tuple[float, float]:
+    """(low, high) torque of one motor at ``speed``: ±τ_max, and τ_max·(1 − |ω|/ω₀) in the driving direction."""
+    w = speed * inv_no_load
+    return -limit * min(1.0, max(0.0, 1.0 + w)), limit * min(1.0, max(0.0, 1.0 - w))
+
+
+@njit(cache=True)
 def motor_envelope(speeds: np.ndarray, limit: float, inv_no_load: float) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) wheel torques (N, 4) at wheel speeds (N, 4): ±τ_max, and τ_max·(1 − |ω|/ω₀) in the
     driving direction (the back-EMF of a current-controlled motor)."""
     lo, hi = np.empty_like(speeds), np.empty_like(speeds)
     for i in range(speeds.shape[0]):
         for k in range(speeds.shape[1]):
-            w = speeds[i, k] * inv_no_load
-            hi[i, k] = limit * min(1.0, max(0.0, 1.0 - w))
-            lo[i, k] = -limit * min(1.0, max(0.0, 1.0 + w))
+            lo[i, k], hi[i, k] = _envelope(speeds[i, k], limit, inv_no_load)
     return lo, hi
 
 
@@ -109,9 +114,7 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
         lo = np.empty(4)
         hi = np.empty(4)
         for k in range(4):
-            w = speeds[i, k] * inv_no_load
-            hi[k] = limit * min(1.0, max(0.0, 1.0 - w))
-            lo[k] = -limit * min(1.0, max(0.0, 1.0 + w))
+            lo[k], hi[k] = _envelope(speeds[i, k], limit, inv_no_load)
         s = 1.0
         if wrench:
             f0, f1, f2 = a_out[i, 0] * scale[0], a_out[i, 1] * scale[1], a_out[i, 2] * scale[2]

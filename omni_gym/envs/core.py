@@ -71,6 +71,13 @@ COULOMB_SMOOTHING = 0.01
 it does not chatter at rest (the rollers plant has MuJoCo's frictionloss on the hinges)."""
 
 
+def core_attribute(env: Any, name: str) -> Any:
+    """An env's (single or vector) read-through to its core's public attributes (``__getattr__``)."""
+    if name.startswith("_") or name == "core":
+        raise AttributeError(f"{type(env).__name__!r} object has no attribute {name!r}")
+    return getattr(env.core, name)
+
+
 def reward_weights(position_weight: Any, orientation_weight: Any, effort_weight: Any,
                    tracking_reward_start: Any) -> tuple[float, float, float, float]:
     """The reward arguments checked: finite weights (any sign), tracking_reward_start ≥ 0 (inf: never)."""

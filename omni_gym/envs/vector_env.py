@@ -27,7 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from omni_gym.envs.base_tracking_v0 import BaseTrackingCore
-from omni_gym.envs.core import YoubotCore
+from omni_gym.envs.core import YoubotCore, core_attribute
 from omni_gym.envs.whole_body_tracking_v0 import WholeBodyCore
 from omni_gym.envs.youbot_env import DEFAULT_CAMERA_CONFIG, add_render_geoms, check_render_args, check_render_mode
 
@@ -95,9 +95,7 @@ class YoubotVectorEnv(VectorEnv):
         self._render_data = None
 
     def __getattr__(self, name: str) -> Any:
-        if name.startswith("_") or name == "core":
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return getattr(self.core, name)
+        return core_attribute(self, name)
 
     @property
     def batch(self) -> mujoco.batch.Batch:

@@ -26,6 +26,7 @@ from omni_gym.envs.core import (  # noqa: F401  (re-exported: where users found 
     OBS_BOUND,
     PHYSICS_DT_RANGE,
     YoubotCore,
+    core_attribute,
     reward_weights,
 )
 
@@ -103,9 +104,7 @@ class YoubotEnv(gym.Env):
         self._terminated = False
 
     def __getattr__(self, name: str) -> Any:
-        if name.startswith("_") or name == "core":
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return getattr(self.core, name)
+        return core_attribute(self, name)
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
