@@ -13,7 +13,16 @@ import gymnasium as gym
 import numpy as np
 
 import omni_gym
-from omni_gym.config import ConfigError, TrainConfig, load_scenario, load_train_config
+from baselines.config import TrainConfig, load_train_config
+from baselines.policy_io import (
+    Normalizer,
+    atomic_write,
+    build_policy,
+    load_normalizer,
+    load_policy_arrays,
+    load_weights,
+)
+from omni_gym.config import ConfigError, load_scenario
 from omni_gym.wrappers import ResidualWrapper
 
 TRAIN_SEED_LIMIT = 1_000_000
@@ -58,90 +67,153 @@ def make_native_vec_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, 
 
 @dataclass
 class TrainedRun:
-    """A trained policy as saved by ``baselines.train``: the SB3 model, its config, its normaliser."""
+    """A trained policy as saved by ``baselines.train``: its SB3 policy network, config and normaliser."""
 
     path: Path
     config: TrainConfig
-    model: Any
-    obs_rms: Any | None
-    clip_obs: float
+    policy: Any
+    """SB3's policy network (``predict`` as SB3 models have it), in evaluation mode."""
+    normalizer: Normalizer | None
+    num_timesteps: int
+    files: tuple[Path, ...]
+    """The files it was loaded from."""
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
-        if self.obs_rms is None:
-            return obs
-        eps = 1e-8
-        return np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + eps), -self.clip_obs, self.clip_obs)
+        return obs if self.normalizer is None else self.normalizer.normalize(obs)
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(self.normalize(obs), deterministic=True)
+        action, _ = self.policy.predict(self.normalize(obs), deterministic=True)
         return action
 
 
-def run_files(path: str | Path) -> tuple[Path, Path, Path]:
-    """(model, normaliser, run folder) of a trained policy's path, which is one of
+@dataclass(frozen=True)
+class RunFiles:
+    """Where the files of a trained policy are (:func:`run_files`); they may be missing."""
 
-    - a run folder: its ``model.zip``, ``vecnormalize.pkl`` and itself;
-    - a checkpoint ``rl_model_<N>_steps.zip``: the ``rl_model_vecnormalize_<N>_steps.pkl`` saved with it
-      (or, where that is not beside it, a ``vecnormalize.pkl``), and as run folder the one holding
-      ``checkpoints/`` if it sits in one (whose ``config.yaml`` describes it), else its own folder;
-    - any other model ``.zip``: the ``vecnormalize.pkl`` and the folder beside it.
+    folder: Path
+    """The run folder, whose ``config.yaml`` describes the policy."""
+    policy: Path
+    """The weights in the safe format (``policy.npz``)."""
+    normalizer: Path
+    """The observation statistics in the safe format (``normalizer.npz``)."""
+    model: Path
+    """SB3's model zip (pickled entries)."""
+    vecnormalize: Path
+    """SB3's normaliser pickle."""
 
-    Nothing is checked here; the files may be missing."""
+
+def run_files(path: str | Path) -> RunFiles:
+    """The files of a trained policy's path, which is one of
+
+    - a run folder: its ``policy.npz``, ``normalizer.npz``, ``model.zip``, ``vecnormalize.pkl``;
+    - a checkpoint ``rl_model_<N>_steps.zip``: the files saved with it
+      (``rl_model_policy_<N>_steps.npz``, ``rl_model_normalizer_<N>_steps.npz``,
+      ``rl_model_vecnormalize_<N>_steps.pkl``; where a normaliser is not beside it, the folder's
+      ``normalizer.npz`` / ``vecnormalize.pkl``), and as run folder the one holding ``checkpoints/`` if it
+      sits in one (whose ``config.yaml`` describes it), else its own folder;
+    - any other model ``.zip``: it, and the files and the folder beside it.
+
+    Nothing is checked here."""
     path = Path(path)
     if path.is_dir():
-        return path / "model.zip", path / "vecnormalize.pkl", path
+        return RunFiles(path, path / "policy.npz", path / "normalizer.npz", path / "model.zip",
+                        path / "vecnormalize.pkl")
+    d = path.parent
     m = re.fullmatch(r"rl_model_(\d+)_steps\.zip", path.name)
-    if m:
-        run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-        stats = path.parent / f"rl_model_vecnormalize_{m.group(1)}_steps.pkl"
-        if not stats.is_file() and (path.parent / "vecnormalize.pkl").is_file():
-            stats = path.parent / "vecnormalize.pkl"
-        return path, stats, run
-    return path, path.parent / "vecnormalize.pkl", path.parent
+    if not m:
+        return RunFiles(d, d / "policy.npz", d / "normalizer.npz", path, d / "vecnormalize.pkl")
+    k = m.group(1)
+    run = d.parent if d.name == "checkpoints" else d
+
+    def beside(own: str, fallback: str) -> Path:
+        return d / own if (d / own).is_file() or not (d / fallback).is_file() else d / fallback
+
+    return RunFiles(run, d / f"rl_model_policy_{k}_steps.npz",
+                    beside(f"rl_model_normalizer_{k}_steps.npz", "normalizer.npz"), path,
+                    beside(f"rl_model_vecnormalize_{k}_steps.pkl", "vecnormalize.pkl"))
 
 
-def load_run(path: str | Path, device: str = "cpu") -> TrainedRun:
-    """Load a trained policy: the model, the run's ``config.yaml`` and the normaliser (:func:`run_files`:
-    a run folder, a checkpoint in its ``checkpoints/`` with the normaliser saved with it, or a model zip).
+class UntrustedPolicy(ConfigError):
+    """A policy exists only in SB3's pickled format, and loading it was not allowed (``trust=False``)."""
 
-    Raises ConfigError naming the problem for a missing, corrupt or mismatched file.
+
+def load_run(path: str | Path, trust: bool = False) -> TrainedRun:
+    """Load a trained policy (:func:`run_files`: a run folder, a checkpoint in its ``checkpoints/`` with the
+    normaliser saved with it, or a model zip) with the run's ``config.yaml``.
+
+    The safe format (``policy.npz``, ``normalizer.npz``; :mod:`baselines.policy_io`) is read where it is
+    there, and nothing in the folder can run code. A policy that has only SB3's pickled files (a run of an
+    older omni_gym, or another tool's) loads only with ``trust=True``: unpickling runs whatever code the
+    files carry. Raises :class:`UntrustedPolicy` for that, and ConfigError naming the problem for a
+    missing, corrupt or mismatched file.
     """
+    f = run_files(path)
+    safe = f.policy.is_file()
+    if not safe and not f.model.is_file():
+        raise ConfigError(f"no trained model at {f.policy if f.folder == Path(path) else f.model}")
+    cfg = load_train_config(f.folder / "config.yaml")
+    env = make_env(cfg.env_id, cfg.env_kwargs, "nominal", cfg.residual, acting_wrapper_kwargs(cfg.wrapper_kwargs),
+                   monitor=False)
+    obs_space, act_space = env.observation_space, env.action_space
+    env.close()
+    what = f"{cfg.env_id}'s observations {obs_space.shape} with this run's wrapper"
+    if safe:
+        header, arrays = load_policy_arrays(f.policy)
+        if header.get("algo") != cfg.algo:
+            raise ConfigError(f"{f.policy}: a {str(header.get('algo')).upper()} policy, but "
+                              f"{f.folder / 'config.yaml'} says algo: {cfg.algo}")
+        policy = build_policy(cfg, obs_space, act_space)
+        load_weights(policy, arrays, f.policy, what)
+        steps, files = int(header.get("num_timesteps", 0)), [f.policy]
+        normalizer = None
+        if cfg.normalize:
+            if not f.normalizer.is_file():
+                raise ConfigError(f"{f.folder}: config says normalize: true but {f.normalizer.name} is missing"
+                                  + ("" if f.normalizer.parent == f.folder else f" from {f.normalizer.parent}"))
+            normalizer = load_normalizer(f.normalizer)
+            files.append(f.normalizer)
+    else:
+        if not trust:
+            raise UntrustedPolicy(
+                f"{f.model} is in SB3's pickled format only (no {f.policy.name} beside it): loading it runs any "
+                "code the file carries. Load it with --trust (trust=True) only if it comes from a source you "
+                f"trust; `python -m baselines.export_policy {path} --trust` converts it once to the safe format")
+        policy, normalizer, steps = _load_pickled(cfg, f, obs_space)
+        files = [f.model] + ([f.vecnormalize] if cfg.normalize else [])
+    if normalizer is not None and normalizer.mean.shape != obs_space.shape:
+        raise ConfigError(f"{files[-1]}: normaliser is for {normalizer.mean.shape} observations, expected "
+                          f"{obs_space.shape}")
+    return TrainedRun(f.folder, cfg, policy, normalizer, steps, tuple(files))
+
+
+def _load_pickled(cfg: TrainConfig, f: RunFiles, obs_space: Any) -> tuple[Any, Normalizer | None, int]:
+    """SB3's model zip and normaliser pickle (trusted: this runs the code they hold)."""
     import pickle
 
     from stable_baselines3 import PPO, SAC, TD3
 
-    model_file, norm_file, folder = run_files(path)
-    if not model_file.is_file():
-        raise ConfigError(f"no trained model at {model_file}")
-    cfg = load_train_config(folder / "config.yaml")
     algo = {"sac": SAC, "td3": TD3, "ppo": PPO}[cfg.algo]
-    if not zipfile.is_zipfile(model_file):
-        raise ConfigError(f"{model_file} is not an SB3 model (not a zip archive: corrupt or truncated?)")
+    if not zipfile.is_zipfile(f.model):
+        raise ConfigError(f"{f.model} is not an SB3 model (not a zip archive: corrupt or truncated?)")
     try:
-        model = algo.load(model_file, device=device)
+        model = algo.load(f.model, device="cpu")
     except Exception as err:  # SB3 raises many types for a bad archive
-        raise ConfigError(f"{model_file}: cannot load as a {cfg.algo.upper()} model: {err}") from None
-    env = make_env(cfg.env_id, cfg.env_kwargs, "nominal", cfg.residual, acting_wrapper_kwargs(cfg.wrapper_kwargs),
-                   monitor=False)
-    n_obs = env.observation_space.shape[0]
-    env.close()
-    if model.observation_space.shape != (n_obs,):
-        raise ConfigError(f"{model_file}: model expects observations of shape {model.observation_space.shape}, "
-                          f"but {cfg.env_id} with this run's wrapper gives ({n_obs},)")
-    obs_rms, clip = None, 10.0
+        raise ConfigError(f"{f.model}: cannot load as a {cfg.algo.upper()} model: {err}") from None
+    if model.observation_space.shape != obs_space.shape:
+        raise ConfigError(f"{f.model}: model expects observations of shape {model.observation_space.shape}, "
+                          f"but {cfg.env_id} with this run's wrapper gives {obs_space.shape}")
+    normalizer = None
     if cfg.normalize:
-        if not norm_file.is_file():
-            raise ConfigError(f"{folder}: config says normalize: true but {norm_file.name} is missing"
-                              + ("" if norm_file.parent == folder else f" from {norm_file.parent}"))
+        if not f.vecnormalize.is_file():
+            raise ConfigError(f"{f.folder}: config says normalize: true but {f.vecnormalize.name} is missing"
+                              + ("" if f.vecnormalize.parent == f.folder else f" from {f.vecnormalize.parent}"))
         try:
-            with open(norm_file, "rb") as f:
-                vn = pickle.load(f)
+            with open(f.vecnormalize, "rb") as fh:
+                normalizer = Normalizer.of(pickle.load(fh))
         except Exception as err:
-            raise ConfigError(f"{norm_file}: cannot read the observation normaliser: {err}") from None
-        obs_rms, clip = vn.obs_rms, float(vn.clip_obs)
-        if obs_rms.mean.shape != (n_obs,):
-            raise ConfigError(f"{norm_file}: normaliser is for {obs_rms.mean.shape} observations, expected ({n_obs},)")
-    return TrainedRun(folder, cfg, model, obs_rms, clip)
+            raise ConfigError(f"{f.vecnormalize}: cannot read the observation normaliser: {err}") from None
+    model.policy.set_training_mode(False)
+    return model.policy, normalizer, int(model.num_timesteps)
 
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
@@ -165,14 +237,16 @@ def shipped_policies(readme: Path = PRETRAINED / "README.md") -> dict[str, Path]
         if env_id in out:
             raise ConfigError(f"{readme}:{n}: a second shipped policy for {env_id}")
         folder = readme.parent.parent.parent / rel
-        if not (folder / "model.zip").is_file():
-            raise ConfigError(f"{readme}:{n}: no model.zip in {rel}")
+        if not (folder / "policy.npz").is_file():
+            raise ConfigError(f"{readme}:{n}: no policy.npz in {rel}")
         out[env_id] = folder
     return out
 
 
 def write_json(path: Path, data: Any) -> None:
-    path.write_text(json.dumps(data, indent=2, default=_jsonable))
+    """``data`` as JSON, written whole or not at all (:func:`baselines.policy_io.atomic_write`)."""
+    text = json.dumps(data, indent=2, default=_jsonable)
+    atomic_write(Path(path), lambda p: p.write_text(text))
 
 
 def _jsonable(x: Any) -> Any:
@@ -185,5 +259,6 @@ def _jsonable(x: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-__all__ = ["EVAL_SEED_BASE", "PRETRAINED", "TRAIN_SEED_LIMIT", "TrainedRun", "acting_wrapper_kwargs", "load_run",
+__all__ = ["EVAL_SEED_BASE", "PRETRAINED", "TRAIN_SEED_LIMIT", "RunFiles", "TrainedRun", "UntrustedPolicy",
+           "acting_wrapper_kwargs", "load_run", "run_files",
            "make_env", "omni_gym", "shipped_policies", "write_json"]

@@ -114,9 +114,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--env", required=True, help="environment id")
     p.add_argument("--policies", nargs="+", default=["baseline"],
                    help="baseline, expert (a learned policy's imitation expert) and/or NAME:PATH, PATH a run "
-                        "folder or a checkpoint (RUN/checkpoints/rl_model_<N>_steps.zip). Loading a policy "
-                        "unpickles its model.zip and vecnormalize.pkl, which can run code: load only folders "
-                        "you trust")
+                        "folder or a checkpoint (RUN/checkpoints/rl_model_<N>_steps.zip). A policy loads from "
+                        "its safe files (policy.npz, normalizer.npz), which cannot run code; one that has "
+                        "only SB3's pickles (model.zip, vecnormalize.pkl) needs --trust")
+    p.add_argument("--trust", action="store_true",
+                   help="load policies that exist only in SB3's pickled format: unpickling runs any code the "
+                        "files carry, so only for folders from a source you trust")
     p.add_argument("--scenarios", nargs="+", default=["nominal"], help="scenario names (configs/scenarios)")
     p.add_argument("--episodes", type=int, default=5, help="episodes per policy and scenario")
     p.add_argument("--seed", type=int, default=0, help="first evaluation seed offset")
@@ -145,12 +148,12 @@ def check_env(env_id: str, env_kwargs: dict[str, Any], scenario: str) -> None:
         raise ConfigError(f"--env {env_id} with --env-kwargs {env_kwargs} and scenario {scenario!r}: {err}") from None
 
 
-def load_learned(name: str, path: str, env_id: str,
-                 env_kwargs: dict[str, Any] | None) -> tuple[Any, dict[str, Any]]:
+def load_learned(name: str, path: str, env_id: str, env_kwargs: dict[str, Any] | None,
+                 trust: bool = False) -> tuple[Any, dict[str, Any]]:
     """Load a learned policy before any episode runs (a bad model file fails early, by name) and check it
     was trained on ``env_id``. Returns the run and the env kwargs every policy meets: the first learned
     policy's (``env_kwargs`` None), with a warning when this one was trained with others."""
-    run = load_run(path)
+    run = load_run(path, trust=trust)
     if run.config.env_id != env_id:
         raise ConfigError(f"policy {name}: trained on {run.config.env_id}, not {env_id}")
     if env_kwargs is None:
@@ -175,24 +178,24 @@ def policy_env(job: dict[str, Any], render_mode: str | None = None) -> tuple[Any
         def act(obs, env=env):
             return np.zeros(env.action_space.shape, np.float32)
         return env, act
-    run = _load_run_cached(str(job["path"]))
+    run = _load_run_cached(str(job["path"]), bool(job.get("trust", False)))
     env = make_env(job["env_id"], {**run.config.env_kwargs, **extra}, scenario, run.config.residual,
                    acting_wrapper_kwargs(run.config.wrapper_kwargs), monitor=False)
     return env, run.predict
 
 
-def _load_run_cached(path: str) -> Any:
+def _load_run_cached(path: str, trust: bool) -> Any:
     """:func:`load_run`, once per policy file and worker process (a job only reads the model); a model
     file written anew (another modification time) loads again."""
-    model, norm, folder = run_files(path)
-    stamps = tuple((f.stat().st_mtime_ns, f.stat().st_size, f.stat().st_ino) if f.is_file() else None
-                   for f in (model, norm, folder / "config.yaml"))
-    return _load_run_stamped(str(Path(path).resolve()), stamps)
+    f = run_files(path)
+    stamps = tuple((p.stat().st_mtime_ns, p.stat().st_size, p.stat().st_ino) if p.is_file() else None
+                   for p in (f.policy, f.normalizer, f.model, f.vecnormalize, f.folder / "config.yaml"))
+    return _load_run_stamped(str(Path(path).resolve()), stamps, trust)
 
 
 @functools.lru_cache(maxsize=8)
-def _load_run_stamped(path: str, stamps: tuple) -> Any:
-    return load_run(path)
+def _load_run_stamped(path: str, stamps: tuple, trust: bool) -> Any:
+    return load_run(path, trust=trust)
 
 
 def run_episode(job: dict[str, Any]) -> dict[str, Any]:
@@ -296,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
                                   "imitation expert; name a learned policy otherwise (NAME:PATH)")
             if name in [n for n, _ in policies]:
                 raise ConfigError(f"policy {spec!r}: the name {name!r} is given twice; each policy needs its own")
-            run, env_kwargs = load_learned(name, path, args.env, env_kwargs)
+            run, env_kwargs = load_learned(name, path, args.env, env_kwargs, args.trust)
             policies.append((name, path))
             if expert is None:
                 expert = run.config.wrapper_kwargs.get("expert")
@@ -315,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
 
     jobs = [{"policy": name, "path": path, "scenario": s, "seed": EVAL_SEED_BASE + args.seed + i,
              "env_id": args.env, "env_kwargs": env_kwargs, "skip": args.skip,
-             "expert": expert if name == "expert" and path is None else None}
+             "expert": expert if name == "expert" and path is None else None, "trust": args.trust}
             for s in args.scenarios for name, path in policies for i in range(args.episodes)]
     print(f"{len(jobs)} episodes ({len(policies)} policies × {len(args.scenarios)} scenarios × "
           f"{args.episodes} seeds) on {args.workers} worker(s)")

@@ -57,7 +57,7 @@ def imitation_rounds(run: Path) -> tuple[np.ndarray, np.ndarray]:
 
 def baseline_return(config: str, episodes: int) -> float:
     from baselines.common import make_env
-    from omni_gym.config import load_train_config
+    from baselines.config import load_train_config
 
     cfg = load_train_config(config)
     env = make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, True, {"alpha": 0.0, "append_baseline_action": False},

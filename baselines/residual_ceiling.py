@@ -30,7 +30,8 @@ import numpy as np
 
 import omni_gym
 from baselines.common import acting_wrapper_kwargs
-from omni_gym.config import ConfigError, load_scenario, load_train_config
+from baselines.config import load_train_config
+from omni_gym.config import ConfigError, load_scenario
 from omni_gym.wrappers import ResidualWrapper
 
 FIT_SEED, TEST_SEED = 4000, 3000

@@ -41,7 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.common import EVAL_SEED_BASE, load_run, write_json
+from baselines.common import EVAL_SEED_BASE, run_files, write_json
+from baselines.config import load_train_config
 from baselines.evaluate import load_learned, mean_ci, run_episode, versus_baseline
 from omni_gym.config import ConfigError, load_scenario
 from omni_gym.envs.mismatch import Mismatch
@@ -135,7 +136,7 @@ def draw_mix(env_id: str, rng: np.random.Generator) -> dict[str, Any]:
 def training_ranges(path: str, env_id: str) -> dict[str, tuple[float, float]]:
     """Each factor's range in a learned policy's training scenario (its config's ``scenario``); factors it
     does not set are at their nominal value."""
-    cfg = load_run(path).config
+    cfg = load_train_config(run_files(path).folder / "config.yaml")
     sc = load_scenario(cfg.scenario, env_id)
     nominal = {"payload_mass": 0.0, "payload_offset": 0.0, "floor_friction": 1.0, "wheel_friction": 0.0,
                "wheel_viscous_friction": 0.0, "motor_strength": 1.0, "action_delay": 0, "obs_noise_std": 0.0}
@@ -158,8 +159,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", required=True, help="environment id")
     p.add_argument("--policies", nargs="+", default=["baseline"],
-                   help="baseline and/or NAME:PATH (a run folder or checkpoint, as in baselines.evaluate; "
-                        "loading one unpickles its files, which can run code: load only folders you trust)")
+                   help="baseline and/or NAME:PATH (a run folder or checkpoint, as in baselines.evaluate; one "
+                        "that has only SB3's pickled files needs --trust)")
+    p.add_argument("--trust", action="store_true",
+                   help="load policies that exist only in SB3's pickled format: unpickling runs any code the "
+                        "files carry, so only for folders from a source you trust")
     p.add_argument("--factor", help=f"the factor to sweep: {', '.join(FACTORS)}")
     p.add_argument("--values", nargs="+", type=float, help="the factor's values")
     p.add_argument("--preset", action="store_true", help="every factor over its default sweep (preset_values)")
@@ -233,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
             if any(name == n for n, _ in policies):
                 raise ConfigError(f"policy name {name!r} given twice")
             if path is not None:
-                _, env_kwargs = load_learned(name, path, args.env, env_kwargs)
+                _, env_kwargs = load_learned(name, path, args.env, env_kwargs, args.trust)
             policies.append((name, path))
         if env_kwargs is None:
             env_kwargs = json.loads(args.env_kwargs)
@@ -252,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [{"policy": name, "path": path, "scenario": f"{factor}={value:g}", "mismatch": mismatch,
              "factor": factor, "value": value, "seed": EVAL_SEED_BASE + args.seed + i, "env_id": args.env,
-             "env_kwargs": env_kwargs, "skip": skip, "expert": None}
+             "env_kwargs": env_kwargs, "skip": skip, "expert": None, "trust": args.trust}
             for factor, value, mismatch in sweep for name, path in policies for i in range(args.episodes)]
     print(f"{len(jobs)} episodes ({len(policies)} policies × {len(sweep)} points × {args.episodes} seeds) "
           f"on {args.workers} worker(s)")

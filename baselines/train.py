@@ -20,6 +20,8 @@ checkpoint, before PPO learns on from it.
 from __future__ import annotations
 
 import argparse
+import errno
+import json
 import math
 import os
 import shlex
@@ -27,8 +29,7 @@ import shutil
 import signal
 import sys
 import time
-import zipfile
-import zlib
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -44,8 +45,20 @@ from baselines.common import (
     run_files,
     write_json,
 )
+from baselines.config import load_train_config
 from baselines.imitation import run_imitation
-from omni_gym.config import ConfigError, load_scenario, load_train_config
+from baselines.policy_io import (
+    Normalizer,
+    atomic_write,
+    file_digest,
+    load_normalizer,
+    load_policy_arrays,
+    load_weights,
+    save_normalizer,
+    save_policy,
+    write_text_atomic,
+)
+from omni_gym.config import ConfigError, load_scenario
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -58,13 +71,27 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out (its own "
                    "config: only n_timesteps may differ)")
     p.add_argument("--force", action="store_true", help="replace the run in a non-empty --out (its files are "
-                   "deleted); without it, training into a folder that holds a run is refused")
+                   "deleted once the new model is built); without it, training into a folder that holds a run "
+                   "is refused")
+    p.add_argument("--trust", action="store_true", help="allow init_from to load a policy that exists only in "
+                   "SB3's pickled format (model.zip, vecnormalize.pkl): unpickling runs any code the files "
+                   "carry, so only for files from a source you trust")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads (≥ 1)")
     p.add_argument("--vec-env", choices=["auto", "dummy", "subproc", "native"], default=None,
                    help="override the config's vec_env: SB3's DummyVecEnv or SubprocVecEnv of single envs, or "
                         "omni_gym's batched env on mujoco.batch (native); auto = subproc for n_envs > 1, else dummy")
     return p.parse_args(argv)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 1, got {v}")
+    return v
 
 
 def zero_init_actor(model, algo: str, initial_std: float) -> None:
@@ -85,42 +112,68 @@ def zero_init_actor(model, algo: str, initial_std: float) -> None:
             model.policy.action_net.bias.zero_()
 
 
-def init_from_trained(model, algo_cls, path: Path, algo: str, initial_std: float) -> None:
-    """Copy the policy of the trained model at ``path`` into the fresh ``model`` (config ``init_from``).
+class InitSource:
+    """The trained policy an ``init_from`` path names: its weights, normaliser and step count, read from
+    the safe format (``policy.npz``, ``normalizer.npz``) or, with ``--trust``, from SB3's pickled files.
+    Raises ConfigError naming the problem."""
 
-    The weights and the step count come from the source; the optimiser state does not (the new run's
-    hyperparameters apply). PPO's exploration std restarts at ``initial_std``: a trained PPO policy's std
-    has usually shrunk, and PPO's clipped update moves the mean by a fraction of the std per update.
-    Raises ConfigError for a model of another algorithm or architecture.
-    """
-    try:
-        src = algo_cls.load(path, device="cpu")
-    except Exception as err:  # SB3 raises many types for a bad archive
-        raise ConfigError(f"{path}: cannot load as a {algo.upper()} model: {err}") from None
-    try:
-        model.policy.load_state_dict(src.policy.state_dict())
-    except RuntimeError as err:
-        raise ConfigError(f"{path}: its policy does not fit this config's ({err})") from None
-    model.num_timesteps = int(src.num_timesteps)
-    if algo == "ppo":
-        with torch.no_grad():
-            model.policy.log_std.fill_(math.log(initial_std))
+    def __init__(self, path: Path, cfg: Any, trust: bool) -> None:
+        f = run_files(path)
+        self.path = f.policy if f.policy.is_file() else f.model
+        self.normalizer: Normalizer | None = None
+        if f.policy.is_file():
+            header, self.arrays = load_policy_arrays(f.policy)
+            if header.get("algo") != cfg.algo:
+                raise ConfigError(f"{f.policy}: a {str(header.get('algo')).upper()} policy, not {cfg.algo.upper()}")
+            self.num_timesteps = int(header.get("num_timesteps", 0))
+            if cfg.normalize:
+                if not f.normalizer.is_file():
+                    raise ConfigError(f"{f.policy} has no normaliser {f.normalizer.name} beside it (the config "
+                                      "says normalize: true)")
+                self.normalizer = load_normalizer(f.normalizer)
+            return
+        if not f.model.is_file():
+            raise ConfigError(f"no trained model at {f.policy if Path(path).is_dir() else f.model}")
+        if not trust:
+            raise ConfigError(f"{f.model} is in SB3's pickled format only: loading it runs any code it carries. "
+                              "Pass --trust if it comes from a source you trust, or convert it first with "
+                              f"`python -m baselines.export_policy {path} --trust`")
+        import pickle
 
+        from stable_baselines3 import PPO, SAC, TD3
 
-def _init_source(path: Path, normalize: bool) -> tuple[Path, Path | None]:
-    """The model file and normaliser of an ``init_from`` path: a run folder (``model.zip``,
-    ``vecnormalize.pkl``) or a model ``.zip``, whose normaliser is a checkpoint's
-    ``rl_model_vecnormalize_<N>_steps.pkl`` or the ``vecnormalize.pkl`` beside it."""
-    model, stats, _ = run_files(path)
-    if not model.is_file():
-        raise ConfigError(f"no trained model at {model}")
-    if not _whole_model_zip(model):
-        raise ConfigError(f"{model} is not a complete SB3 model archive")
-    if not normalize:
-        return model, None
-    if not stats.is_file():
-        raise ConfigError(f"{model} has no normaliser {stats.name} beside it (the config says normalize: true)")
-    return model, stats
+        algo_cls = {"sac": SAC, "td3": TD3, "ppo": PPO}[cfg.algo]
+        try:
+            src = algo_cls.load(f.model, device="cpu")
+        except Exception as err:  # SB3 raises many types for a bad archive
+            raise ConfigError(f"{f.model}: cannot load as a {cfg.algo.upper()} model: {err}") from None
+        self.arrays = {k: v.numpy() for k, v in src.policy.state_dict().items()}
+        self.num_timesteps = int(src.num_timesteps)
+        if cfg.normalize:
+            if not f.vecnormalize.is_file():
+                raise ConfigError(f"{f.model} has no normaliser {f.vecnormalize.name} beside it (the config says "
+                                  "normalize: true)")
+            try:
+                with open(f.vecnormalize, "rb") as fh:
+                    self.normalizer = Normalizer.of(pickle.load(fh))
+            except Exception as err:  # noqa: BLE001 (a bad pickle raises anything)
+                raise ConfigError(f"{f.vecnormalize}: cannot read the observation normaliser: {err}") from None
+
+    def apply(self, model: Any, venv: Any, cfg: Any) -> None:
+        """Copy the source into the fresh ``model`` (its policy weights and step count) and its statistics
+        into the training envs' normaliser. The optimiser state is not taken (the new run's hyperparameters
+        apply). PPO's exploration std restarts at ``initial_std``: a trained PPO policy's std has usually
+        shrunk, and PPO's clipped update moves the mean by a fraction of the std per update."""
+        load_weights(model.policy, self.arrays, self.path, "this config's policy")
+        model.num_timesteps = self.num_timesteps
+        if cfg.algo == "ppo":
+            with torch.no_grad():
+                model.policy.log_std.fill_(math.log(cfg.initial_std))
+        if self.normalizer is not None:
+            if self.normalizer.mean.shape != venv.observation_space.shape:
+                raise ConfigError(f"{self.path}: its observation statistics are for {self.normalizer.mean.shape} "
+                                  f"observations, this config's are {venv.observation_space.shape}")
+            self.normalizer.apply_to(venv)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,8 +201,6 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    if args.force and out.is_dir() and not args.resume:
-        shutil.rmtree(out)  # asked for: the old run is replaced
     out.mkdir(parents=True, exist_ok=True)
     lock = _acquire_lock(out)
     if isinstance(lock, str):
@@ -157,6 +208,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return _train(args, cfg, out, argv)
+    except OSError as err:
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        latest = _latest_checkpoint(out, cfg.run_id, quiet=True) if cfg.run_id else None
+        print(f"error: the disk is full ({err.strerror}{': ' + str(err.filename) if err.filename else ''}); "
+              "nothing was left half-written in " + str(out) + ". "
+              + (f"The newest complete checkpoint is {latest[0].name}: free some space and run again with --resume"
+                 if latest else "No complete checkpoint was saved yet: free some space and start again with --force"),
+              file=sys.stderr)
+        return 1
     finally:
         lock.unlink(missing_ok=True)
 
@@ -164,35 +225,37 @@ def main(argv: list[str] | None = None) -> int:
 def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None) -> int:
     """The training of :func:`main` into the run folder ``out`` (locked, checked)."""
     from stable_baselines3 import PPO, SAC, TD3
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     if cfg.seed * cfg.n_envs + cfg.n_timesteps // 1000 + cfg.n_envs >= TRAIN_SEED_LIMIT:
         print(f"error: seed {cfg.seed} reaches into the evaluation seeds (≥ {TRAIN_SEED_LIMIT})", file=sys.stderr)
         return 2
-    latest = _latest_checkpoint(out) if args.resume else None
+    # --- which run this is: a new one (a new id), or the folder's own, resumed --------------------
+    latest = None
+    if args.resume:
+        saved = load_train_config(out / "config.yaml")
+        if saved.run_id is None:
+            print(f"error: --resume: {out / 'config.yaml'} has no run_id (a run of an older omni_gym): its "
+                  "checkpoints cannot be told from another run's. Start a new run from it instead, with "
+                  "init_from: <its checkpoint .zip> in the config", file=sys.stderr)
+            return 2
+        cfg.run_id = saved.run_id
+        latest = _latest_checkpoint(out, cfg.run_id)
+        if latest is None:
+            print(f"error: --resume: no complete checkpoint of run {cfg.run_id} in {out / 'checkpoints'}",
+                  file=sys.stderr)
+            return 2
+    else:
+        cfg.run_id = uuid.uuid4().hex
     source = None
     if cfg.init_from is not None and latest is None:
         try:
-            source = _init_source(Path(cfg.init_from), cfg.normalize)
+            source = InitSource(Path(cfg.init_from), cfg, args.trust)
         except ConfigError as err:
             print(f"error: {args.config}: init_from: {err}", file=sys.stderr)
             return 2
-    if args.resume and latest is None:
-        print(f"error: --resume: no complete checkpoint in {out / 'checkpoints'}", file=sys.stderr)
-        return 2
-    if latest and cfg.normalize and not latest[1].is_file():
-        print(f"error: --resume: checkpoint {latest[0].name} has no normaliser {latest[1].name}; "
-              "resuming would pair the trained policy with fresh observation statistics (if that save was cut "
-              "short, remove the checkpoint's files to resume from the one before)", file=sys.stderr)
-        return 2
-    resolved = cfg.to_dict()
-    resolved["scenario_kwargs"] = load_scenario(cfg.scenario, cfg.env_id)  # for the record
-    (out / "config.yaml").write_text(yaml.safe_dump({k: v for k, v in resolved.items() if k != "scenario_kwargs"},
-                                                    sort_keys=False))
-    (out / "resolved_scenario.yaml").write_text(yaml.safe_dump(resolved["scenario_kwargs"], sort_keys=False))
 
     # --- seeding and environments -----------------------------------------------------------
     torch.manual_seed(cfg.seed)  # SB3 seeds numpy, random and the envs from `seed`
@@ -222,7 +285,7 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
     venv = training_envs(eval_wrapper)
     # sub-env i gets seed·n_envs + i (SB3 seeds the env from the model's seed), so runs never share
     # episodes; a resumed run moves on by the steps already done, so it does not repeat them
-    env_seed = cfg.seed * cfg.n_envs + (latest[2] // 1000 if latest else 0)
+    env_seed = cfg.seed * cfg.n_envs + (latest[1] // 1000 if latest else 0)
     if kind == "native":
         # the eval stack must mirror the training one (VecNormalize over VecMonitor) for SB3 to sync the
         # normaliser statistics into it
@@ -233,13 +296,12 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
                                                   eval_wrapper)])
     eval_venv.seed(TRAIN_SEED_LIMIT - 1 - cfg.seed)  # a separate env, still below the evaluation seeds
     if cfg.normalize:
-        stats = latest[1] if latest else (source[1] if source else None)
-        if stats is not None and stats.is_file():
+        if latest:
             try:
-                venv = VecNormalize.load(str(stats), venv)
+                venv = VecNormalize.load(str(latest[2]["vecnormalize"]), venv)
             except (ValueError, AssertionError) as err:  # another observation space
-                print(f"error: {args.config}: {'init_from: ' if source else ''}{stats}: its observation "
-                      f"statistics do not fit this config's observations ({err})", file=sys.stderr)
+                print(f"error: --resume: {latest[2]['vecnormalize']}: its observation statistics do not fit this "
+                      f"config's observations ({err})", file=sys.stderr)
                 return 2
         else:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
@@ -248,7 +310,7 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
     # --- algorithm ----------------------------------------------------------------------------
     algo_cls = {"sac": SAC, "td3": TD3, "ppo": PPO}[cfg.algo]
     hp = dict(cfg.hyperparams)
-    policy_kwargs = dict(cfg.policy_kwargs)
+    policy_kwargs = cfg.sb3_policy_kwargs()
     if cfg.algo in ("sac", "td3") and cfg.residual:
         hp["learning_starts"] = 0  # no uniformly random actions: the baseline already acts well
     if cfg.algo == "td3":
@@ -260,21 +322,34 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
         print(f"resuming from {latest[0]}")
         model = algo_cls.load(latest[0], env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         model.set_random_seed(env_seed)
-        replay = out / "checkpoints" / f"rl_model_replay_buffer_{latest[2]}_steps.pkl"
-        if cfg.algo != "ppo" and replay.is_file():
-            model.load_replay_buffer(replay)
+        if "replay_buffer" in latest[2]:
+            model.load_replay_buffer(latest[2]["replay_buffer"])
     else:
         model = algo_cls(cfg.policy, venv, seed=env_seed, verbose=0, device="cpu",
                          tensorboard_log=str(out / "tb"), policy_kwargs=policy_kwargs, **hp)
         if source:
-            print(f"starting from {source[0]}")
+            print(f"starting from {source.path}")
             try:
-                init_from_trained(model, algo_cls, source[0], cfg.algo, cfg.initial_std)
+                source.apply(model, venv, cfg)
             except ConfigError as err:
                 print(f"error: {args.config}: init_from: {err}", file=sys.stderr)
                 return 2
         elif cfg.residual:
             zero_init_actor(model, cfg.algo, cfg.initial_std)
+
+    # --- the model is built or loaded: now the folder is this run's -------------------------------
+    if args.force and not args.resume:  # asked for: the old run is replaced
+        for entry in out.iterdir():
+            if entry.name != ".lock":
+                shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    write_text_atomic(out / "resolved_scenario.yaml",  # for the record
+                      yaml.safe_dump(load_scenario(cfg.scenario, cfg.env_id), sort_keys=False))
+
+    def checkpoint() -> None:
+        save_checkpoint(model, out / "checkpoints", cfg.run_id, cfg.algo, replay=cfg.algo != "ppo",
+                        normalize=cfg.normalize)
 
     # --- imitation stage (config `imitation`): DAgger on the expert, then a checkpoint --------------
     imitation = None
@@ -289,12 +364,9 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
             venv.obs_rms = teacher.obs_rms.copy()
         teacher.close()
         imitation["wall_time_s"] = round(time.time() - t_im, 1)
-        steps = model.num_timesteps
-        model.save(out / "checkpoints" / f"rl_model_{steps}_steps.zip")
-        if cfg.normalize:
-            venv.save(str(out / "checkpoints" / f"rl_model_vecnormalize_{steps}_steps.pkl"))
-        print(f"imitation: {steps} env steps in {imitation['wall_time_s']:.0f} s → checkpoint "
-              f"rl_model_{steps}_steps.zip", flush=True)
+        checkpoint()
+        print(f"imitation: {model.num_timesteps} env steps in {imitation['wall_time_s']:.0f} s → checkpoint "
+              f"rl_model_{model.num_timesteps}_steps.zip", flush=True)
 
     if cfg.fixed_std:
         with torch.no_grad():  # also after --resume: a loaded policy learns its std again otherwise
@@ -302,16 +374,19 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
         model.policy.log_std.requires_grad_(False)
 
     # --- callbacks ------------------------------------------------------------------------------
+    class Checkpoints(BaseCallback):
+        """A checkpoint every ``checkpoint_freq`` env steps (:func:`save_checkpoint`: whole, with a manifest)."""
+
+        def _on_step(self) -> bool:
+            if self.n_calls % max(cfg.checkpoint_freq // cfg.n_envs, 1) == 0:
+                checkpoint()
+            return True
+
     callbacks = []
     if cfg.checkpoint_freq > 0:  # 0: no periodic checkpoints (the final model is saved all the same)
-        callbacks.append(CheckpointCallback(save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1),
-                                            save_path=str(out / "checkpoints"), save_replay_buffer=cfg.algo != "ppo",
-                                            save_vecnormalize=cfg.normalize))
+        callbacks.append(Checkpoints())
     if cfg.eval_freq > 0:
-        evaluation = EvalCallback(eval_venv, n_eval_episodes=cfg.eval_episodes,
-                                  eval_freq=max(cfg.eval_freq // cfg.n_envs, 1),
-                                  log_path=str(out / "eval"), best_model_save_path=str(out / "eval"),
-                                  deterministic=True, verbose=0)
+        evaluation = _whole_file_eval_callback(eval_venv, cfg, out / "eval")
         if imitation is not None:  # the learning curve's first point: the policy the imitation stage left
             _evaluate_imitation(model, venv, eval_venv, evaluation, cfg.eval_episodes, out / "eval")
         if latest:  # a resume keeps the run's evaluation record and its best model
@@ -345,29 +420,83 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
         print("interrupted: saving the current model", file=sys.stderr)
     wall = time.time() - t0 + (imitation["wall_time_s"] if imitation else 0.0)
 
-    # --- save ------------------------------------------------------------------------------------
-    model.save(out / "model.zip")
+    # --- save: every file whole (atomic), train_info.json last ----------------------------------
+    atomic_write(out / "model.zip", model.save)
+    save_policy(out / "policy.npz", model.policy, cfg.algo, model.num_timesteps, cfg.run_id)
     if cfg.normalize:
-        venv.save(str(out / "vecnormalize.pkl"))
-    info_file = out / "train_info.json"
-    write_json(info_file, {
+        atomic_write(out / "vecnormalize.pkl", lambda p: venv.save(str(p)))
+        save_normalizer(out / "normalizer.npz", Normalizer.of(venv))
+    write_json(out / "train_info.json", {
         "command": "python -m baselines.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
         "config": str(args.config),
+        "run_id": cfg.run_id,
         "env_steps": int(model.num_timesteps),
         "wall_time_s": round(wall, 1),
         "resumed_from_steps": int(done_steps) - (imitation["env_steps"] if imitation else 0),
-        "init_from": str(source[0]) if source else None,
+        "init_from": str(source.path) if source else None,
         "imitation": imitation,
         "interrupted": interrupted,
         "torch_threads": args.threads,
         "vec_env": kind,
     })
     print(f"{'interrupted after' if interrupted else 'trained'} {model.num_timesteps} env steps in {wall:.0f} s "
-          f"→ {out / 'model.zip'}")
+          f"→ {out / 'policy.npz'}")
     venv.close()
     eval_venv.close()
     return 130 if interrupted else 0
 
+
+def save_checkpoint(model: Any, folder: Path, run_id: str, algo: str, replay: bool, normalize: bool) -> None:
+    """A checkpoint at the model's step count N: SB3's files (``rl_model_N_steps.zip``, the replay buffer,
+    the normaliser pickle, as SB3's CheckpointCallback names them: what ``--resume`` loads), the safe
+    format (``rl_model_policy_N_steps.npz``, ``rl_model_normalizer_N_steps.npz``: what evaluation loads),
+    each written whole, then the manifest ``rl_model_N_steps.json``: the run id and each file's size and
+    SHA-256. The manifest comes last, so a checkpoint without one was cut short; ``--resume`` takes only
+    checkpoints whose manifest names its run and whose files match it."""
+    steps = int(model.num_timesteps)
+    files: dict[str, Path] = {"model": folder / f"rl_model_{steps}_steps.zip"}
+    atomic_write(files["model"], model.save)
+    if replay:
+        files["replay_buffer"] = folder / f"rl_model_replay_buffer_{steps}_steps.pkl"
+        atomic_write(files["replay_buffer"], model.save_replay_buffer)
+    files["policy"] = folder / f"rl_model_policy_{steps}_steps.npz"
+    save_policy(files["policy"], model.policy, algo, steps, run_id)
+    if normalize:
+        vn = model.get_vec_normalize_env()
+        files["vecnormalize"] = folder / f"rl_model_vecnormalize_{steps}_steps.pkl"
+        atomic_write(files["vecnormalize"], lambda p: vn.save(str(p)))
+        files["normalizer"] = folder / f"rl_model_normalizer_{steps}_steps.npz"
+        save_normalizer(files["normalizer"], Normalizer.of(vn))
+    manifest = {"run_id": run_id, "steps": steps,
+                "files": {kind: {"name": p.name, **file_digest(p)} for kind, p in files.items()}}
+    write_text_atomic(folder / f"rl_model_{steps}_steps.json", json.dumps(manifest, indent=1))
+
+
+def _whole_file_eval_callback(eval_venv: Any, cfg: Any, folder: Path) -> Any:
+    """SB3's EvalCallback, whose ``evaluations.npz`` and ``best_model.zip`` are written whole: SB3 writes
+    them in place, so a kill during a write would cut the run's learning curve or its best model."""
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class WholeFileEvalCallback(EvalCallback):
+        def _init_callback(self) -> None:
+            super()._init_callback()
+            self.log_path = str(folder / ".evaluations.tmp")  # np.savez appends .npz
+            self.best_model_save_path = str(folder / ".best_model.tmp")
+            os.makedirs(self.best_model_save_path, exist_ok=True)
+
+        def _on_step(self) -> bool:
+            go_on = super()._on_step()
+            for tmp, final in ((folder / ".evaluations.tmp.npz", folder / "evaluations.npz"),
+                               (folder / ".best_model.tmp" / "best_model.zip", folder / "best_model.zip")):
+                if tmp.is_file():
+                    with open(tmp, "rb+") as f:
+                        os.fsync(f.fileno())
+                    os.replace(tmp, final)
+            return go_on
+
+    return WholeFileEvalCallback(eval_venv, n_eval_episodes=cfg.eval_episodes,
+                                 eval_freq=max(cfg.eval_freq // cfg.n_envs, 1), log_path=str(folder),
+                                 best_model_save_path=str(folder), deterministic=True, verbose=0)
 
 
 def _continue_evaluations(evaluation: Any, record: Path) -> None:
@@ -384,8 +513,9 @@ def _continue_evaluations(evaluation: Any, record: Path) -> None:
         evaluation.best_mean_reward = float(max(np.mean(r) for r in evaluation.evaluations_results))
 
 
-_SAME_ON_RESUME_EXCEPT = ("n_timesteps",)
-"""Config keys a --resume may change (to train on past the first target)."""
+_SAME_ON_RESUME_EXCEPT = ("n_timesteps", "run_id")
+"""Config keys a --resume may change (to train on past the first target), or that the recipe leaves out
+(the run id is the folder's)."""
 
 
 def _check_run_folder(out: Path, cfg: Any, resume: bool, force: bool) -> str | None:
@@ -408,8 +538,7 @@ def _check_run_folder(out: Path, cfg: Any, resume: bool, force: bool) -> str | N
             old = yaml.safe_load(saved.read_text()) or {}
         except yaml.YAMLError as err:
             return f"--resume: {saved} does not parse ({err})"
-        new = yaml.safe_load(yaml.safe_dump({k: v for k, v in cfg.to_dict().items() if k != "scenario_kwargs"},
-                                            sort_keys=False))
+        new = yaml.safe_load(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
         differ = sorted(k for k in set(old) | set(new) if k not in _SAME_ON_RESUME_EXCEPT and old.get(k) != new.get(k))
         if differ:
             return (f"--resume: the config differs from the run's own ({saved}) in {differ}; a resume continues "
@@ -468,8 +597,9 @@ def _evaluate_imitation(model, venv, eval_venv, evaluation, episodes: int, folde
     evaluation.evaluations_results.append(returns)
     evaluation.evaluations_length.append(lengths)
     folder.mkdir(parents=True, exist_ok=True)
-    np.savez(folder / "evaluations.npz", timesteps=evaluation.evaluations_timesteps,
-             results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
+    atomic_write(folder / "evaluations.npz", lambda p: np.savez(p, timesteps=evaluation.evaluations_timesteps,
+                                                                results=evaluation.evaluations_results,
+                                                                ep_lengths=evaluation.evaluations_length))
     print(f"imitation: evaluation return {np.mean(returns):.1f} over {episodes} episode(s)", flush=True)
 
 
@@ -487,53 +617,43 @@ def _request_stop(signum, frame) -> None:
           flush=True)
 
 
-def _latest_checkpoint(out: Path) -> tuple[Path, Path, int] | None:
-    """(model, vecnormalize, steps) of the newest checkpoint not cut short, or None.
+def _latest_checkpoint(out: Path, run_id: str, quiet: bool = False) -> tuple[Path, int, dict[str, Path]] | None:
+    """(model zip, steps, files by kind) of the newest checkpoint of run ``run_id`` that is whole, or None.
 
-    SB3's CheckpointCallback writes the model zip, the replay buffer (SAC/TD3), then the normaliser; a
-    run killed during those writes (SIGKILL: no handler runs) leaves a truncated file and none of the
-    later ones. A checkpoint is taken as cut short, and skipped with a note on stderr, when its zip is
-    not a whole model zip or its replay buffer or normaliser is there but not a whole pickle. The
-    normaliser may be absent (``main`` refuses to resume without it when the config normalizes: a
-    missing file alone does not tell a cut-short save from a deleted file); the replay buffer is optional.
+    A checkpoint counts only if its manifest (:func:`save_checkpoint`, written last) is there, names this run,
+    and every file it lists has the recorded size and SHA-256. Others are skipped with a note on stderr
+    (``quiet``: without): one cut short by a kill (no manifest), one of another run (copied in, or left
+    by a run that wrote into the folder before), one whose files changed since.
     """
     folder = out / "checkpoints"
     ckpts = sorted(folder.glob("rl_model_[0-9]*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
     for model in reversed(ckpts):
         steps = int(model.stem.split("_")[-2])
-        norm = folder / f"rl_model_vecnormalize_{steps}_steps.pkl"
-        replay = folder / f"rl_model_replay_buffer_{steps}_steps.pkl"
-        if not _whole_model_zip(model):
-            cut: str | None = f"{model.name} is not a whole SB3 model zip"
-        else:
-            torn = [f.name for f in (replay, norm) if f.is_file() and not _whole_pickle(f)]
-            cut = f"{torn[0]} is not a whole pickle" if torn else None
-        if cut is None:
-            return model, norm, steps
-        print(f"note: --resume: skipping the checkpoint at {steps} steps, cut short: {cut}", file=sys.stderr)
+        problem, files = _check_manifest(folder / f"rl_model_{steps}_steps.json", run_id)
+        if problem is None:
+            return model, steps, files
+        if not quiet:
+            print(f"note: --resume: skipping the checkpoint at {steps} steps, {problem}", file=sys.stderr)
     return None
 
 
-def _whole_model_zip(path: Path) -> bool:
-    """True if ``path`` is a readable SB3 model zip: its central directory lists SB3's ``data`` entry and every
-    entry passes its CRC check. (``zipfile.is_zipfile`` is not enough: the torch ``.pth`` entries are zips
-    themselves, so a model zip cut after one of them still ends in a valid end-of-archive record.)"""
+def _check_manifest(manifest: Path, run_id: str) -> tuple[str | None, dict[str, Path]]:
+    """(why the checkpoint of ``manifest`` is not a whole checkpoint of ``run_id`` (None: it is), its files)."""
+    if not manifest.is_file():
+        return "cut short: it has no manifest (the last file a checkpoint writes)", {}
     try:
-        with zipfile.ZipFile(path) as z:
-            return "data" in z.namelist() and z.testzip() is None
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError, zlib.error):
-        return False
-
-
-def _whole_pickle(path: Path) -> bool:
-    """True if ``path`` ends with pickle's STOP opcode (every whole pickle does; a file cut at a random byte
-    does 1 time in 256, and then fails to load as before)."""
-    with path.open("rb") as f:
-        f.seek(0, 2)
-        if f.tell() == 0:
-            return False
-        f.seek(-1, 2)
-        return f.read(1) == b"."
+        data = json.loads(manifest.read_text())
+        listed = {kind: (manifest.parent / entry["name"], entry) for kind, entry in data["files"].items()}
+    except (ValueError, KeyError, TypeError, AttributeError) as err:
+        return f"its manifest {manifest.name} does not parse ({err})", {}
+    if data.get("run_id") != run_id:
+        return f"it belongs to run {data.get('run_id')}, not to this run ({run_id})", {}
+    for path, entry in listed.values():
+        if not path.is_file():
+            return f"cut short: {path.name} is missing", {}
+        if path.stat().st_size != entry.get("bytes") or file_digest(path)["sha256"] != entry.get("sha256"):
+            return f"{path.name} has changed since the checkpoint was written", {}
+    return None, {kind: path for kind, (path, _) in listed.items()}
 
 
 if __name__ == "__main__":

@@ -15,15 +15,8 @@ import pytest
 import yaml
 
 import omni_gym
-from omni_gym.config import (
-    CONFIG_DIR,
-    ConfigError,
-    TrainConfig,
-    load_scenario,
-    load_train_config,
-    load_yaml,
-    scenario_names,
-)
+from baselines.config import TrainConfig, load_train_config
+from omni_gym.config import CONFIG_DIR, ConfigError, load_scenario, load_yaml, scenario_names
 from omni_gym.envs.mismatch import MISMATCH_KEYS, Mismatch, Range
 
 pytestmark = pytest.mark.filterwarnings("error")
@@ -244,7 +237,7 @@ def test_train_bad_algo(tmp_path, sac_dict):
 
 
 @pytest.mark.parametrize("key, value", [
-    ("n_timesteps", "100k"), ("n_timesteps", 1.5e5), ("n_timesteps", True), ("n_timesteps", -5),
+    ("n_timesteps", "100k"), ("n_timesteps", 1.5e5 + 0.5), ("n_timesteps", True), ("n_timesteps", -5),
     ("n_envs", 0), ("n_envs", "2"), ("seed", 0.5), ("eval_freq", None), ("eval_episodes", "one"),
     ("checkpoint_freq", [1]),
 ])
@@ -254,11 +247,15 @@ def test_train_bad_integers(tmp_path, sac_dict, key, value):
         load_train_config(dump(tmp_path, sac_dict))
 
 
-def test_train_yaml_1e5_is_a_string(tmp_path, sac_dict):
-    """PyYAML reads 1e5 (no dot) as a string: a clear error, not a crash later."""
-    p = write(tmp_path, "t.yaml", yaml.safe_dump(sac_dict).replace("n_timesteps: 100000", "n_timesteps: 1e5"))
-    with pytest.raises(ConfigError, match="n_timesteps.*1e5"):
-        load_train_config(p)
+def test_train_yaml_1e5_is_a_number(tmp_path, sac_dict):
+    """PyYAML alone reads 1e5 and 3e-4 (no dot) as strings; RL Zoo's configs write them so. Here they are
+    numbers, and an integer key takes 1e5 as 100000."""
+    sac_dict["n_timesteps"], sac_dict["hyperparams"]["learning_rate"] = 100_000, 0.0003
+    text = yaml.safe_dump(sac_dict).replace("n_timesteps: 100000", "n_timesteps: 1e5")
+    text = text.replace("learning_rate: 0.0003", "learning_rate: 3e-4")
+    assert "1e5" in text and "3e-4" in text
+    cfg = load_train_config(write(tmp_path, "t.yaml", text))
+    assert cfg.n_timesteps == 100_000 and cfg.hyperparams["learning_rate"] == 3e-4
 
 
 @pytest.mark.parametrize("key", ["policy_kwargs", "hyperparams", "env_kwargs", "wrapper_kwargs"])
@@ -352,7 +349,7 @@ def imitation_dict():
 
 
 def test_imitation_settings_take_the_defaults(tmp_path, imitation_dict):
-    from omni_gym.config import IMITATION_DEFAULTS
+    from baselines.config import IMITATION_DEFAULTS
 
     imitation_dict["imitation"] = {"iterations": 2}
     cfg = load_train_config(dump(tmp_path, imitation_dict))
@@ -362,20 +359,115 @@ def test_imitation_settings_take_the_defaults(tmp_path, imitation_dict):
 
 
 @pytest.mark.parametrize("change, match", [
-    ({"imitation": [1, 2]}, r"imitation must be a mapping"),
-    ({"imitation": {"rounds": 3}}, r"unknown imitation key\(s\) \['rounds'\]"),
-    ({"imitation": {"steps": 0}}, r"imitation.steps must be a positive integer"),
-    ({"imitation": {"epochs": 2.5}}, r"imitation.epochs must be a positive integer"),
-    ({"imitation": {"learning_rate": -1}}, r"imitation.learning_rate must be a positive number"),
-    ({"imitation": {"value_warmup": "yes"}}, r"imitation.value_warmup must be true or false"),
+    ({"imitation": [1, 2]}, r"imitation: Input should be a valid dictionary"),
+    ({"imitation": {"rounds": 3}}, r"unknown key 'imitation.rounds' in imitation; valid: iterations"),
+    ({"imitation": {"steps": 0}}, r"imitation.steps: Input should be greater than or equal to 1 \(got 0\)"),
+    ({"imitation": {"epochs": 2.5}}, r"imitation.epochs: Input should be a valid integer \(got 2.5\)"),
+    ({"imitation": {"learning_rate": -1}}, r"imitation.learning_rate: Input should be greater than 0"),
+    ({"imitation": {"value_warmup": "yes"}}, r"imitation.value_warmup: Input should be a valid boolean"),
     ({"residual": False}, r"imitation is for PPO residual runs"),
     ({"wrapper_kwargs": {"alpha": 1.0}}, r"imitation needs wrapper_kwargs.expert"),
-    ({"wrapper_kwargs": {"expert": "anticipate"}}, r"wrapper_kwargs.expert must be a mapping"),
-    ({"wrapper_kwargs": {"expert": {"anticipate": True, "kp_positon": 3.0}}}, r"wrapper_kwargs.expert: .*kp_positon"),
-    ({"env_kwargs": {"wheel_model": "ideal"}}, r"wrapper_kwargs.expert: anticipate=True needs the env's "
-                                               r"reference_preview"),
+    ({"wrapper_kwargs": {"expert": "anticipate"}}, r"wrapper_kwargs.expert: Input should be a valid dictionary"),
+    ({"wrapper_kwargs": {"expert": {"anticipate": True, "kp_positon": 3.0}}}, r"wrapper_kwargs: expert .*kp_positon"),
+    ({"env_kwargs": {"wheel_model": "ideal"}, "wrapper_kwargs": {"alpha": 1.0, "expert": {"anticipate": True}}},
+     r"wrapper_kwargs: .*anticipate=True needs the env's reference_preview"),
 ])
 def test_imitation_config_errors(tmp_path, imitation_dict, change, match):
     imitation_dict.update(change)
     with pytest.raises(ConfigError, match=match):
         load_train_config(dump(tmp_path, imitation_dict))
+
+
+# ------------------------------------------ every value checked by type and range (issue 18)
+def _set(data: dict, dotted: str, value) -> dict:
+    *path, last = dotted.split(".")
+    node = data
+    for p in path:
+        node = node.setdefault(p, {})
+    node[last] = value
+    return data
+
+
+@pytest.mark.parametrize("dotted, value, match", [
+    # each of these reached SB3 or torch (a raw traceback after the run folder was written), or was
+    # accepted silently
+    ("policy", "CnnPolicy", r"policy: Input should be 'MlpPolicy'"),
+    ("policy", 3, r"policy: Input should be 'MlpPolicy'"),
+    ("hyperparams.learning_rate", "abc", r"hyperparams.learning_rate: Input should be a valid number"),
+    ("hyperparams.learning_rate", 0, r"hyperparams.learning_rate: Input should be greater than 0"),
+    ("hyperparams.learning_rate", float("nan"), r"hyperparams.learning_rate: Input should be a finite number"),
+    ("hyperparams.batch_size", 0, r"hyperparams.batch_size: Input should be greater than or equal to 1"),
+    ("hyperparams.batch_size", 32.5, r"hyperparams.batch_size: Input should be a valid integer"),
+    ("hyperparams.buffer_size", -1, r"hyperparams.buffer_size"),
+    ("hyperparams.gamma", 2, r"hyperparams.gamma: Input should be less than or equal to 1"),
+    ("hyperparams.gamma", 0, r"hyperparams.gamma: Input should be greater than 0"),
+    ("hyperparams.tau", 1.5, r"hyperparams.tau"),
+    ("hyperparams.ent_coef", "sometimes", r"hyperparams.ent_coef"),
+    ("hyperparams.ent_coef", -0.1, r"hyperparams.ent_coef"),
+    ("hyperparams.train_freq", [1, "epoch"], r"hyperparams.train_freq"),
+    ("hyperparams.gradient_steps", 0, r"hyperparams.gradient_steps: 0 gradient steps would never learn"),
+    ("hyperparams.n_epochs", 10, r"unknown key 'hyperparams.n_epochs' in hyperparams \(SAC\); valid: learning_rate"),
+    ("policy_kwargs.net_arch", [64, 0], r"policy_kwargs.net_arch"),
+    ("policy_kwargs.net_arch", "big", r"policy_kwargs.net_arch"),
+    ("policy_kwargs.activation_fn", "torch.nn.Tanh", r"policy_kwargs.activation_fn"),
+    ("policy_kwargs.log_std_init", float("inf"), r"policy_kwargs.log_std_init: Input should be a finite number"),
+    ("policy_kwargs.ortho_init", True, r"unknown key 'policy_kwargs.ortho_init' in policy_kwargs \(SAC\)"),
+    ("initial_std", float("inf"), r"initial_std: Input should be a finite number"),
+    ("wrapper_kwargs.alpha", float("inf"), r"wrapper_kwargs.alpha: Input should be a finite number"),
+    ("wrapper_kwargs.residual_penalty", -1, r"wrapper_kwargs.residual_penalty"),
+    ("wrapper_kwargs.observation_keys", "errors", r"wrapper_kwargs.observation_keys: Input should be a valid list"),
+    ("wrapper_kwargs.observation_keys", [], r"wrapper_kwargs.observation_keys"),
+    ("wrapper_kwargs.observation_keys", ["error"], r"wrapper_kwargs: unknown observation_keys \['error'\]"),
+    ("wrapper_kwargs.observation_keys", ["base_twist", "base_twist"], r"names a key twice: \['base_twist'\]"),
+    ("eval_episodes", 0, r"eval_episodes: Input should be greater than or equal to 1"),
+    ("scenario", 3, r"scenario: Input should be a valid string"),
+    ("init_from", "", r"init_from"),
+    ("run_id", 5, r"run_id"),
+])
+def test_train_every_value_is_checked(tmp_path, sac_dict, dotted, value, match):
+    with pytest.raises(ConfigError, match=r"train.yaml: .*" + match):
+        load_train_config(dump(tmp_path, _set(sac_dict, dotted, value)))
+
+
+@pytest.mark.parametrize("dotted, value, match", [
+    ("hyperparams.n_steps", 1, r"hyperparams.n_steps: Input should be greater than or equal to 2"),
+    ("hyperparams.batch_size", 1, r"hyperparams.batch_size: Input should be greater than or equal to 2"),
+    ("hyperparams.gae_lambda", 1.2, r"hyperparams.gae_lambda"),
+    ("hyperparams.clip_range", 0, r"hyperparams.clip_range"),
+    ("hyperparams.target_kl", -0.01, r"hyperparams.target_kl"),
+    ("hyperparams.buffer_size", 1000, r"unknown key 'hyperparams.buffer_size' in hyperparams \(PPO\)"),
+    ("policy_kwargs.net_arch", {"pi": [64], "qf": [64]}, r"policy_kwargs.net_arch"),
+])
+def test_train_ppo_values_are_checked(tmp_path, dotted, value, match):
+    data = yaml.safe_load((CONFIG_DIR / "base_residual_ppo.yaml").read_text())
+    with pytest.raises(ConfigError, match=r"train.yaml: .*" + match):
+        load_train_config(dump(tmp_path, _set(data, dotted, value)))
+
+
+def test_train_values_that_are_fine(tmp_path, sac_dict):
+    """The checks are not stricter than SB3: its own forms of these values pass."""
+    for dotted, value in [("hyperparams.train_freq", [4, "episode"]), ("hyperparams.ent_coef", "auto_0.1"),
+                          ("hyperparams.ent_coef", 0.2), ("hyperparams.gradient_steps", -1),
+                          ("policy_kwargs.activation_fn", "relu"), ("policy_kwargs.net_arch", {"pi": [8], "qf": [8]}),
+                          ("hyperparams.learning_rate", 1)]:
+        cfg = load_train_config(dump(tmp_path, _set(copy.deepcopy(sac_dict), dotted, value)))
+        assert cfg is not None
+    import torch
+
+    cfg = load_train_config(dump(tmp_path, _set(copy.deepcopy(sac_dict), "policy_kwargs.activation_fn", "relu")))
+    assert cfg.sb3_policy_kwargs()["activation_fn"] is torch.nn.ReLU
+    assert cfg.policy_kwargs["activation_fn"] == "relu"  # config.yaml keeps the name
+
+
+def test_duplicate_yaml_keys_are_refused(tmp_path):
+    text = (CONFIG_DIR / "base_residual_sac.yaml").read_text()
+    p = write(tmp_path, "dup.yaml", text + "\nseed: 3\n" if "\nseed:" in text else text + "\nalgo: ppo\n")
+    with pytest.raises(ConfigError, match=r"dup.yaml: not valid YAML: .*key '(seed|algo)' given twice"):
+        load_train_config(p)
+    nested = write(tmp_path, "dup2.yaml", "env_id: omni_gym/YoubotBaseTracking-v0\nhyperparams:\n"
+                   "  gamma: 0.9\n  batch_size: 64\n  gamma: 0.99\n")
+    with pytest.raises(ConfigError, match=r"key 'gamma' given twice \(first at line 3\)"):
+        load_train_config(nested)
+    # scenario files too
+    with pytest.raises(ConfigError, match="given twice"):
+        load_scenario(write(tmp_path, "s.yaml", "floor_friction: 0.5\nfloor_friction: 0.7\n"), BASE_ID)

@@ -23,7 +23,8 @@ import pytest
 import yaml
 
 import omni_gym
-from omni_gym.config import load_scenario, load_train_config
+from baselines.config import load_train_config
+from omni_gym.config import load_scenario
 from omni_gym.wrappers import ResidualWrapper
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -139,12 +139,12 @@ def test_zero_authority_is_the_baseline_and_vector_matches_single():
 
 
 def test_authority_in_a_training_config_is_checked(tmp_path):
-    from omni_gym.config import load_train_config
+    from baselines.config import load_train_config
 
     cfg = tmp_path / "c.yaml"
     cfg.write_text(f"env_id: {BASE}\nalgo: ppo\nn_timesteps: 10\nresidual: true\n"
                    "wrapper_kwargs: {authority: {error_low: 0.2, error_high: 0.1}}\n")
-    with pytest.raises(ConfigError, match="wrapper_kwargs.authority.*below error_high"):
+    with pytest.raises(ConfigError, match="wrapper_kwargs: authority: .*below error_high"):
         load_train_config(cfg)
 
 

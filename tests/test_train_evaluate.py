@@ -25,7 +25,8 @@ import yaml
 
 from baselines import evaluate, train
 from baselines.common import EVAL_SEED_BASE, TRAIN_SEED_LIMIT, load_run, make_env
-from omni_gym.config import ConfigError, load_train_config
+from baselines.config import load_train_config
+from omni_gym.config import ConfigError
 
 REPO = Path(__file__).resolve().parents[1]
 BASE_ID = "omni_gym/YoubotBaseTracking-v0"
@@ -82,23 +83,32 @@ def trained(tmp_path_factory) -> Path:
 
 
 def test_train_outputs(trained):
-    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "train_info.json", "resolved_scenario.yaml"):
+    for name in ("policy.npz", "normalizer.npz", "model.zip", "vecnormalize.pkl", "config.yaml", "train_info.json",
+                 "resolved_scenario.yaml"):
         assert (trained / name).is_file(), name
     info = info_of(trained)
     assert info["env_steps"] == 300 and info["interrupted"] is False and info["resumed_from_steps"] == 0
     assert info["command"].startswith("python -m baselines.train --config")
     assert checkpoint_steps(trained) == [100, 200, 300]
+    run_id = load_train_config(trained / "config.yaml").run_id
+    assert run_id and info["run_id"] == run_id  # one id, in the config and the record
     for k in (100, 200, 300):
-        assert (trained / "checkpoints" / f"rl_model_vecnormalize_{k}_steps.pkl").is_file()
-        assert (trained / "checkpoints" / f"rl_model_replay_buffer_{k}_steps.pkl").is_file()
+        for kind in ("vecnormalize_{}_steps.pkl", "replay_buffer_{}_steps.pkl", "policy_{}_steps.npz",
+                     "normalizer_{}_steps.npz"):
+            assert (trained / "checkpoints" / f"rl_model_{kind.format(k)}").is_file()
+        manifest = json.loads((trained / "checkpoints" / f"rl_model_{k}_steps.json").read_text())
+        assert manifest["run_id"] == run_id and manifest["steps"] == k
+        assert set(manifest["files"]) == {"model", "replay_buffer", "vecnormalize", "policy", "normalizer"}
     assert (trained / "eval" / "evaluations.npz").is_file()
+    assert not list(trained.rglob(".tmp-*")), "a temporary file was left behind"
     # the written config is the resolved one and loads again
     cfg = load_train_config(trained / "config.yaml")
     assert cfg.n_timesteps == 300 and cfg.env_kwargs["wheel_model"] == "ideal"
     assert cfg.policy_kwargs["net_arch"] == [16, 16]
     assert yaml.safe_load((trained / "resolved_scenario.yaml").read_text())["encoder_counts"] == 400  # scenario all
     run = load_run(trained)
-    assert run.obs_rms is not None and run.model.num_timesteps == 300
+    assert run.normalizer is not None and run.num_timesteps == 300
+    assert run.files == (trained / "policy.npz", trained / "normalizer.npz")  # the safe files, not the pickles
 
 
 def test_load_run_of_a_checkpoint(trained, tmp_path):
@@ -107,28 +117,37 @@ def test_load_run_of_a_checkpoint(trained, tmp_path):
 
     ckpt = trained / "checkpoints" / "rl_model_100_steps.zip"
     run = load_run(ckpt)
-    assert run.model.num_timesteps == 100 and run.path == trained
+    assert run.num_timesteps == 100 and run.path == trained
     with open(trained / "checkpoints" / "rl_model_vecnormalize_100_steps.pkl", "rb") as f:
-        saved = pickle.load(f).obs_rms
-    final = load_run(trained).obs_rms
-    assert np.array_equal(run.obs_rms.mean, saved.mean) and np.array_equal(run.obs_rms.var, saved.var)
-    assert not np.array_equal(run.obs_rms.mean, final.mean)  # 100 steps of statistics, not 300
+        saved = pickle.load(f).obs_rms  # SB3's own normaliser of that checkpoint: the same statistics
+    final = load_run(trained).normalizer
+    assert np.array_equal(run.normalizer.mean, saved.mean) and np.array_equal(run.normalizer.var, saved.var)
+    assert not np.array_equal(run.normalizer.mean, final.mean)  # 100 steps of statistics, not 300
+    # the pickled checkpoint alone, trusted, acts the same
+    trusted = tmp_path / "trusted"
+    shutil.copytree(trained, trusted)
+    (trusted / "checkpoints" / "rl_model_policy_100_steps.npz").unlink()
+    obs = np.random.default_rng(1).normal(size=(64, *run.policy.observation_space.shape)).astype(np.float32)
+    np.testing.assert_array_equal(load_run(trusted / "checkpoints" / ckpt.name, trust=True).predict(obs),
+                                  run.predict(obs))
     # its normaliser missing: named, with where it was looked for
     c = tmp_path / "c"
     shutil.copytree(trained, c)
-    (c / "checkpoints" / "rl_model_vecnormalize_100_steps.pkl").unlink()
-    with pytest.raises(ConfigError, match=r"rl_model_vecnormalize_100_steps.pkl is missing from .*c/checkpoints"):
+    (c / "checkpoints" / "rl_model_normalizer_100_steps.npz").unlink()
+    (c / "normalizer.npz").unlink()
+    with pytest.raises(ConfigError, match=r"rl_model_normalizer_100_steps.npz is missing from .*c/checkpoints"):
         load_run(c / "checkpoints" / "rl_model_100_steps.zip")
-    # a checkpoint copied out of its run, beside a config.yaml and a vecnormalize.pkl: that normaliser
+    # a checkpoint copied out of its run, beside a config.yaml and a normalizer.npz: that normaliser
     d = tmp_path / "d"
     d.mkdir()
-    shutil.copy(ckpt, d / ckpt.name)
+    for name in (ckpt.name, "rl_model_policy_100_steps.npz"):
+        shutil.copy(ckpt.parent / name, d / name)
     shutil.copy(trained / "config.yaml", d / "config.yaml")
-    shutil.copy(trained / "checkpoints" / "rl_model_vecnormalize_100_steps.pkl", d / "vecnormalize.pkl")
+    shutil.copy(trained / "checkpoints" / "rl_model_normalizer_100_steps.npz", d / "normalizer.npz")
     out = load_run(d / ckpt.name)
-    assert out.path == d and out.model.num_timesteps == 100 and np.array_equal(out.obs_rms.mean, saved.mean)
+    assert out.path == d and out.num_timesteps == 100 and np.array_equal(out.normalizer.mean, saved.mean)
     # a plain model zip: the folder's files
-    assert load_run(trained / "model.zip").model.num_timesteps == 300
+    assert load_run(trained / "model.zip").num_timesteps == 300
     # and baselines.evaluate takes the checkpoint path as a policy
     rc = evaluate.main(["--env", BASE_ID, "--policies", f"ckpt:{ckpt}", "--episodes", "1", "--workers", "1",
                         "--out", str(tmp_path / "eval"), "--no-plots"])
@@ -147,7 +166,8 @@ def test_resume(trained, tmp_path):
     info = info_of(run)
     assert info["env_steps"] == 400 and info["resumed_from_steps"] == 300 and not info["interrupted"]
     assert checkpoint_steps(run)[-1] == 400
-    assert load_run(run).model.num_timesteps == 400
+    assert load_run(run).num_timesteps == 400
+    assert info["run_id"] == info_of(trained)["run_id"]  # the same run, continued
 
 
 # ======================================================= a run folder belongs to one run (issue 18)
@@ -215,7 +235,8 @@ def test_force_replaces_the_run_and_checkpoint_freq_zero_is_off(trained, tmp_pat
     assert train.main(["--config", str(cfg), "--out", str(run), "--no-progress", "--force"]) == 0
     assert checkpoint_steps(run) == [] and info_of(run)["env_steps"] == 200  # no checkpoint at every step
     assert not (run / "eval").exists()  # the old run's files went with it
-    assert load_run(run).model.num_timesteps == 200
+    assert load_run(run).num_timesteps == 200
+    assert info_of(run)["run_id"] != info_of(trained)["run_id"]  # a new run
 
 
 # ======================================================================= the policy at step 0
@@ -301,11 +322,11 @@ def test_evaluate_table_and_plots(evaluated):
 def test_evaluate_corrupt_model(trained, tmp_path):
     bad = tmp_path / "bad"
     shutil.copytree(trained, bad, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
-    (bad / "model.zip").write_bytes(b"this is not a zip archive" * 10)
+    (bad / "policy.npz").write_bytes(b"this is not a zip archive" * 10)
     proc = run_script("baselines.evaluate", "--env", BASE_ID, "--policies", f"res:{bad}", "--episodes", "1",
                       "--workers", "1", "--out", str(tmp_path / "eval"), "--no-plots")
     assert proc.returncode != 0
-    assert str(bad / "model.zip") in proc.stderr
+    assert str(bad / "policy.npz") in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "eval" / "results.json").exists()
 
@@ -318,29 +339,77 @@ def _copy_run(trained: Path, dest: Path) -> Path:
 def test_load_run_bad_files(trained, tmp_path):
     import zipfile
 
-    # a zip archive that is not an SB3 model
+    # a policy file that is not one
     a = _copy_run(trained, tmp_path / "a")
-    with zipfile.ZipFile(a / "model.zip", "w") as z:
+    with zipfile.ZipFile(a / "policy.npz", "w") as z:
         z.writestr("data", "garbage")
-    with pytest.raises(ConfigError, match=r"a/model.zip.*cannot load as a SAC model"):
+    with pytest.raises(ConfigError, match=r"a/policy.npz: not a policy file"):
         load_run(a)
-    # a truncated model
+    # a truncated one
     b = _copy_run(trained, tmp_path / "b")
-    data = (b / "model.zip").read_bytes()
-    (b / "model.zip").write_bytes(data[: len(data) // 2])
-    with pytest.raises(ConfigError, match=r"b/model.zip"):
+    data = (b / "policy.npz").read_bytes()
+    (b / "policy.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ConfigError, match=r"b/policy.npz"):
         load_run(b)
     # a corrupt or missing normaliser
     c = _copy_run(trained, tmp_path / "c")
-    (c / "vecnormalize.pkl").write_bytes(b"\x80\x04garbage")
-    with pytest.raises(ConfigError, match=r"c/vecnormalize.pkl"):
+    (c / "normalizer.npz").write_bytes(b"\x80\x04garbage")
+    with pytest.raises(ConfigError, match=r"c/normalizer.npz"):
         load_run(c)
-    (c / "vecnormalize.pkl").unlink()
-    with pytest.raises(ConfigError, match="vecnormalize.pkl is missing"):
+    (c / "normalizer.npz").unlink()
+    with pytest.raises(ConfigError, match="normalizer.npz is missing"):
         load_run(c)
     # no model at all
     with pytest.raises(ConfigError, match="no trained model"):
         load_run(tmp_path / "nothing")
+
+
+def test_a_pickled_policy_loads_only_when_trusted(trained, tmp_path, capsys):
+    """A folder with only SB3's pickles (an older run, or one from elsewhere): refused without --trust, with
+    the reason; with it, it loads and acts as the safe files do; a corrupt pickle is named even then."""
+    from baselines.common import UntrustedPolicy
+
+    old = _copy_run(trained, tmp_path / "old")
+    for name in ("policy.npz", "normalizer.npz"):
+        (old / name).unlink()
+    with pytest.raises(UntrustedPolicy, match=r"old/model.zip is in SB3's pickled format only.*runs any code"):
+        load_run(old)
+    obs = np.random.default_rng(0).normal(size=(32, *load_run(trained).policy.observation_space.shape))
+    np.testing.assert_array_equal(load_run(old, trust=True).predict(obs.astype(np.float32)),
+                                  load_run(trained).predict(obs.astype(np.float32)))
+    rc = evaluate.main(["--env", BASE_ID, "--policies", f"old:{old}", "--episodes", "1", "--workers", "1",
+                        "--out", str(tmp_path / "e1"), "--no-plots"])
+    assert rc == 2 and "--trust" in capsys.readouterr().err and not (tmp_path / "e1" / "results.json").exists()
+    rc = evaluate.main(["--env", BASE_ID, "--policies", f"old:{old}", "--episodes", "1", "--workers", "1",
+                        "--out", str(tmp_path / "e2"), "--no-plots", "--trust",
+                        "--env-kwargs", '{"episode_duration": 0.3}'])
+    assert rc == 0
+    # converted once, it loads without --trust, and acts the same
+    from baselines import export_policy
+
+    assert export_policy.main([str(old)]) == 2 and "--trust" in capsys.readouterr().err
+    assert export_policy.main([str(old), "--trust"]) == 0
+    np.testing.assert_array_equal(load_run(old).predict(obs.astype(np.float32)),
+                                  load_run(trained).predict(obs.astype(np.float32)))
+    # a crafted pickle is not run without --trust: here one that would write a file
+    evil = _copy_run(trained, tmp_path / "evil")
+    for name in ("policy.npz", "normalizer.npz"):
+        (evil / name).unlink()
+    marker = tmp_path / "pwned"
+    import pickle
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    (evil / "vecnormalize.pkl").write_bytes(pickle.dumps(Payload()))
+    with pytest.raises(UntrustedPolicy):
+        load_run(evil)
+    assert not marker.exists()
+    # and a corrupt model zip, trusted, is named
+    (evil / "model.zip").write_bytes(b"garbage" * 10)
+    with pytest.raises(ConfigError, match=r"evil/model.zip is not an SB3 model"):
+        load_run(evil, trust=True)
 
 
 def test_evaluate_model_from_another_env(trained, tmp_path, capsys):
@@ -349,13 +418,13 @@ def test_evaluate_model_from_another_env(trained, tmp_path, capsys):
     cfg = yaml.safe_load((other / "config.yaml").read_text())
     cfg["env_id"] = WB_ID
     (other / "config.yaml").write_text(yaml.safe_dump(cfg))
-    with pytest.raises(ConfigError, match="model.zip.*shape"):
+    with pytest.raises(ConfigError, match="policy.npz: its weights do not fit.*shape"):
         load_run(other)
     for env in (BASE_ID, WB_ID):
         rc = evaluate.main(["--env", env, "--policies", f"res:{other}", "--episodes", "1", "--workers", "1",
                             "--out", str(tmp_path / "eval"), "--no-plots"])
         err = capsys.readouterr().err
-        assert rc != 0 and "model.zip" in err and "shape" in err, err
+        assert rc != 0 and "policy.npz" in err and "shape" in err, err
 
 
 def test_evaluate_run_trained_on_other_env_id(trained, tmp_path, capsys):
@@ -467,7 +536,7 @@ def test_interrupt_saves_and_resumes(tmp_path, sig, group, extra):
     proc = subprocess.Popen([sys.executable, "-m", "baselines.train", "--config", str(cfg), "--out", str(out),
                              "--no-progress"], cwd=REPO, env=script_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=group)
-    first = out / "checkpoints" / "rl_model_vecnormalize_200_steps.pkl"  # the last file of a checkpoint
+    first = out / "checkpoints" / "rl_model_200_steps.json"  # the manifest: the last file of a checkpoint
     deadline = time.time() + 90
     try:
         while not first.is_file():
@@ -486,10 +555,10 @@ def test_interrupt_saves_and_resumes(tmp_path, sig, group, extra):
     assert proc.returncode == 130, stderr[-3000:]
     assert "interrupted" in stderr and "Traceback" not in stderr
     assert "interrupted after" in stdout
-    assert (out / "model.zip").is_file() and (out / "vecnormalize.pkl").is_file()
+    assert (out / "policy.npz").is_file() and (out / "normalizer.npz").is_file() and (out / "model.zip").is_file()
     info = info_of(out)
     assert info["interrupted"] is True and 200 <= info["env_steps"] < 100_000
-    assert load_run(out).model.num_timesteps == info["env_steps"]
+    assert load_run(out).num_timesteps == info["env_steps"]
 
     latest = checkpoint_steps(out)[-1]
     target = latest + 100
@@ -538,13 +607,16 @@ def test_train_seed_into_eval_seeds_refused(tmp_path, capsys):
     assert "evaluation seeds" in capsys.readouterr().err
 
 
-def test_resume_without_checkpoint_normaliser_is_an_error(trained, tmp_path, capsys):
+def test_resume_skips_a_checkpoint_with_a_file_missing(trained, tmp_path, capsys):
     run = tmp_path / "run"
     shutil.copytree(trained, run)
     (run / "checkpoints" / "rl_model_vecnormalize_300_steps.pkl").unlink()
     rc = train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
                      "--n-timesteps", "350"])
-    assert rc != 0, "resumed with a fresh VecNormalize"
+    assert rc == 0  # from the checkpoint before, whose files are all there
+    err = capsys.readouterr().err
+    assert "skipping the checkpoint at 300 steps, cut short: rl_model_vecnormalize_300_steps.pkl is missing" in err
+    assert info_of(run)["resumed_from_steps"] == 200
 
 
 # ==================================================================== init_from (a later stage)
@@ -562,10 +634,9 @@ def ppo_trained(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("source", ["folder", "checkpoint"])
 def test_init_from_takes_weights_stats_and_steps(ppo_trained, tmp_path, capsys, source):
     import torch
-    from stable_baselines3 import PPO
 
     path = ppo_trained if source == "folder" else ppo_trained / "checkpoints" / "rl_model_128_steps.zip"
-    src = PPO.load(ppo_trained / "model.zip" if source == "folder" else path, device="cpu")
+    src = load_run(path)
     w = src.policy.action_net.weight.detach().clone()
     assert w.abs().max() > 0, "the source run did not move off zero; the test would prove nothing"
     cfg = load_train_config(ppo_trained / "config.yaml").to_dict()
@@ -576,25 +647,23 @@ def test_init_from_takes_weights_stats_and_steps(ppo_trained, tmp_path, capsys, 
     # n_timesteps = the source's steps: nothing left to learn, so the saved model is the initialised one
     assert train.main(["--config", str(cfg_file), "--out", str(out), "--no-progress"]) == 0, capsys.readouterr().err
     run = load_run(out)
-    assert torch.equal(run.model.policy.action_net.weight, w)
-    assert run.model.num_timesteps == src.num_timesteps
-    assert torch.allclose(run.model.policy.log_std.exp(), torch.full((3,), 0.3))  # exploration restarted
-    stats = "vecnormalize.pkl" if source == "folder" else "rl_model_vecnormalize_128_steps.pkl"
-    with open(ppo_trained / ("" if source == "folder" else "checkpoints") / stats, "rb") as f:
-        import pickle
-        expected = pickle.load(f).obs_rms
+    assert torch.equal(run.policy.action_net.weight, w)
+    assert run.num_timesteps == src.num_timesteps
+    assert torch.allclose(run.policy.log_std.exp(), torch.full((3,), 0.3))  # exploration restarted
+    expected = src.normalizer
     # carried over, not fresh: the reset observations of the new envs are added to the source's count
-    assert expected.count > 100 and run.obs_rms.count == pytest.approx(expected.count + 4)
-    np.testing.assert_allclose(run.obs_rms.mean, expected.mean, atol=0.2)
-    assert info_of(out)["init_from"] == str(path / "model.zip" if source == "folder" else path)
+    assert expected.count > 100 and run.normalizer.count == pytest.approx(expected.count + 4)
+    np.testing.assert_allclose(run.normalizer.mean, expected.mean, atol=0.2)
+    assert info_of(out)["init_from"] == str(src.files[0])
 
 
 @pytest.mark.parametrize("case,pattern", [
     ("missing", "no trained model"),
-    ("truncated", "not a complete SB3 model"),
+    ("truncated", "not a policy file"),
     ("no_normaliser", "no normaliser"),
-    ("other_architecture", "does not fit"),
-    ("other_observation", "do not fit this config's observations"),
+    ("other_architecture", "do not fit this config's policy"),
+    ("other_observation", "do not fit this config's policy"),
+    ("pickled_only", "--trust"),
 ])
 def test_init_from_errors(ppo_trained, tmp_path, capsys, case, pattern):
     path = tmp_path / "src"
@@ -603,10 +672,12 @@ def test_init_from_errors(ppo_trained, tmp_path, capsys, case, pattern):
     if case == "missing":
         path = tmp_path / "nowhere"
     elif case == "truncated":
-        data = (path / "model.zip").read_bytes()
-        (path / "model.zip").write_bytes(data[: len(data) // 2])
+        data = (path / "policy.npz").read_bytes()
+        (path / "policy.npz").write_bytes(data[: len(data) // 2])
     elif case == "no_normaliser":
-        (path / "vecnormalize.pkl").unlink()
+        (path / "normalizer.npz").unlink()
+    elif case == "pickled_only":
+        (path / "policy.npz").unlink()
     elif case == "other_architecture":
         cfg["policy_kwargs"] = {"net_arch": {"pi": [8], "vf": [16]}}
     else:
@@ -628,14 +699,14 @@ def test_fixed_std_holds_the_exploration_std(ppo_trained, tmp_path, capsys):
     cfg_file.write_text(yaml.safe_dump(cfg))
     out = tmp_path / "fixed"
     assert train.main(["--config", str(cfg_file), "--out", str(out), "--no-progress"]) == 0, capsys.readouterr().err
-    model = load_run(out).model
-    assert model.num_timesteps == 256
-    assert torch.equal(model.policy.log_std, torch.full((3,), np.log(0.2), dtype=torch.float32))
+    run = load_run(out)
+    assert run.num_timesteps == 256
+    assert torch.equal(run.policy.log_std, torch.full((3,), np.log(0.2), dtype=torch.float32))
     # the same run with the std learned moves it (so the check above can fail)
     cfg.update(fixed_std=False)
     cfg_file.write_text(yaml.safe_dump(cfg))
     assert train.main(["--config", str(cfg_file), "--out", str(tmp_path / "learned"), "--no-progress"]) == 0
-    assert not torch.equal(load_run(tmp_path / "learned").model.policy.log_std,
+    assert not torch.equal(load_run(tmp_path / "learned").policy.log_std,
                            torch.full((3,), np.log(0.2), dtype=torch.float32))
 
 
@@ -745,7 +816,7 @@ def test_resume_skips_the_imitation_stage(imitated, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(out, run)
     for p in (run / "checkpoints").glob("rl_model_*"):  # back to the checkpoint after the stage
-        if not p.name.endswith(("_800_steps.zip", "_800_steps.pkl")):
+        if "_800_steps." not in p.name:
             p.unlink()
     proc = run_script("baselines.train", "--config", str(run / "config.yaml"), "--out", str(run), "--resume",
                       "--no-progress", timeout=300)
@@ -778,3 +849,108 @@ def test_plot_learning_curves_with_imitation_rounds(imitated, tmp_path):
     png = tmp_path / "curves.png"
     assert plot_learning_curves.main(["--runs", f"imitated:{out}", "--out", str(png)]) == 0 and png.is_file()
     assert plot_learning_curves.imitation_rounds(tmp_path)[0].size == 0  # no train_info: no rounds
+
+
+# ============================================= run ids, whole files, a full disk (issue 18)
+def test_resume_continues_only_its_own_run(trained, tmp_path, capsys):
+    """A newer checkpoint of another run (copied in, or left by another run) is never resumed."""
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    other = tmp_path / "other"
+    shutil.copytree(trained, other)
+    # the other run, resumed under its own new id, to 400 steps: its checkpoint at 400 is of another run
+    cfg = yaml.safe_load((other / "config.yaml").read_text())
+    cfg["run_id"] = "another-run"
+    (other / "config.yaml").write_text(yaml.safe_dump(cfg))
+    for m in (other / "checkpoints").glob("rl_model_*_steps.json"):
+        m.write_text(m.read_text().replace(info_of(trained)["run_id"], "another-run"))
+    assert train.main(["--config", str(other / "config.yaml"), "--out", str(other), "--no-progress", "--resume",
+                       "--n-timesteps", "400"]) == 0
+    for p in (other / "checkpoints").glob("*_400_steps.*"):
+        shutil.copy(p, run / "checkpoints" / p.name)
+    capsys.readouterr()
+    assert train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
+                       "--n-timesteps", "450"]) == 0
+    err = capsys.readouterr().err
+    assert "skipping the checkpoint at 400 steps, it belongs to run another-run" in err
+    assert info_of(run)["resumed_from_steps"] == 300
+    # a checkpoint file changed after it was written is not resumed either
+    ck = run / "checkpoints" / "rl_model_300_steps.zip"
+    data = bytearray(ck.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    ck.write_bytes(bytes(data))
+    for p in [*(run / "checkpoints").glob("*_400_steps.*"), *(run / "checkpoints").glob("*_450_steps.*")]:
+        p.unlink()  # the resume above wrote its own checkpoint at 400
+    assert train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
+                       "--n-timesteps", "450"]) == 0
+    assert "rl_model_300_steps.zip has changed since" in capsys.readouterr().err
+    assert info_of(run)["resumed_from_steps"] == 200
+
+
+def test_resume_of_a_run_without_run_id_is_refused(trained, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    cfg["run_id"] = None
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg))
+    before = _snapshot(run)
+    assert train.main(["--config", str(run / "config.yaml"), "--out", str(run), "--no-progress", "--resume",
+                       "--n-timesteps", "400"]) == 2
+    assert "has no run_id" in capsys.readouterr().err and _snapshot(run) == before
+
+
+def test_force_changes_nothing_until_the_new_model_is_built(ppo_trained, tmp_path, capsys):
+    """--force with a config whose model cannot be built (init_from of another architecture) leaves the
+    old run whole; it used to delete it first."""
+    run = tmp_path / "run"
+    shutil.copytree(ppo_trained, run)
+    before = _snapshot(run)
+    cfg = load_train_config(ppo_trained / "config.yaml").to_dict()
+    cfg.update(init_from=str(ppo_trained), policy_kwargs={"net_arch": {"pi": [8], "vf": [16]}}, run_id=None)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    assert train.main(["--config", str(bad), "--out", str(run), "--no-progress", "--force"]) == 2
+    assert "do not fit" in capsys.readouterr().err
+    assert _snapshot(run) == before and load_run(run).num_timesteps == 128
+
+
+def test_threads_must_be_positive(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        train.main(["--config", str(tiny_config(tmp_path)), "--out", str(tmp_path / "run"), "--threads", "0"])
+    assert "--threads: expected an integer ≥ 1" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_full_disk_is_reported_and_the_run_resumes(tmp_path, capsys, monkeypatch):
+    """ENOSPC while a checkpoint is written: a clear error naming the newest whole checkpoint, no half-written
+    file, and the run resumes from that checkpoint once there is space."""
+    import errno
+
+    from baselines import policy_io
+
+    cfg = tiny_config(tmp_path, n_timesteps=300, eval_freq=0, checkpoint_freq=100)
+    out = tmp_path / "run"
+    real = policy_io.atomic_write
+    calls = {"n": 0}
+
+    def full_after_a_while(path, write):
+        calls["n"] += 1
+        if "_200_steps" in Path(path).name and Path(path).suffix == ".npz":
+            def partial(p):
+                Path(p).write_bytes(b"half a file")
+                raise OSError(errno.ENOSPC, "No space left on device", str(p))
+            return real(path, partial)
+        return real(path, write)
+
+    monkeypatch.setattr(policy_io, "atomic_write", full_after_a_while)
+    monkeypatch.setattr(train, "atomic_write", full_after_a_while)
+    monkeypatch.setattr(train, "save_policy", lambda path, *a: policy_io.save_policy(path, *a))
+    rc = train.main(["--config", str(cfg), "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "the disk is full (No space left on device" in err, err
+    assert "The newest complete checkpoint is rl_model_100_steps.zip" in err and "--resume" in err
+    assert not list(out.rglob(".tmp-*")) and not (out / "checkpoints" / "rl_model_200_steps.json").exists()
+    assert not (out / ".lock").exists()
+    monkeypatch.undo()
+    assert train.main(["--config", str(cfg), "--out", str(out), "--no-progress", "--resume"]) == 0
+    assert info_of(out)["resumed_from_steps"] == 100 and load_run(out).num_timesteps == 300

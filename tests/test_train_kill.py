@@ -6,6 +6,10 @@ plant, 1 s episodes, 16×16 networks) with a checkpoint every 100 steps; once th
 complete (SB3's CheckpointCallback writes the model, the replay buffer, then the normaliser, so the
 normaliser's file, once whole, marks a complete checkpoint) the process is killed with SIGKILL, then restarted
 with ``--resume``; two more tests fake a kill in the middle of the next save. About 30 s on two cores.
+
+A checkpoint's files are each written whole (a temporary name, then a rename), and its manifest
+(``rl_model_<N>_steps.json``: the run id, each file's size and SHA-256) comes last: a checkpoint without a
+whole manifest was cut short, and ``--resume`` skips it.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ def checkpoints(run: Path) -> dict[str, list[int]]:
     def steps(pattern: str) -> list[int]:
         return sorted(int(p.stem.split("_")[-2]) for p in (run / "checkpoints").glob(pattern))
     return {"model": steps("rl_model_[0-9]*_steps.zip"), "replay": steps("rl_model_replay_buffer_*_steps.pkl"),
-            "normaliser": steps("rl_model_vecnormalize_*_steps.pkl")}
+            "normaliser": steps("rl_model_vecnormalize_*_steps.pkl"), "manifest": steps("rl_model_[0-9]*_steps.json")}
 
 
 @pytest.fixture(scope="module")
@@ -64,12 +68,10 @@ def killed_run(tmp_path_factory) -> tuple[Path, Path]:
     out = tmp / "run"
     proc = subprocess.Popen(train_cmd(cfg, out), cwd=REPO, env=script_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    first = out / "checkpoints" / f"rl_model_vecnormalize_{CHECKPOINT_FREQ}_steps.pkl"
+    first = out / "checkpoints" / f"rl_model_{CHECKPOINT_FREQ}_steps.json"  # renamed into place: whole
     deadline = time.monotonic() + 90
     try:
-        # the file appears when it is opened, its bytes when it is closed (a few kB, buffered): wait for the
-        # whole pickle (it ends with the STOP opcode), or the kill can leave an empty normaliser
-        while not (first.is_file() and first.read_bytes()[-1:] == b"."):
+        while not first.is_file():
             assert proc.poll() is None, f"train.py exited early:\n{proc.communicate()[1][-3000:]}"
             assert time.monotonic() < deadline, "no checkpoint within 90 s"
             time.sleep(0.01)
@@ -90,15 +92,17 @@ def test_kill_leaves_the_checkpoint_and_nothing_else(killed_run):
         assert not (out / name).exists(), name
     ck = checkpoints(out)
     assert CHECKPOINT_FREQ in ck["model"]
-    # every model checkpoint is complete (the kill came between two saves, not during one)
-    assert ck["model"] == ck["replay"] == ck["normaliser"], ck
+    # every checkpoint with a manifest is complete; a kill during the next save leaves no manifest for it,
+    # and at most temporary files (renamed into place only once whole)
+    whole = ck["manifest"]
+    assert CHECKPOINT_FREQ in whole and set(whole) <= set(ck["model"]) & set(ck["replay"]) & set(ck["normaliser"])
 
 
 def test_resume_after_kill_continues_from_the_checkpoint(killed_run, tmp_path):
     cfg, killed = killed_run
     out = tmp_path / "run"
     shutil.copytree(killed, out)
-    latest = checkpoints(out)["model"][-1]
+    latest = checkpoints(out)["manifest"][-1]
     target = latest + 150  # not a multiple of the checkpoint interval: the final save is the run's own
     proc = subprocess.run(train_cmd(cfg, out, "--resume", "--n-timesteps", str(target)), cwd=REPO, env=script_env(),
                           capture_output=True, text=True, timeout=120)
@@ -108,18 +112,21 @@ def test_resume_after_kill_continues_from_the_checkpoint(killed_run, tmp_path):
     assert info["resumed_from_steps"] == latest, info
     assert info["env_steps"] == target and info["interrupted"] is False, info
     run = load_run(out)
-    assert run.model.num_timesteps == target
+    assert run.num_timesteps == target
     # the step counter went on from the checkpoint's: the next checkpoints are at its multiples
     assert checkpoints(out)["model"] == [k for k in range(CHECKPOINT_FREQ, target + 1, CHECKPOINT_FREQ)]
 
 
 def test_resume_skips_a_checkpoint_cut_short_by_the_kill(killed_run, tmp_path):
-    """A kill in the middle of a save leaves a truncated zip and no normaliser: --resume skips that checkpoint
+    """A kill in the middle of a save leaves a truncated zip and no manifest: --resume skips that checkpoint
     (with a note) and resumes from the newest complete one (it used to take the newest zip and exit 2)."""
     cfg, killed = killed_run
     out = tmp_path / "run"
     shutil.copytree(killed, out)
-    latest = checkpoints(out)["model"][-1]
+    latest = checkpoints(out)["manifest"][-1]
+    for p in (out / "checkpoints").glob("rl_model_*"):  # anything the kill cut short after it
+        if int(p.stem.split("_")[-2]) > latest:
+            p.unlink()
     # what a kill in the middle of the next save leaves: half a model zip, no replay buffer, no normaliser
     complete = (out / "checkpoints" / f"rl_model_{latest}_steps.zip").read_bytes()
     cut = out / "checkpoints" / f"rl_model_{latest + CHECKPOINT_FREQ}_steps.zip"
@@ -134,20 +141,26 @@ def test_resume_skips_a_checkpoint_cut_short_by_the_kill(killed_run, tmp_path):
 
 
 def test_resume_skips_a_checkpoint_with_a_truncated_normaliser(killed_run, tmp_path):
-    """A kill while the normaliser is written: the zip (and replay buffer) are whole, the normaliser is not."""
+    """A normaliser cut short after its manifest was written (a disk that lost the file's tail): the size and
+    SHA-256 in the manifest tell, and --resume skips the checkpoint."""
     cfg, killed = killed_run
     out = tmp_path / "run"
     shutil.copytree(killed, out)
     folder = out / "checkpoints"
-    latest = checkpoints(out)["model"][-1]
+    latest = checkpoints(out)["manifest"][-1]
+    for p in folder.glob("rl_model_*"):
+        if int(p.stem.split("_")[-2]) > latest:
+            p.unlink()
     nxt = latest + CHECKPOINT_FREQ
-    for kind in ("", "replay_buffer_"):
-        shutil.copy(folder / f"rl_model_{kind}{latest}_steps.{'zip' if not kind else 'pkl'}",
-                    folder / f"rl_model_{kind}{nxt}_steps.{'zip' if not kind else 'pkl'}")
+    for p in [*folder.glob(f"rl_model_{latest}_steps.*"), *folder.glob(f"rl_model_*_{latest}_steps.*")]:
+        shutil.copy(p, folder / p.name.replace(f"_{latest}_steps", f"_{nxt}_steps"))
+    manifest = folder / f"rl_model_{nxt}_steps.json"
+    manifest.write_text(manifest.read_text().replace(f"_{latest}_steps", f"_{nxt}_steps"))
     norm = (folder / f"rl_model_vecnormalize_{latest}_steps.pkl").read_bytes()
     (folder / f"rl_model_vecnormalize_{nxt}_steps.pkl").write_bytes(norm[:-1])
     proc = subprocess.run(train_cmd(cfg, out, "--resume", "--n-timesteps", str(latest + 50)), cwd=REPO,
                           env=script_env(), capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert f"skipping the checkpoint at {nxt} steps, cut short" in proc.stderr
+    assert (f"skipping the checkpoint at {nxt} steps, rl_model_vecnormalize_{nxt}_steps.pkl has changed since the "
+            "checkpoint was written") in proc.stderr
     assert json.loads((out / "train_info.json").read_text())["resumed_from_steps"] == latest
