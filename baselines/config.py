@@ -27,10 +27,13 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 
 from omni_gym.config import ConfigError, load_scenario, load_yaml
 
-__all__ = ["ALGOS", "TrainConfig", "load_train_config", "IMITATION_DEFAULTS", "PPOHyperparams", "SACHyperparams",
-           "TD3Hyperparams"]
+__all__ = ["ALGOS", "CONFIG_DIR", "TrainConfig", "load_train_config", "IMITATION_DEFAULTS", "PPOHyperparams",
+           "SACHyperparams", "TD3Hyperparams"]
 
 ALGOS = ("sac", "td3", "ppo")
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+"""The repository's ``configs/`` folder: the training recipes (the scripts run from a checkout)."""
 
 
 def _integral(v: Any) -> Any:
@@ -235,7 +238,7 @@ class TrainConfig(_Strict):
     """VecNormalize on observations (rewards left raw)."""
     env_kwargs: dict[str, Any] = {}
     scenario: str = "nominal"
-    """Mismatch scenario the training episodes are drawn from (a name in configs/scenarios, or a path)."""
+    """Mismatch scenario the training episodes are drawn from (a name in omni_gym/scenarios, or a path)."""
     residual: bool = True
     """Learn a residual on the baseline (True) or the whole action from scratch (False)."""
     wrapper_kwargs: dict[str, Any] = {}

@@ -120,7 +120,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--trust", action="store_true",
                    help="load policies that exist only in SB3's pickled format: unpickling runs any code the "
                         "files carry, so only for folders from a source you trust")
-    p.add_argument("--scenarios", nargs="+", default=["nominal"], help="scenario names (configs/scenarios)")
+    p.add_argument("--scenarios", nargs="+", default=["nominal"], help="scenario names (omni_gym/scenarios)")
     p.add_argument("--episodes", type=int, default=5, help="episodes per policy and scenario")
     p.add_argument("--seed", type=int, default=0, help="first evaluation seed offset")
     p.add_argument("--out", default="runs/eval", help="output folder")

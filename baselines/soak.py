@@ -55,7 +55,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--saturate-prob", type=float, default=0.1, help="probability of a bang-bang (±1) action")
     p.add_argument("--oversize-prob", type=float, default=0.01, help="probability of an action of ±1e6 (clipped)")
     p.add_argument("--scenarios", nargs="+", default=["nominal", "all"],
-                   help="mismatch scenarios (configs/scenarios) to run each env with")
+                   help="mismatch scenarios (omni_gym/scenarios) to run each env with")
     p.add_argument("--warmup", type=int, default=500, help="untimed steps per env before the first RSS reading")
     p.add_argument("--max-rss-growth-mb", type=float, default=20.0, help="fail at this RSS growth or more")
     args = p.parse_args(argv)

@@ -54,6 +54,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", default="runs/soak_runs", help="working folder (emptied first)")
     p.add_argument("--seed", type=int, default=0, help="seeds the choices and the kill times")
     p.add_argument("--eval-prob", type=float, default=0.25, help="probability per cycle of an evaluation")
+    p.add_argument("--steps", type=int, nargs=2, default=[300, 2000], metavar=("LOW", "HIGH"),
+                   help="env steps a cycle trains (a new run), or trains on by (a resume), drawn in hundreds")
     return p.parse_args(argv)
 
 
@@ -138,7 +140,7 @@ def check_folder(folder: Path, state: dict[str, Any], problems: list[str], cycle
         except Exception as err:  # noqa: BLE001
             problem(f"evaluations.npz does not load: {err}")
             return
-        if any(b <= a for a, b in zip(steps, steps[1:])):
+        if any(b <= a for a, b in zip(steps, steps[1:], strict=False)):
             problem(f"evaluations.npz steps do not increase: {steps}")
         if steps[: len(state["evaluations"])] != state["evaluations"]:
             problem(f"evaluations.npz lost history: had {state['evaluations']}, now {steps}")
@@ -171,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         algo = algo_of.get(folder, "sac") if mode == "resume" else ("sac" if rng.random() < 0.5 else "ppo")
         kill = str(rng.choice(["SIGKILL", "SIGINT", "none"], p=[0.45, 0.3, 0.25]))
         after = float(rng.uniform(3.0, 14.0))
-        n_steps = int(rng.integers(3, 9)) * 100 + (states[folder].get("steps", 0) if mode == "resume" else 0)
+        n_steps = int(rng.integers(args.steps[0] // 100, args.steps[1] // 100 + 1)) * 100 \
+            + (states[folder].get("steps", 0) if mode == "resume" else 0)
         cmd = [py, "-m", "baselines.train", "--config", str(configs[algo]), "--out", str(folder), "--no-progress",
                "--n-timesteps", str(n_steps), "--resume" if mode == "resume" else "--force"]
         states[folder]["replaced"] = mode == "new"

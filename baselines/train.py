@@ -2,11 +2,14 @@
 
     python -m baselines.train --config configs/base_residual_sac.yaml [--out DIR] [--resume]
 
-Reads top to bottom: arguments, config, seeding, the env stack, the algorithm with its residual
-initialisation, callbacks, learning, saving. The output folder holds ``model.zip``,
-``vecnormalize.pkl``, ``config.yaml`` (the resolved config), ``train_info.json`` (command, wall time,
-env steps), ``checkpoints/``, ``eval/`` (periodic evaluation on a separate env) and ``tb/``
-(TensorBoard).
+Reads top to bottom: arguments, config, the run's id, seeding, the env stack, the algorithm with its
+residual initialisation, then (the model built) the run's files, callbacks, learning, saving. The
+output folder holds ``policy.npz`` and ``normalizer.npz`` (the policy in the safe format of
+:mod:`baselines.policy_io`, what evaluation loads), ``model.zip`` and ``vecnormalize.pkl`` (SB3's own,
+pickled), ``config.yaml`` (the resolved config, with the run's ``run_id``), ``train_info.json`` (command,
+run id, wall time, env steps; written last), ``checkpoints/`` (each with a manifest), ``eval/`` (periodic
+evaluation on a separate env) and ``tb/`` (TensorBoard). Every file is written whole (a temporary name,
+then a rename), and nothing in the folder changes before the model is built or loaded.
 
 Residual-learning practice built in: the actor's output layer starts at zero, so the first policy is
 exactly the baseline; exploration starts small (``initial_std``); there is no phase of uniformly random

@@ -3,7 +3,7 @@
 # is a setpoint it aims at the reference 0.5 s ahead (anticipate: true, from reference_preview), and its
 # position error is clamped at 1 m instead of 0.3 m. The imitation stage (baselines/imitation.py) fits
 # the residual to it by DAgger (4 rounds of 96,000 env steps) and fits the critic to the returns.
-# Scenario `randomized` (configs/scenarios/randomized.yaml) draws every mismatch from a range down to
+# Scenario `randomized` (omni_gym/scenarios/randomized.yaml) draws every mismatch from a range down to
 # the nominal value, so the fit sees the arm with and without payload; under `all` (a 0.3-1 kg payload
 # in every episode) it had kept only a quarter to a third of the expert's gain without one.
 # n_timesteps equals the imitation stage's 384,000 steps, so the run ends there: that is the shipped

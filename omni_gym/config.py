@@ -1,7 +1,8 @@
 """YAML configuration: mismatch scenarios, validated eagerly.
 
-Scenarios live in ``configs/scenarios/<name>.yaml`` and hold mismatch arguments only (see
-:mod:`omni_gym.envs.mismatch`). Unknown keys, wrong types, a key given twice and missing files raise
+The shipped scenarios are package data, ``omni_gym/scenarios/<name>.yaml``; both envs take one by name or
+path (``scenario=``). A scenario file holds mismatch arguments only (see :mod:`omni_gym.envs.mismatch`).
+Unknown keys, wrong types, a key given twice and missing files raise
 :class:`ConfigError`, which names the file and the key. (Training configs are the training scripts'
 business: ``baselines.config``.)
 """
@@ -16,10 +17,10 @@ import yaml
 
 from omni_gym.envs.mismatch import MISMATCH_KEYS, Mismatch
 
-__all__ = ["ConfigError", "CONFIG_DIR", "load_yaml", "load_scenario", "scenario_names"]
+__all__ = ["ConfigError", "SCENARIO_DIR", "load_yaml", "load_scenario", "scenario_names"]
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-"""The repository's ``configs/`` folder (scripts are run from a checkout)."""
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+"""The shipped scenarios (package data)."""
 
 
 class ConfigError(ValueError):
@@ -84,13 +85,14 @@ def _check_keys(mapping: dict[Any, Any], path: Path, where: str) -> None:
         raise ConfigError(f"{path}: keys at {where} must be strings; got {bad[0]!r} ({type(bad[0]).__name__})")
 
 
-def scenario_names(config_dir: Path = CONFIG_DIR) -> list[str]:
-    """Names of the scenario files in configs/scenarios."""
-    return sorted(p.stem for p in (config_dir / "scenarios").glob("*.yaml"))
+def scenario_names(scenario_dir: Path = SCENARIO_DIR) -> list[str]:
+    """Names of the shipped scenarios."""
+    return sorted(p.stem for p in scenario_dir.glob("*.yaml"))
 
 
-def load_scenario(name_or_path: str | Path, env_id: str, config_dir: Path = CONFIG_DIR) -> dict[str, Any]:
-    """Env keyword arguments of a scenario for ``env_id``: a name in ``configs/scenarios`` or a path.
+def load_scenario(name_or_path: str | Path, env_id: str, scenario_dir: Path = SCENARIO_DIR) -> dict[str, Any]:
+    """Env keyword arguments of a scenario for ``env_id``: a shipped name (:func:`scenario_names`) or a path
+    to a YAML file.
 
     A scenario file holds mismatch arguments, an optional ``description`` and an optional
     ``overrides`` mapping from env id to arguments that replace the common ones for that env.
@@ -101,9 +103,10 @@ def load_scenario(name_or_path: str | Path, env_id: str, config_dir: Path = CONF
         raise ConfigError(f"unknown env_id {env_id!r}; valid: {', '.join(omni_gym.ENV_IDS)}")
     p = Path(name_or_path)
     if p.suffix not in (".yaml", ".yml"):
-        p = config_dir / "scenarios" / f"{name_or_path}.yaml"
+        p = scenario_dir / f"{name_or_path}.yaml"
         if not p.is_file():
-            raise ConfigError(f"unknown scenario {str(name_or_path)!r}; known: {', '.join(scenario_names(config_dir))}")
+            known = ", ".join(scenario_names(scenario_dir))
+            raise ConfigError(f"unknown scenario {str(name_or_path)!r}; known: {known} (or a path to a .yaml file)")
     data = load_yaml(p)
     unknown = sorted(set(data) - set(MISMATCH_KEYS) - {"description", "overrides"})
     if unknown:

@@ -40,9 +40,8 @@ Where the paper cannot be followed literally, the code does the following instea
 
 J_b⁺ (eq. 34) is the Moore–Penrose pseudo-inverse, the minimum-norm wheel torques for a wrench. The
 null space of the youBot's J_b is (1, 1, −1, −1) in the order FL, FR, RL, RR: front wheels forward,
-rear wheels backward, squeezing against each other. (``shared/facts/mecanum-in-mujoco.md`` and the
-issue write (1, −1, −1, 1); with the J_b stated in the same facts file that vector gives Fy = −4/r,
-so it is a typo there. The tests check (1, 1, −1, −1).)
+rear wheels backward, squeezing against each other. (Some write (1, −1, −1, 1); with this J_b that vector
+gives Fy = −4/r, so it is not in the null space. The tests check (1, 1, −1, −1).)
 """
 
 from __future__ import annotations

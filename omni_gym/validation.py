@@ -18,8 +18,8 @@ anyone at a prompt share one implementation and one set of limits:
 - :func:`criteria` and :func:`validate_all`: the pass/fail limits of the validation issue.
 
 Frames: body x forward, y left, z up; wrench F = (Fx, Fy, Mz) in N, N, N·m; accelerations
-(ax, ay, α) in m/s², m/s², rad/s², all in the base frame. The figures these limits were set against
-are in ``shared/facts/mecanum-in-mujoco.md``.
+(ax, ay, α) in m/s², m/s², rad/s², all in the base frame. The limits were set against what stiff roller
+contacts deliver in MuJoCo (96–99 % of the commanded acceleration).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""YAML configuration: scenarios (configs/scenarios) and training runs (configs/*.yaml).
+"""YAML configuration: scenarios (omni_gym/scenarios) and training runs (configs/*.yaml).
 
 Every shipped file must load and validate, and every kind of mistake must raise ConfigError naming
 the file and the key. Runs in about a second.
@@ -15,15 +15,15 @@ import pytest
 import yaml
 
 import omni_gym
-from baselines.config import TrainConfig, load_train_config
-from omni_gym.config import CONFIG_DIR, ConfigError, load_scenario, load_yaml, scenario_names
+from baselines.config import CONFIG_DIR, TrainConfig, load_train_config
+from omni_gym.config import SCENARIO_DIR, ConfigError, load_scenario, load_yaml, scenario_names
 from omni_gym.envs.mismatch import MISMATCH_KEYS, Mismatch, Range
 
 pytestmark = pytest.mark.filterwarnings("error")
 
 BASE_ID = "omni_gym/YoubotBaseTracking-v0"
 WB_ID = "omni_gym/YoubotWholeBodyTracking-v0"
-SCENARIO_FILES = sorted((CONFIG_DIR / "scenarios").glob("*.yaml"))
+SCENARIO_FILES = sorted(SCENARIO_DIR.glob("*.yaml"))
 TRAIN_FILES = sorted(CONFIG_DIR.glob("*.yaml"))
 
 
@@ -471,3 +471,27 @@ def test_duplicate_yaml_keys_are_refused(tmp_path):
     # scenario files too
     with pytest.raises(ConfigError, match="given twice"):
         load_scenario(write(tmp_path, "s.yaml", "floor_friction: 0.5\nfloor_friction: 0.7\n"), BASE_ID)
+
+
+# ------------------------------------------------------------------ scenario= in the envs (issue 19)
+@pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
+def test_envs_take_a_scenario_by_name_or_path(env_id, tmp_path):
+    by_name = gym.make(env_id, wheel_model="ideal", scenario="all")
+    by_kwargs = gym.make(env_id, wheel_model="ideal", **load_scenario("all", env_id))
+    by_path = gym.make(env_id, wheel_model="ideal", scenario=SCENARIO_DIR / "all.yaml")
+    obs = [e.reset(seed=3)[0] for e in (by_name, by_kwargs, by_path)]
+    np.testing.assert_array_equal(obs[0], obs[1])
+    np.testing.assert_array_equal(obs[0], obs[2])
+    assert by_name.unwrapped.mismatch == by_kwargs.unwrapped.mismatch
+    venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", wheel_model="ideal",
+                        scenario="all")
+    np.testing.assert_array_equal(venv.reset(seed=3)[0][0], obs[0])
+    venv.close()
+    with pytest.raises(ValueError, match=r"unknown scenario 'paylod'; known: .*payload"):
+        gym.make(env_id, scenario="paylod")
+    with pytest.raises(ValueError, match=r"\['action_delay'\] are set by scenario 'all' too"):
+        gym.make(env_id, scenario="all", action_delay=0)
+    with pytest.raises(TypeError, match="scenario must be a scenario name or a path"):
+        gym.make(env_id, scenario=3)
+    with pytest.raises(ValueError, match="not found"):
+        gym.make(env_id, scenario=tmp_path / "missing.yaml")

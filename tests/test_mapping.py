@@ -1,7 +1,7 @@
 """Unit tests of omni_gym.mapping (the paper's §2 force-mapping operator), against closed forms.
 
-Closed forms for the youBot are the ones in shared/facts/mecanum-in-mujoco.md; the others are
-derived in the test bodies from first principles (geometry, power balance, constrained dynamics).
+Closed forms for the youBot (the standard mecanum J_b with l = a + b); the others are derived in the test
+bodies from first principles (geometry, power balance, constrained dynamics).
 """
 
 from __future__ import annotations

@@ -578,3 +578,29 @@ def test_physics_dt_range_ends_are_accepted(physics_dt):
     env = env_class(BASE_ID)(wheel_model="ideal", physics_dt=physics_dt)
     assert env.model.opt.timestep == physics_dt
     run_episode_start(env, steps=2)
+
+
+@env_ids
+@pytest.mark.parametrize("wheel_model", ["ideal", "rollers"])
+def test_driving_far_is_the_edge_of_the_world_not_a_divergence(env_id, wheel_model):
+    """A healthy robot far from the origin was flagged diverged once its world-frame observation passed
+    OBS_BOUND (10 km), with the divergence penalty. Now the episode is truncated once the base leaves
+    ±WORLD_HALF_WIDTH: no penalty, and the observation stays in the observation space."""
+    import mujoco
+
+    from omni_gym.envs.core import WORLD_HALF_WIDTH
+
+    env = gym.make(env_id, wheel_model=wheel_model, episode_duration=float("inf"))
+    env.reset(seed=0)
+    u = env.unwrapped
+    zero = np.zeros(env.action_space.shape, np.float32)
+    d = u.data
+    d.qpos[u.plant.base_qpos] = WORLD_HALF_WIDTH - 1.0  # near the edge: an ordinary step
+    mujoco.mj_forward(u.model, d)
+    obs, reward, terminated, truncated, info = env.step(zero)
+    assert not (terminated or truncated or info["diverged"])
+    d.qpos[u.plant.base_qpos] = WORLD_HALF_WIDTH + 1.0
+    mujoco.mj_forward(u.model, d)
+    obs, reward, terminated, truncated, info = env.step(zero)
+    assert truncated and not terminated and not info["diverged"] and info["reward_divergence"] == 0.0
+    assert env.observation_space.contains(obs) and np.isfinite(reward)

@@ -178,7 +178,7 @@ def test_shipped_zoo_files(name):
         if algo == "ppo":
             assert policy_kwargs.pop("log_std_init") == pytest.approx(math.log(cfg.initial_std), abs=1e-4)
         assert policy_kwargs == {}
-        # the training scenario written out: it must stay what configs/scenarios says
+        # the training scenario written out: it must stay what omni_gym/scenarios says
         assert entry["env_kwargs"] == _as_lists({**cfg.env_kwargs, **load_scenario(cfg.scenario, env_id)})
         if cfg.residual:
             assert entry["env_wrapper"] == [{"omni_gym.wrappers.ResidualWrapper": cfg.wrapper_kwargs}]

@@ -28,7 +28,7 @@ omni_gym/YoubotBaseTracking-v0:
     orientation_weight: 20.0
     effort_weight: 0.01
     tracking_reward_start: 2.0
-    # scenario "all" (configs/scenarios/all.yaml)
+    # scenario "all" (omni_gym/scenarios/all.yaml)
     payload_mass: [5.0, 15.0]
     payload_location: base
     payload_offset: [0.10, 0.05, 0.0]

@@ -80,8 +80,10 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     reward_divergence = −``divergence_penalty`` on the step where the simulation diverged, else 0.
 
     ## Episode end
-    Truncated after ``episode_duration`` seconds of simulated time. Terminated only if the physics
-    diverges (``info["diverged"]``); the last finite observation is returned then.
+    Truncated after ``episode_duration`` seconds of simulated time, or when the base leaves the square
+    of ±5 km around the origin (``WORLD_HALF_WIDTH``: the edge of the world, where a world-frame
+    observation would lose its precision). Terminated only if the physics diverges
+    (``info["diverged"]``); the last finite observation is returned then.
 
     With ``obs_noise_std`` or ``encoder_counts`` the pose, velocity and wheel entries (and the errors
     built on them) are what the robot measures; rewards and ``info`` keep the true state.
@@ -111,9 +113,11 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | reset_noise_scale | 0.01 | half-width of the uniform noise on the initial x, y (m) and ψ (rad), 0 to 1 |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, floor_friction, wheel_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
+    | scenario | None | mismatch arguments of a shipped scenario (``omni_gym.config.scenario_names()``) or a file |
 
     ## Version history
-    - v0: initial release (omni_gym 0.1.0).
+    - v0: initial release (omni_gym 0.1.0). Since then: the ``scenario`` argument, and an episode is
+      truncated when the base leaves ±5 km (it was flagged diverged past 10 km); nothing else changed.
     """
 
     core_class: type[YoubotCore]  # BaseTrackingCore, set below
@@ -162,6 +166,8 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
 class BaseTrackingCore(YoubotCore):
     """The vehicle task over N robots: the §6 reference, the pose errors, the 28-entry observation
     (:class:`YoubotBaseTrackingEnv`'s docstring) and its reward terms."""
+
+    env_id = "omni_gym/YoubotBaseTracking-v0"
 
     def __init__(self, n: int = 1, *, tracking_end: float = 25.0, origin_tolerance: float = 0.005,
                  arm_q: tuple[float, ...] | None = None, params: YoubotParams = DEFAULT_PARAMS,

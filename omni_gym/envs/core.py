@@ -20,7 +20,8 @@ delay) and the task (:class:`BaseTrackingCore`, :class:`WholeBodyCore` in the en
 errors, observation layout, reward terms) make the observation, reward and info. Per-episode model
 mismatch (payload, floor and gearbox friction) lives in per-simulation model fields, motor strengths
 in arrays. A simulation whose step raised a bad-state warning, or whose observation left ±OBS_BOUND,
-diverged: its episode terminates with the last finite observation and info.
+diverged: its episode terminates with the last finite observation and info. A healthy simulation whose
+base leaves the square of ±WORLD_HALF_WIDTH is truncated (the edge of the world, not a divergence).
 
 Each row draws its start pose, scenario and observation noise from its own generator (``rngs[i]``),
 so that row i of a batch seeded s + i sees what a single env seeded s + i sees.
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import os
 from typing import Any
 
 import numpy as np
@@ -43,14 +45,20 @@ from omni_gym.plant import YoubotPlant, payload_inertia
 from omni_gym.robot.mjcf import WHEEL_MODELS
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["ACTION_MODES", "MAX_FRAME_SKIP", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE", "YoubotCore",
-           "reward_weights"]
+__all__ = ["ACTION_MODES", "MAX_FRAME_SKIP", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE",
+           "WORLD_HALF_WIDTH", "YoubotCore", "reward_weights"]
 
 ACTION_MODES = ("wrench", "wheel_torque")
 
 OBS_BOUND = 1.0e4
 """Every observation entry lies in [−OBS_BOUND, OBS_BOUND] (SI units); beyond it the state counts as
 diverged. Finite bounds keep Gymnasium's and SB3's checkers quiet; real values are far inside."""
+
+WORLD_HALF_WIDTH = 5.0e3
+"""The base stays within ±WORLD_HALF_WIDTH (m) of the origin in x and y: an episode whose base leaves that
+square is truncated there (a healthy robot that drives far is not a divergence), so that the world-frame
+entries of the observation and the errors built on them stay well inside ±OBS_BOUND. At the youBot's
+top speed (about 0.8 m/s) that is over 1.7 hours of driving in a straight line."""
 
 PHYSICS_DT_RANGE = (1.0e-5, 0.01)
 """Accepted ``physics_dt`` (s); the default is 0.002 s. Up to 0.01 s the baseline tracks the vehicle's path
@@ -101,13 +109,26 @@ class YoubotCore(abc.ABC):
     """Names of the task's ``reward_*`` terms (zeroed when the simulation diverges)."""
     kinematics = False
     """Whether the task reads site poses and body velocities of the new state after each step."""
+    env_id: str
+    """The registered id of the task's envs (a scenario's per-env overrides are looked up by it)."""
 
     def __init__(self, n: int = 1, *, backend: str = "batch", nthread: int = 1, max_episode_steps: int | None = None,
                  arm: str, wheel_model: str = "rollers", action_mode: str = "wrench", frame_skip: int = 5,
                  physics_dt: float = 0.002, episode_duration: float = 30.0, reset_noise_scale: float = 0.01,
                  divergence_penalty: float = 100.0, params: YoubotParams = DEFAULT_PARAMS,
                  position_weight: float = 1.0, orientation_weight: float = 0.5, effort_weight: float = 0.01,
-                 tracking_reward_start: float = 0.0, **mismatch: Any) -> None:
+                 tracking_reward_start: float = 0.0, scenario: str | os.PathLike | None = None,
+                 **mismatch: Any) -> None:
+        if scenario is not None:  # a shipped scenario by name, or a YAML file: its mismatch arguments
+            from omni_gym.config import load_scenario
+
+            if not isinstance(scenario, (str, os.PathLike)):
+                raise TypeError(f"scenario must be a scenario name or a path to a YAML file, got {scenario!r}")
+            named = load_scenario(scenario, self.env_id)
+            clash = sorted(set(named) & set(mismatch))
+            if clash:
+                raise ValueError(f"{clash} are set by scenario {str(scenario)!r} too; give each in one place")
+            mismatch = {**named, **mismatch}
         if wheel_model not in WHEEL_MODELS:
             raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
         if action_mode not in ACTION_MODES:
@@ -364,6 +385,9 @@ class YoubotCore(abc.ABC):
         terminated = np.zeros(n, dtype=bool)
         rewards_seen, info_seen = self._step_info(seen, applied if everyone else
                                                   {k: v[seen] for k, v in applied.items()})
+        far = np.abs(info_seen["base_pose"][:, :2]).max(axis=1) > WORLD_HALF_WIDTH  # the edge of the world
+        if far.any():
+            truncated[seen[far]] = True
         if everyone and in_bound.all():  # the usual step: every row stepped and observed
             self.last_obs[:] = obs
             self._remember(info_seen, seen)

@@ -161,8 +161,9 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     and −``divergence_penalty`` on the step where the simulation diverged.
 
     ## Episode end
-    Truncated after ``episode_duration`` s (3000 steps by default: 15 s setpoint, 15 s tracking).
-    Terminated only if the physics diverges (``info["diverged"]``).
+    Truncated after ``episode_duration`` s (3000 steps by default: 15 s setpoint, 15 s tracking), or when
+    the base leaves the square of ±5 km around the origin (``WORLD_HALF_WIDTH``). Terminated only if the
+    physics diverges (``info["diverged"]``).
 
     ## Info
     As YoubotBaseTracking-v0, plus ``ee_position``, ``ee_quat``, ``arm_torques``; ``reference`` is
@@ -189,10 +190,12 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | reference_preview | 0.0 | s, 0 to 10: append the pose errors against the reference that far ahead (0: off) |
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, payload_location, floor_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
+    | scenario | None | mismatch arguments of a shipped scenario (``omni_gym.config.scenario_names()``) or a file |
 
     ## Version history
     - v0: initial release (omni_gym 0.1.0). Since then: the ``include_base_frame_errors`` and
-      ``reference_preview`` kwargs (default off, which leaves the observation as it was).
+      ``reference_preview`` kwargs (default off, which leaves the observation as it was); the ``scenario``
+      argument; an episode is truncated when the base leaves ±5 km (it was flagged diverged past 10 km).
     """
 
     core_class: type[YoubotCore]  # WholeBodyCore, set below
@@ -245,6 +248,8 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
 class WholeBodyCore(YoubotCore):
     """The whole-body task over N robots: the §5 reference of the end effector, its pose errors, the
     observation (:class:`YoubotWholeBodyTrackingEnv`'s docstring) and its reward terms."""
+
+    env_id = "omni_gym/YoubotWholeBodyTracking-v0"
 
     kinematics = True  # site poses and body velocities of the new state after each step
 

@@ -8,7 +8,7 @@ Two wheel models (``wheel_model``):
 ``"rollers"``
     The base on a free joint; each mecanum wheel is a hinge carrying ``n_rollers`` passive ellipsoid
     rollers on frictionless hinges. Only rollers touch the floor, so the base moves through roller–floor
-    contact alone. Contact settings from ``shared/facts/mecanum-in-mujoco.md``.
+    contact alone. Contact settings as measured to deliver the commanded force (``omni_gym/robot/params.py``, [F]).
 ``"ideal"``
     The paper's model: the base on planar joints (slide x, slide y, hinge yaw) at base_link, with three
     site actuators that apply the body wrench (Fx, Fy, Mz) in the base frame. The wheels are rigid

@@ -1,12 +1,13 @@
 """The youBot parameter set: every number the MJCF model and the controllers use, in one place.
 
-Sources (see ``shared/facts/youbot.md``):
+Sources:
 
 - [D] mas-group/youbot_description ``urdf/`` (base, arm and limits xacro files)
 - [K] youbot/youbot_driver ``config/youbot-base.cfg``, ``youbot-manipulator.cfg``
 - [R] uzh-rpg/rpg_youbot_torque_control ``youbot_arm_model``
 - [P] the paper, Obregon-Flores & Morales-Díaz, §6
-- [F] ``shared/facts/mecanum-in-mujoco.md`` (contact settings measured in MuJoCo 4.0.1)
+- [F] contact settings measured in MuJoCo 4.0.1 for this model: the force the rollers deliver against the
+  commanded one (``tests/test_model.py``, ``baselines.validate_mapping``)
 - [A] an assumption made here, where no published number exists
 
 Units are SI throughout. Base frame: x forward, y left, z up, origin at ``base_link``. Wheel order
