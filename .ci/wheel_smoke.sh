@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Build omni_gym's wheel, install it in a fresh virtual environment (no checkout on the path), and use it
-# from a folder outside the checkout: the envs by id, a shipped scenario by name, the baseline controller,
-# the native vector env; and `import omni_gym` must not pull in torch or stable-baselines3.
+# Build omni_gym's wheel, install it with the train extra in a fresh virtual environment (no checkout on the
+# path), and use it from a folder outside the checkout: the envs by id, a shipped scenario by name, the
+# baseline controller, the native vector env, a shipped policy (omni_gym.pretrained); and `import omni_gym`
+# must not pull in torch or stable-baselines3.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 repo=$(pwd)
@@ -9,7 +10,10 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 .venv/bin/python -m pip wheel --quiet --no-deps --no-build-isolation -w "$work/dist" .
 ${PYTHON:-python3} -m venv "$work/venv"
-"$work/venv/bin/python" -m pip install --quiet "$work"/dist/omni_gym-*.whl
+# torch==2.13.0 is a local CPU wheel on the project machines; elsewhere the extra takes PyPI's torch
+"$work/venv/bin/python" -m pip install --quiet torch==2.13.0 2>/dev/null || true
+whl=$(ls "$work"/dist/omni_gym-*.whl)
+"$work/venv/bin/python" -m pip install --quiet "$whl[train]"
 cd "$work"
 MUJOCO_GL=${MUJOCO_GL:-egl} "$work/venv/bin/python" - "$repo" <<'PY'
 import sys
@@ -39,5 +43,15 @@ for env_id in omni_gym.ENV_IDS:
     venv.close()
 heavy = sorted({"torch", "stable_baselines3", "pydantic"} & set(sys.modules))
 assert not heavy, f"import omni_gym pulled in {heavy}"
+import omni_gym.pretrained
+
+for env_id in omni_gym.ENV_IDS:
+    shipped = omni_gym.pretrained.load(env_id)
+    assert repo not in shipped.folder.parents, shipped.folder
+    env = shipped.make_env(scenario="all")
+    obs, info = env.reset(seed=0)
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(shipped.predict(obs))
+    assert np.isfinite(obs).all() and not info["diverged"], env_id
 print(f"wheel smoke test passed: omni_gym {omni_gym.__version__} from {where.parent}")
 PY

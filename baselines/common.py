@@ -14,7 +14,8 @@ import numpy as np
 
 import omni_gym
 from baselines.config import TrainConfig, load_train_config
-from baselines.policy_io import (
+from omni_gym.config import ConfigError, load_scenario
+from omni_gym.policy_files import (
     Normalizer,
     atomic_write,
     build_policy,
@@ -22,7 +23,7 @@ from baselines.policy_io import (
     load_policy_arrays,
     load_weights,
 )
-from omni_gym.config import ConfigError, load_scenario
+from omni_gym.pretrained import FOLDER, shipped
 from omni_gym.wrappers import ResidualWrapper
 
 TRAIN_SEED_LIMIT = 1_000_000
@@ -141,7 +142,7 @@ def load_run(path: str | Path, trust: bool = False) -> TrainedRun:
     """Load a trained policy (:func:`run_files`: a run folder, a checkpoint in its ``checkpoints/`` with the
     normaliser saved with it, or a model zip) with the run's ``config.yaml``.
 
-    The safe format (``policy.npz``, ``normalizer.npz``; :mod:`baselines.policy_io`) is read where it is
+    The safe format (``policy.npz``, ``normalizer.npz``; :mod:`omni_gym.policy_files`) is read where it is
     there, and nothing in the folder can run code. A policy that has only SB3's pickled files (a run of an
     older omni_gym, or another tool's) loads only with ``trust=True``: unpickling runs whatever code the
     files carry. Raises :class:`UntrustedPolicy` for that, and ConfigError naming the problem for a
@@ -162,7 +163,7 @@ def load_run(path: str | Path, trust: bool = False) -> TrainedRun:
         if header.get("algo") != cfg.algo:
             raise ConfigError(f"{f.policy}: a {str(header.get('algo')).upper()} policy, but "
                               f"{f.folder / 'config.yaml'} says algo: {cfg.algo}")
-        policy = build_policy(cfg, obs_space, act_space)
+        policy = build_policy(cfg.algo, cfg.policy_kwargs, cfg.hyperparams, obs_space, act_space)
         load_weights(policy, arrays, f.policy, what)
         steps, files = int(header.get("num_timesteps", 0)), [f.policy]
         normalizer = None
@@ -216,35 +217,17 @@ def _load_pickled(cfg: TrainConfig, f: RunFiles, obs_space: Any) -> tuple[Any, N
     return model.policy, normalizer, int(model.num_timesteps)
 
 
-PRETRAINED = Path(__file__).resolve().parent / "pretrained"
-"""The shipped policies' folder; its README names the shipped policy of each env (:func:`shipped_policies`)."""
+PRETRAINED = FOLDER
+"""The shipped policies' folder (package data: ``omni_gym/pretrained``)."""
 
 
-def shipped_policies(readme: Path = PRETRAINED / "README.md") -> dict[str, Path]:
-    """The shipped policy of each env, from the lines ``shipped: <env id>: baselines/pretrained/<folder>``
-    of ``baselines/pretrained/README.md``. Raises ConfigError naming the line for an unknown env id, a
-    second line for one env or a folder that is not there."""
-    if not readme.is_file():
-        raise ConfigError(f"no {readme}: it names the shipped policies")
-    out: dict[str, Path] = {}
-    for n, line in enumerate(readme.read_text().splitlines(), 1):
-        m = re.fullmatch(r"\s*shipped:\s*(\S+):\s*(\S+)\s*", line.strip("`"))
-        if not m:
-            continue
-        env_id, rel = m.groups()
-        if env_id not in omni_gym.ENV_IDS:
-            raise ConfigError(f"{readme}:{n}: unknown env id {env_id!r}; valid: {', '.join(omni_gym.ENV_IDS)}")
-        if env_id in out:
-            raise ConfigError(f"{readme}:{n}: a second shipped policy for {env_id}")
-        folder = readme.parent.parent.parent / rel
-        if not (folder / "policy.npz").is_file():
-            raise ConfigError(f"{readme}:{n}: no policy.npz in {rel}")
-        out[env_id] = folder
-    return out
+def shipped_policies(readme: Path = FOLDER / "README.md") -> dict[str, Path]:
+    """The shipped policy folder of each env (:func:`omni_gym.pretrained.shipped`)."""
+    return shipped(readme)
 
 
 def write_json(path: Path, data: Any) -> None:
-    """``data`` as JSON, written whole or not at all (:func:`baselines.policy_io.atomic_write`)."""
+    """``data`` as JSON, written whole or not at all (:func:`omni_gym.policy_files.atomic_write`)."""
     text = json.dumps(data, indent=2, default=_jsonable)
     atomic_write(Path(path), lambda p: p.write_text(text))
 

@@ -135,12 +135,9 @@ class TD3Hyperparams(_OffPolicyHyperparams):
 HYPERPARAMS: dict[str, type[_Strict]] = {"ppo": PPOHyperparams, "sac": SACHyperparams, "td3": TD3Hyperparams}
 
 # -------------------------------------------------------------------------------- the policy
-ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "silu": "SiLU",
-               "gelu": "GELU"}
-"""``policy_kwargs.activation_fn`` by name (the torch.nn class it stands for)."""
-
 Layers = list[Size]
 Activation = Literal["tanh", "relu", "elu", "leaky_relu", "silu", "gelu"]
+"""``activation_fn`` by name (``omni_gym.policy_files.ACTIVATIONS``)."""
 
 
 class _ActorCriticArch(_Strict):
@@ -344,12 +341,9 @@ class TrainConfig(_Strict):
 
     def sb3_policy_kwargs(self) -> dict[str, Any]:
         """``policy_kwargs`` as SB3 takes them (``activation_fn`` by name becomes the torch.nn class)."""
-        import torch
+        from omni_gym.policy_files import sb3_policy_kwargs
 
-        kw = dict(self.policy_kwargs)
-        if kw.get("activation_fn") is not None:
-            kw["activation_fn"] = getattr(torch.nn, ACTIVATIONS[kw["activation_fn"]])
-        return kw
+        return sb3_policy_kwargs(self.policy_kwargs)
 
     def to_dict(self) -> dict[str, Any]:
         """The config as a plain dict (what config.yaml holds)."""

@@ -4,7 +4,7 @@
 
 1. A short rollout of each environment under the baseline, printed step by step, and one picture
    (``rollout.png``: a rendered frame of each env beside its path against the reference).
-2. For each environment, its shipped policy (the ``shipped:`` lines of ``baselines/pretrained/README.md``)
+2. For each environment, its shipped policy (the ``shipped:`` lines of ``omni_gym/pretrained/README.md``)
    against the baseline with ``baselines.evaluate`` over the default scenarios:
    ``<out>/<env>/results.md`` (table, with the RMS error per phase), ``results.json``, plots.
 3. A short robustness sweep of each (``baselines.robustness``, ``--preset --points 2``: every factor at
@@ -24,6 +24,7 @@ import numpy as np
 import omni_gym
 from baselines import evaluate, robustness
 from baselines.common import shipped_policies
+from omni_gym.rollout import run_episode
 
 DEFAULT_SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
 SKIP = {"omni_gym/YoubotBaseTracking-v0": 2.0, "omni_gym/YoubotWholeBodyTracking-v0": 10.0}
@@ -49,33 +50,28 @@ def rollout(env_id: str, seconds: float) -> tuple[np.ndarray, list[np.ndarray], 
     env = gym.make(env_id, wheel_model="rollers", render_mode="rgb_array", width=480, height=360,
                    episode_duration=seconds)
     policy = omni_gym.make_baseline(env)
-    obs, info = env.reset(seed=0)
-    path, ref = [], []
     print(f"\n{env_id} (rollers plant, baseline), every 0.5 s:")
     print(f"{'t (s)':>6} {'stage':>5} {'pos. err (m)':>12} {'orient. err':>11} {'Fx (N)':>8} {'Fy (N)':>8} "
           f"{'Mz (N·m)':>8} {'max |τ_w| (N·m)':>15} clipped")
     every = int(round(0.5 / env.unwrapped.dt))
-    k = 0
-    while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        k += 1
-        path.append(info.get("ee_position", info["base_pose"])[:2].copy())
-        ref.append(np.asarray(info["reference"])[:2].copy())
+
+    def trace(k: int, obs, reward, info) -> None:
         if k % every == 0:
             f = info["generalized_force"]
             print(f"{info['time']:6.2f} {info['stage']:5d} {info['position_error']:12.4f} "
                   f"{info['orientation_error']:11.4f} {f[0]:8.1f} {f[1]:8.1f} {f[2]:8.2f} "
                   f"{np.abs(info['wheel_torques']).max():15.3f} {info['action_clipped']}")
-        if terminated or truncated:
-            break
+
+    where = "ee_position" if "WholeBody" in env_id else "base_pose"
+    ep = run_episode(env, policy, seed=0, record=(where, "reference"), on_step=trace)
     frame = env.render()
     env.close()
-    return frame, path, ref
+    return frame, list(ep[where][:, :2]), list(ep["reference"][:, :2])
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    shipped = shipped_policies()  # a bad line in baselines/pretrained/README.md fails now, not after the rollouts
+    shipped = shipped_policies()  # a bad line in omni_gym/pretrained/README.md fails now, not after the rollouts
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()

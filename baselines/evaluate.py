@@ -1,7 +1,7 @@
 """Evaluate the baseline against learned policies: policies × scenarios × seeds.
 
     python -m baselines.evaluate --env omni_gym/YoubotBaseTracking-v0 \\
-        --policies baseline residual:baselines/pretrained/base_residual_sac scratch:runs/base_scratch_sac \\
+        --policies baseline residual:omni_gym/pretrained/base_residual_sac scratch:runs/base_scratch_sac \\
         --scenarios nominal payload friction delay_noise all --episodes 20 --seed 0 --out runs/eval
 
 The RMS and max errors leave out the first ``--skip`` seconds (2 s: the start transient, where the
@@ -50,6 +50,7 @@ import numpy as np
 from baselines.common import EVAL_SEED_BASE, acting_wrapper_kwargs, load_run, make_env, run_files, write_json
 from omni_gym.config import ConfigError, load_scenario
 from omni_gym.control import make_baseline
+from omni_gym.rollout import run_episode as _rollout
 
 _T975 = (float("nan"), 12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
          2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
@@ -60,7 +61,9 @@ HOLD_SECONDS = 5.0
 """The whole body's ``hold`` phase: the last seconds of its setpoint stage."""
 PHASES = {"omni_gym/YoubotBaseTracking-v0": ("start", "lemniscate", "return", "circle"),
           "omni_gym/YoubotWholeBodyTracking-v0": ("approach", "hold", "tracking")}
-"""The phases of each task, in order (:func:`phase_labels`)."""
+"""The phases of each task on the paper's reference, in order (:func:`phase_labels`)."""
+OTHER_REFERENCE_PHASES = ("start", "tracking")
+"""The phases on any other reference (``info["stage"]`` 0): the first ``--skip`` seconds, then the rest."""
 
 
 def phase_labels(env_id: str, t: np.ndarray, stage: np.ndarray, skip: float,
@@ -75,6 +78,10 @@ def phase_labels(env_id: str, t: np.ndarray, stage: np.ndarray, skip: float,
     if env_id not in PHASES:
         raise ValueError(f"no phases for {env_id!r}; known: {', '.join(PHASES)}")
     stage = np.asarray(stage, dtype=int)
+    if stage.size and (stage == 0).all():  # a reference other than the paper's
+        labels = np.full(stage.size, "tracking", dtype=object)
+        labels[t <= skip] = "start"
+        return labels
     if "WholeBody" in env_id:
         labels = np.where(stage == 1, "approach", "tracking").astype(object)
         one = stage == 1
@@ -95,7 +102,7 @@ def episode_metrics(env_id: str, t: np.ndarray, stage: np.ndarray, pos: np.ndarr
         after[:] = True
     labels = phase_labels(env_id, t, stage, skip, regulation_end)
     rms, median = {}, {}
-    for name in PHASES[env_id]:
+    for name in OTHER_REFERENCE_PHASES if np.size(stage) and (np.asarray(stage) == 0).all() else PHASES[env_id]:
         rows = labels == name
         rms[name] = float(np.sqrt(np.mean(pos[rows] ** 2))) if rows.any() else None
         median[name] = float(np.median(pos[rows])) if rows.any() else None
@@ -120,6 +127,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--trust", action="store_true",
                    help="load policies that exist only in SB3's pickled format: unpickling runs any code the "
                         "files carry, so only for folders from a source you trust")
+    p.add_argument("--reference", default=None, metavar="NAME|MODULE:ATTR",
+                   help="the reference every policy follows: a built-in name (omni_gym.reference_families: paper, "
+                        "and the random families, drawn from each episode's seed) or a user reference by import "
+                        "path (an object with at(t), or a class to instantiate); default: each policy's own")
     p.add_argument("--scenarios", nargs="+", default=["nominal"], help="scenario names (omni_gym/scenarios)")
     p.add_argument("--episodes", type=int, default=5, help="episodes per policy and scenario")
     p.add_argument("--seed", type=int, default=0, help="first evaluation seed offset")
@@ -133,6 +144,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="record the first N episodes (at most --episodes) per policy and scenario as MP4 "
                         "into <out>/videos/")
     return p.parse_args(argv)
+
+
+def resolve_reference(spec: str | None) -> Any:
+    """``--reference``: None, a built-in name (kept as it is), or MODULE:ATTR imported (a class or a factory
+    without ``at`` is called once). Raises ConfigError naming what cannot be imported."""
+    if spec is None or ":" not in spec:
+        return spec
+    import importlib
+
+    module, _, attr = spec.partition(":")
+    try:
+        obj = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as err:
+        raise ConfigError(f"--reference {spec}: cannot import it ({err})") from None
+    if isinstance(obj, type) or (not callable(getattr(obj, "at", None)) and callable(obj)):
+        obj = obj()  # a class, or a factory
+    return obj
 
 
 def check_env(env_id: str, env_kwargs: dict[str, Any], scenario: str) -> None:
@@ -168,6 +196,8 @@ def policy_env(job: dict[str, Any], render_mode: str | None = None) -> tuple[Any
     """The env stack and the act(obs) of a job's policy. The baseline is the residual wrapper with α = 0
     in the same stack; the expert (``job["expert"]``) is that wrapper with the expert as its baseline."""
     extra = {"render_mode": render_mode} if render_mode else {}
+    if job.get("reference") is not None:  # the same reference for every policy (a user one imported here)
+        extra["reference"] = resolve_reference(job["reference"])
     scenario = job.get("mismatch", job["scenario"])  # resolved mismatch arguments, or a scenario name
     if job["path"] is None:
         env = make_env(job["env_id"], {**job["env_kwargs"], **extra}, scenario, True,
@@ -205,33 +235,21 @@ def run_episode(job: dict[str, Any]) -> dict[str, Any]:
     torch.set_num_threads(1)
     name, scenario, seed = job["policy"], job["scenario"], job["seed"]
     env, act = policy_env(job)
-    obs, info = env.reset(seed=seed)
-    pos, ori, effort, clipped, t, stage, authority = [], [], [], 0, [], [], []
-    steps = 0
-    while True:
-        obs, reward, terminated, truncated, info = env.step(act(obs))
-        steps += 1
-        pos.append(info["position_error"])
-        ori.append(info["orientation_error"])
-        a = np.asarray(info["clipped_action"], dtype=float)
-        effort.append(float(a @ a) / a.size)
-        clipped += bool(info["action_clipped"])
-        t.append(info["time"])
-        stage.append(info["stage"])
-        authority.append(info.get("residual_authority", 1.0))
-        if terminated or truncated:
-            break
+    ep = _rollout(env, act, seed=seed, record=("position_error", "orientation_error", "clipped_action",
+                                                  "action_clipped", "time", "stage", "residual_authority"),
+                     defaults={"residual_authority": 1.0})
     regulation_end = getattr(getattr(env.unwrapped, "task", None), "regulation_end", None)  # whole body
     env.close()
-    pos, ori = np.asarray(pos), np.asarray(ori)
+    pos, ori, t = ep["position_error"], ep["orientation_error"], ep["time"].tolist()
+    effort = [float(a @ a) / a.size for a in ep["clipped_action"].astype(float)]
     return {
         "policy": name, "scenario": scenario, "seed": seed,
-        **episode_metrics(job["env_id"], np.asarray(t), np.asarray(stage), pos, ori, job["skip"], regulation_end),
-        "mean_authority": float(np.mean(authority)) if job["path"] is not None else None,
+        **episode_metrics(job["env_id"], ep["time"], ep["stage"], pos, ori, job["skip"], regulation_end),
+        "mean_authority": float(np.mean(ep["residual_authority"])) if job["path"] is not None else None,
         "effort": float(np.mean(effort)),
-        "clipped_fraction": clipped / steps,
-        "diverged": bool(info.get("diverged", False)),
-        "steps": steps,
+        "clipped_fraction": int(ep["action_clipped"].sum()) / ep.steps,
+        "diverged": bool(ep.last_info.get("diverged", False)),
+        "steps": ep.steps,
         "trace_time": t[SUBSAMPLE - 1::SUBSAMPLE],
         "trace_position_error": pos[SUBSAMPLE - 1::SUBSAMPLE].tolist(),
     }
@@ -310,15 +328,17 @@ def main(argv: list[str] | None = None) -> int:
             env_kwargs = json.loads(args.env_kwargs)
             if not isinstance(env_kwargs, dict):
                 raise ConfigError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+        reference = resolve_reference(args.reference)
         for s in args.scenarios:
-            check_env(args.env, env_kwargs, s)
+            check_env(args.env, {**env_kwargs, **({} if reference is None else {"reference": reference})}, s)
     except (ConfigError, json.JSONDecodeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
     jobs = [{"policy": name, "path": path, "scenario": s, "seed": EVAL_SEED_BASE + args.seed + i,
              "env_id": args.env, "env_kwargs": env_kwargs, "skip": args.skip,
-             "expert": expert if name == "expert" and path is None else None, "trust": args.trust}
+             "expert": expert if name == "expert" and path is None else None, "trust": args.trust,
+             "reference": args.reference}
             for s in args.scenarios for name, path in policies for i in range(args.episodes)]
     print(f"{len(jobs)} episodes ({len(policies)} policies × {len(args.scenarios)} scenarios × "
           f"{args.episodes} seeds) on {args.workers} worker(s)")
@@ -326,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     records: list[dict[str, Any]] = []
 
     def save(complete: bool) -> None:  # as episodes finish: an interruption keeps what was done
-        write_json(out / "results.json", {"env": args.env, "env_kwargs": env_kwargs, "episodes": records,
+        write_json(out / "results.json", {"env": args.env, "env_kwargs": env_kwargs, "reference": args.reference,
+                                          "episodes": records,
                                           "complete": complete, "wall_time_s": round(time.time() - t0, 1)})
 
     if args.workers > 1:
@@ -439,7 +460,7 @@ def _phases_of(records: list[dict[str, Any]]) -> list[str]:
         for ph, v in r.get("phase_rms_position_error", {}).items():
             if v is not None and ph not in seen:
                 seen.append(ph)
-    order = [ph for phases in PHASES.values() for ph in phases]
+    order = list(dict.fromkeys(ph for phases in (*PHASES.values(), OTHER_REFERENCE_PHASES) for ph in phases))
     return sorted(seen, key=order.index)
 
 

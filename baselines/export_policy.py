@@ -6,7 +6,7 @@ PATH is a run folder or a checkpoint (``RUN/checkpoints/rl_model_<N>_steps.zip``
 takes it. Its ``model.zip`` and ``vecnormalize.pkl`` are unpickled (which runs any code they carry: hence
 ``--trust``, which is required), and ``policy.npz`` and ``normalizer.npz`` are written beside them
 (``rl_model_policy_<N>_steps.npz``, ``rl_model_normalizer_<N>_steps.npz`` for a checkpoint; see
-``baselines.policy_io``). Then the policy is loaded again from the new files alone, and both are asked for
+``omni_gym.policy_files``). Then the policy is loaded again from the new files alone, and both are asked for
 the actions of the same 512 observations: they must be identical, or the new files are removed.
 From then on the folder loads without ``--trust``.
 """
@@ -20,8 +20,8 @@ import numpy as np
 
 from baselines.common import _load_pickled, acting_wrapper_kwargs, load_run, make_env, run_files
 from baselines.config import load_train_config
-from baselines.policy_io import save_normalizer, save_policy
 from omni_gym.config import ConfigError
+from omni_gym.policy_files import save_normalizer, save_policy
 
 
 def main(argv: list[str] | None = None) -> int:

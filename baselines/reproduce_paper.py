@@ -47,6 +47,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import omni_gym  # noqa: E402
+from omni_gym.rollout import run_episode
 
 WHEEL_MODELS = ("rollers", "ideal")
 WHEEL_NAMES = ("FL", "FR", "RL", "RR")
@@ -113,35 +114,26 @@ def make_env(task: str, wheel_model: str, scale: float) -> gym.Env:
 def rollout(env: gym.Env, policy, seed: int) -> dict[str, np.ndarray]:
     """One episode; per-step records (after each step) as arrays."""
     scale = env.unwrapped.action_scale
-    rows: dict[str, list] = {k: [] for k in (
-        "time", "stage", "base_pose", "reference", "position_error", "orientation_error",
-        "generalized_force", "wheel_torques", "action_clipped", "command_saturated", "ee_position")}
-    obs, _ = env.reset(seed=seed)
-    while True:
+    saturated: list[bool] = []
+
+    def act(obs):
         action = policy(obs)
         # the policy clips its own command to ±1 before the env sees it: record that separately
         li = policy.last_info  # without "wrench" when the observation was not finite
-        saturated = False
+        hit = False
         if "wrench" in li:
             tau = li["generalized_force"]
-            saturated = bool(np.any(np.abs(np.concatenate([li["wrench"], tau[3:]]) / scale) > 1.0))
-        obs, _, terminated, truncated, info = env.step(action)
-        rows["time"].append(info["time"])
-        rows["stage"].append(info["stage"])
-        rows["base_pose"].append(info["base_pose"])
-        rows["reference"].append(info["reference"])
-        rows["position_error"].append(info["position_error"])
-        rows["orientation_error"].append(info["orientation_error"])
-        rows["generalized_force"].append(info["generalized_force"])
-        rows["wheel_torques"].append(info["wheel_torques"])
-        rows["action_clipped"].append(info["action_clipped"])
-        rows["command_saturated"].append(saturated)
-        rows["ee_position"].append(info.get("ee_position", np.full(3, np.nan)))
-        if terminated or truncated:
-            if info.get("diverged"):
-                print(f"  warning: simulation diverged at t = {info['time']:.2f} s")
-            break
-    rec = {k: np.asarray(v, dtype=float if k != "stage" else int) for k, v in rows.items()}
+            hit = bool(np.any(np.abs(np.concatenate([li["wrench"], tau[3:]]) / scale) > 1.0))
+        saturated.append(hit)
+        return action
+
+    keys = ("time", "stage", "base_pose", "reference", "position_error", "orientation_error",
+            "generalized_force", "wheel_torques", "action_clipped", "ee_position")
+    ep = run_episode(env, act, seed=seed, record=keys, defaults={"ee_position": np.full(3, np.nan)})
+    if ep.last_info.get("diverged"):
+        print(f"  warning: simulation diverged at t = {ep.last_info['time']:.2f} s")
+    rec = {k: np.asarray(ep[k], dtype=float if k != "stage" else int) for k in keys}
+    rec["command_saturated"] = np.asarray(saturated, dtype=float)
     rec["action_clipped"] = rec["action_clipped"].astype(bool)
     rec["command_saturated"] = rec["command_saturated"].astype(bool)
     # signed pose errors (x − x_d, y − y_d, wrap(ψ − ψ_d)); the vehicle's reference is (x, y, ψ)

@@ -2,7 +2,7 @@
 from nominal, past the range the policies were trained on.
 
     python -m baselines.robustness --env omni_gym/YoubotBaseTracking-v0 \\
-        --policies baseline residual:baselines/pretrained/base_residual_ppo_errors \\
+        --policies baseline residual:omni_gym/pretrained/base_residual_ppo_errors \\
         --factor floor_friction --values 1.0 0.6 0.4 0.3 0.2 --episodes 5 --seed 200 --out runs/robust
     python -m baselines.robustness --env ENV --policies ... --preset --mix 20 --episodes 3 --out DIR
 

@@ -5,7 +5,7 @@
 Reads top to bottom: arguments, config, the run's id, seeding, the env stack, the algorithm with its
 residual initialisation, then (the model built) the run's files, callbacks, learning, saving. The
 output folder holds ``policy.npz`` and ``normalizer.npz`` (the policy in the safe format of
-:mod:`baselines.policy_io`, what evaluation loads), ``model.zip`` and ``vecnormalize.pkl`` (SB3's own,
+:mod:`omni_gym.policy_files`, what evaluation loads), ``model.zip`` and ``vecnormalize.pkl`` (SB3's own,
 pickled), ``config.yaml`` (the resolved config, with the run's ``run_id``), ``train_info.json`` (command,
 run id, wall time, env steps; written last), ``checkpoints/`` (each with a manifest), ``eval/`` (periodic
 evaluation on a separate env) and ``tb/`` (TensorBoard). Every file is written whole (a temporary name,
@@ -50,7 +50,8 @@ from baselines.common import (
 )
 from baselines.config import load_train_config
 from baselines.imitation import run_imitation
-from baselines.policy_io import (
+from omni_gym.config import ConfigError, load_scenario
+from omni_gym.policy_files import (
     Normalizer,
     atomic_write,
     file_digest,
@@ -61,7 +62,6 @@ from baselines.policy_io import (
     save_policy,
     write_text_atomic,
 )
-from omni_gym.config import ConfigError, load_scenario
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

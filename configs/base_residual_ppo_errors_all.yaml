@@ -5,7 +5,7 @@
 # initial_std = 0.1 (fixed_std): learned, it shrank to 0.01-0.02 in the policy shipped before (which
 # resumed stage 1 with --resume and a learned std), where PPO's clipped updates barely move the mean.
 # The shipped policy is this run's 2.0M-step checkpoint, picked on the selection seeds
-# (baselines/pretrained/README.md).
+# (omni_gym/pretrained/README.md).
 env_id: omni_gym/YoubotBaseTracking-v0
 algo: ppo
 n_timesteps: 2500000

@@ -7,7 +7,7 @@
 # the nominal value, so the fit sees the arm with and without payload; under `all` (a 0.3-1 kg payload
 # in every episode) it had kept only a quarter to a third of the expert's gain without one.
 # n_timesteps equals the imitation stage's 384,000 steps, so the run ends there: that is the shipped
-# baselines/pretrained/wholebody_residual_ppo_imitation (786 s). PPO after the imitation stage made
+# omni_gym/pretrained/wholebody_residual_ppo_imitation (786 s). PPO after the imitation stage made
 # the policy worse in both runs tried, on the `all` fit (README, whole-body results): with these
 # hyperparameters (n_timesteps 1.3M, 100k steps: +3 % on payload from −51 %), and with learning rate
 # 3e-5 and std 0.03 from the imitation checkpoint (wholebody_residual_ppo_imitation_ft.yaml). Raise

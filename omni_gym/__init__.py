@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
-__all__ = ["__version__", "ENV_IDS", "make_baseline"]
+__all__ = ["__version__", "ENV_IDS", "make_baseline", "reference_families"]
 
 ENV_IDS = ("omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0")
 
@@ -48,3 +48,13 @@ def make_baseline(env, **gains):
     from omni_gym.control import make_baseline as _make_baseline
 
     return _make_baseline(env, **gains)
+
+
+def reference_families(env_id: str) -> list[str]:
+    """The built-in names ``reference=`` takes for an env: ``"paper"`` and its random families.
+
+    See :mod:`omni_gym.references` (and there, how to write a reference of your own).
+    """
+    from omni_gym.references import reference_families as _families
+
+    return _families(env_id)

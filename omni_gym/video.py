@@ -20,7 +20,6 @@ needs only Pillow.
 from __future__ import annotations
 
 import importlib.util
-import itertools
 import math
 import os
 from collections.abc import Callable
@@ -33,6 +32,7 @@ import mujoco
 import numpy as np
 
 from omni_gym.envs.youbot_env import YoubotEnv
+from omni_gym.rollout import run_episode
 from omni_gym.tasks import BaseTrackingTask, WholeBodyTask
 
 __all__ = [
@@ -209,16 +209,16 @@ def record_video(env: gym.Env, policy: Callable[[np.ndarray], Any], path: str | 
     steps, first = 0, True
     try:
         for ep in range(episodes):
-            obs, _ = env.reset(seed=None if seed is None else seed + ep)
-            writer.add(_render(env) if first else env.render())
-            first = False
-            for k in itertools.count(1):
-                obs, _, terminated, truncated, _ = env.step(policy(obs))
-                steps += 1
+            def first_frame(obs, info, first=first) -> None:
+                writer.add(_render(env) if first else env.render())
+
+            def frame(k, obs, reward, info) -> None:
                 if k % every == 0:
                     writer.add(env.render())
-                if terminated or truncated or (max_steps is not None and k >= max_steps):
-                    break
+
+            steps += run_episode(env, policy, seed=None if seed is None else seed + ep, on_reset=first_frame,
+                                 on_step=frame, max_steps=max_steps).steps
+            first = False
     finally:
         writer.close()
     return VideoInfo(path, writer.frames, writer.width, writer.height, control_rate / every, episodes, steps)

@@ -24,7 +24,8 @@ pytestmark = pytest.mark.filterwarnings("error")
 BASE_ID = "omni_gym/YoubotBaseTracking-v0"
 WB_ID = "omni_gym/YoubotWholeBodyTracking-v0"
 SCENARIO_FILES = sorted(SCENARIO_DIR.glob("*.yaml"))
-TRAIN_FILES = sorted(CONFIG_DIR.glob("*.yaml"))
+EXPERIMENT_DIR = CONFIG_DIR.parent / "docs" / "experiments" / "configs"
+TRAIN_FILES = sorted([*CONFIG_DIR.glob("*.yaml"), *EXPERIMENT_DIR.glob("*.yaml")])
 
 
 

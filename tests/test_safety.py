@@ -166,7 +166,7 @@ def test_the_shipped_policies_are_named_in_the_pretrained_readme(tmp_path):
         assert load_run(folder).config.env_id == env_id
     bad = tmp_path / "pretrained" / "README.md"
     bad.parent.mkdir()
-    bad.write_text("shipped: omni_gym/Nope-v0: baselines/pretrained/x\n")
+    bad.write_text("shipped: omni_gym/Nope-v0: x\n")
     with pytest.raises(ConfigError, match="unknown env id 'omni_gym/Nope-v0'"):
         shipped_policies(bad)
 

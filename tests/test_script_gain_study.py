@@ -1,8 +1,8 @@
-"""Smoke test of baselines.gain_study: the real entry point on a tiny budget, and the law it varies."""
+"""Smoke test of baselines.experiments.gain_study: the real entry point on a tiny budget, and the law it varies."""
 
 from __future__ import annotations
 
-from baselines import gain_study
+from baselines.experiments import gain_study
 
 
 def test_gain_study_prints_a_row_per_scenario_and_gain(capsys):

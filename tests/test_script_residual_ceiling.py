@@ -1,4 +1,4 @@
-"""baselines.residual_ceiling: the fitted affine residual on a tiny budget (ideal plant, 3 s episodes)."""
+"""baselines.experiments.residual_ceiling: the fitted affine residual on a tiny budget (ideal plant, 3 s episodes)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from baselines import residual_ceiling
+from baselines.experiments import residual_ceiling
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -926,7 +926,7 @@ def test_a_full_disk_is_reported_and_the_run_resumes(tmp_path, capsys, monkeypat
     file, and the run resumes from that checkpoint once there is space."""
     import errno
 
-    from baselines import policy_io
+    from omni_gym import policy_files as policy_io
 
     cfg = tiny_config(tmp_path, n_timesteps=300, eval_freq=0, checkpoint_freq=100)
     out = tmp_path / "run"

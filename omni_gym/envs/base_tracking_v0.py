@@ -12,6 +12,7 @@ from omni_gym._checks import check_vector
 from omni_gym.envs.core import YoubotCore
 from omni_gym.envs.youbot_env import YoubotEnv
 from omni_gym.plant import YoubotPlant
+from omni_gym.references import VEHICLE_WIDTH, ReferenceRows, make_reference
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 from omni_gym.tasks import BaseTrackingTask, pose_errors
 
@@ -171,9 +172,13 @@ class BaseTrackingCore(YoubotCore):
 
     def __init__(self, n: int = 1, *, tracking_end: float = 25.0, origin_tolerance: float = 0.005,
                  arm_q: tuple[float, ...] | None = None, params: YoubotParams = DEFAULT_PARAMS,
-                 position_weight: float = 1.0, orientation_weight: float = 0.5, **kwargs: Any) -> None:
+                 position_weight: float = 1.0, orientation_weight: float = 0.5, reference: Any = "paper",
+                 **kwargs: Any) -> None:
         # task arguments first: a bad one fails before the model is built
         self.task = BaseTrackingTask(tracking_end, origin_tolerance)
+        source = make_reference(reference, self.env_id)
+        self.reference_rows = None if source is None else ReferenceRows(source, int(n), VEHICLE_WIDTH)
+        """One instance of a non-paper reference per row (None: the paper's, ``task``)."""
         if arm_q is not None:
             params = _with_home(params, arm_q)
         super().__init__(n, arm="fixed", params=params, position_weight=position_weight,
@@ -185,7 +190,11 @@ class BaseTrackingCore(YoubotCore):
         """Each row's reference at the last observation: pose, velocity, acceleration (world frame)."""
 
     def _reset_task(self, ids: np.ndarray) -> None:
-        self.stage[ids] = 1
+        if self.reference_rows is None:
+            self.stage[ids] = 1
+        else:  # stage 0: a reference of its own, without the paper's stages
+            self.stage[ids] = 0
+            self.reference_rows.reset(ids, self.rngs)
 
     def _observe(self, ids: np.ndarray) -> np.ndarray:
         ph = self.physics
@@ -198,9 +207,12 @@ class BaseTrackingCore(YoubotCore):
             planar, _, _, wheel_rates = self.measure(ids, true, np.zeros((ids.size, 0)), np.zeros((ids.size, 0)),
                                                      wheel_rates)
             obs_twist = YoubotPlant.body_twists(planar)
-        stage = self.stage[ids]
-        ref = self.task.references(ph.time[ids], stage, planar[:, :2])  # the switch sees the measurement
-        self.stage[ids] = stage
+        if self.reference_rows is None:
+            stage = self.stage[ids]
+            ref = self.task.references(ph.time[ids], stage, planar[:, :2])  # the switch sees the measurement
+            self.stage[ids] = stage
+        else:
+            ref = self.reference_rows.at(ids, ph.time[ids])
         self.reference[ids] = ref
         obs = kernels.base_observation(planar, obs_twist, wheel_rates, ref)
         # rewards and info report the true state; the observation holds the measured one

@@ -15,6 +15,7 @@ from omni_gym.envs.core import YoubotCore
 from omni_gym.envs.youbot_env import YoubotEnv
 from omni_gym.physics import make_physics
 from omni_gym.plant import YoubotPlant
+from omni_gym.references import WHOLE_BODY_WIDTH, ReferenceRows, make_reference
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 from omni_gym.tasks import WholeBodyTask, quat_errors
 
@@ -256,9 +257,13 @@ class WholeBodyCore(YoubotCore):
     def __init__(self, n: int = 1, *, regulation_end: float = 15.0, setpoint=(5.0, 3.0, 0.4),
                  setpoint_quat=(0.7065, 0.0, 0.7065, 0.0), tracking_height: float = 0.4,
                  tracking_quat=(1.0, 0.0, 0.0, 0.0), orientation_weight: float = 0.2,
-                 include_base_frame_errors: bool = False, reference_preview: float = 0.0, **kwargs: Any) -> None:
+                 include_base_frame_errors: bool = False, reference_preview: float = 0.0, reference: Any = "paper",
+                 **kwargs: Any) -> None:
         # task arguments first: a bad one fails before the model is built
         self.task = WholeBodyTask(setpoint, setpoint_quat, regulation_end, tracking_height, tracking_quat)
+        source = make_reference(reference, self.env_id)
+        self.reference_rows = None if source is None else ReferenceRows(source, int(n), WHOLE_BODY_WIDTH)
+        """One instance of a non-paper reference per row (None: the paper's, ``task``)."""
         if not isinstance(include_base_frame_errors, (bool, np.bool_)):
             raise TypeError(f"include_base_frame_errors must be True or False; got {include_base_frame_errors!r}")
         self.reference_preview = check_number("reference_preview", reference_preview, low=0.0,
@@ -289,7 +294,9 @@ class WholeBodyCore(YoubotCore):
                                          ("site_xpos", "site_xquat", "cvel", "subtree_com"))
 
     def _reset_task(self, ids: np.ndarray) -> None:
-        """Nothing: the whole-body reference is a function of time alone."""
+        """The paper's reference is a function of time alone; another draws its instance."""
+        if self.reference_rows is not None:
+            self.reference_rows.reset(ids, self.rngs)
 
     def _ee_state(self, ids: np.ndarray, site_xpos, site_xquat, cvel, subtree_com):
         """End-effector position, quaternion (w ≥ 0) and velocity (linear, angular; world frame)."""
@@ -318,7 +325,7 @@ class WholeBodyCore(YoubotCore):
         return self._ee_state(ids, *self._scratch_fields)
 
     def _observe(self, ids: np.ndarray) -> np.ndarray:
-        p, ph, task = self.plant, self.physics, self.task
+        p, ph = self.plant, self.physics
         qpos, qvel = self.rows(ph.qpos, ids), self.rows(ph.qvel, ids)
         true_planar = p.planar_states(qpos, qvel)
         true_twist = YoubotPlant.body_twists(true_planar)
@@ -331,11 +338,11 @@ class WholeBodyCore(YoubotCore):
         true_ee = self._ee_state(ids, self._site_xpos, self._site_xquat, self._cvel, self._subtree_com)
         ee_pos, ee_quat, ee_vel = self._measured_ee(ids, planar, joints, joint_rates) if self.sensing else true_ee
         time = ph.time[ids]
-        ref_pos, ref_quat, ref_vel, ref_acc, stage = task.references(time)
+        ref_pos, ref_quat, ref_vel, ref_acc, stage = self._references(ids, time)
         e_ori = quat_errors(ee_quat, ref_quat)
         ahead_pos = ahead_ori = _NONE
         if self.preview_at is not None:  # the pose errors against the reference h s ahead
-            ahead_pos, ahead_quat = task.references(time + self.reference_preview)[:2]
+            ahead_pos, ahead_quat = self._references(ids, time + self.reference_preview)[:2]
             ahead_ori = quat_errors(ee_quat, ahead_quat)
         o = kernels.whole_body_observation(self._n_obs, planar, joints, joint_rates, twist, wheel_rates, ee_pos,
                                            ee_quat, ee_vel, ref_pos, ref_quat, ref_vel, ref_acc, e_ori,
@@ -353,6 +360,15 @@ class WholeBodyCore(YoubotCore):
             self._ee = (ee_pos, ee_quat)
             self._e_pos, self._e_ori = ee_pos - ref_pos, e_ori
         return o
+
+    def _references(self, ids: np.ndarray, time: np.ndarray):
+        """Position, quaternion, velocity, acceleration and stage of rows ``ids``' references at ``time``
+        (the paper's, or the rows' own with stage 0)."""
+        if self.reference_rows is None:
+            return self.task.references(time)
+        r = self.reference_rows.at(ids, time)
+        return (np.ascontiguousarray(r[:, :3]), np.ascontiguousarray(r[:, 3:7]), np.ascontiguousarray(r[:, 7:13]),
+                np.ascontiguousarray(r[:, 13:19]), np.zeros(len(ids), dtype=np.int64))
 
     def _step_info(self, ids, applied):
         pos_err = np.sqrt((self._e_pos * self._e_pos).sum(axis=1))

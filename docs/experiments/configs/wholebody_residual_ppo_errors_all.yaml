@@ -1,7 +1,7 @@
 # Residual PPO on the whole-body task, stage 2 of 2: resumes stage 1 (wholebody_residual_ppo_errors.yaml,
 # on the nominal robot) from its 700k-step checkpoint, the best of stage 1 on the selection seeds, under
 # scenario `all` (payload, friction, weak motors, delay, encoders and noise at once) up to 1.3M env steps
-# in all. Run with --resume in a folder holding that checkpoint (see baselines/pretrained/README.md).
+# in all. Run with --resume in a folder holding that checkpoint (see omni_gym/pretrained/README.md).
 env_id: omni_gym/YoubotWholeBodyTracking-v0
 algo: ppo
 n_timesteps: 1300000

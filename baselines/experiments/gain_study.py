@@ -1,6 +1,6 @@
 """How much better the vehicle baseline can be: its RMS tracking error for other PD gains, per scenario.
 
-    python -m baselines.gain_study [--episodes 3] [--duration 20] [--gains 200,150 400,60 100,40]
+    python -m baselines.experiments.gain_study [--episodes 3] [--duration 20] [--gains 200,150 400,60 100,40]
 
 The paper's K_P = 200, K_D = 150 (eq. 44 form) are the baseline. Other gains of the same law show the
 room a residual policy has to improve on it. Prints a Markdown table of the RMS position error after
@@ -19,6 +19,7 @@ import numpy as np
 
 import omni_gym
 from omni_gym.config import load_scenario
+from omni_gym.rollout import run_episode
 
 ENV_ID = "omni_gym/YoubotBaseTracking-v0"
 
@@ -40,16 +41,10 @@ def run(job: tuple[str, float, float, int, float, str]) -> tuple[str, float, flo
     policy = omni_gym.make_baseline(env, kp=kp, kd=kd)
     rms, clipped = [], []
     for i in range(episodes):
-        obs, _ = env.reset(seed=2000 + i)
-        errors, n_clipped, done = [], 0, False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(policy(obs))
-            if info["time"] > 2.0:
-                errors.append(info["position_error"])
-            n_clipped += info["action_clipped"]
-            done = terminated or truncated
+        ep = run_episode(env, policy, seed=2000 + i, record=("time", "position_error", "action_clipped"))
+        errors = ep["position_error"][ep["time"] > 2.0]
         rms.append(float(np.sqrt(np.mean(np.square(errors)))))
-        clipped.append(n_clipped / round(duration / env.unwrapped.dt))
+        clipped.append(int(ep["action_clipped"].sum()) / round(duration / env.unwrapped.dt))
     return scenario, kp, kd, 1000 * float(np.mean(rms)), float(np.mean(clipped))
 
 

@@ -3,7 +3,7 @@
 SB3 saves a model as ``model.zip``, whose ``data`` entry holds cloudpickled objects, and the observation
 normaliser as ``vecnormalize.pkl``, a pickle: loading either runs whatever code the file carries. A run
 folder of ``baselines.train`` therefore also holds the **safe format**, which is what
-``baselines.common.load_run`` reads:
+``baselines.common.load_run`` and :func:`omni_gym.pretrained.load` read:
 
 - ``policy.npz``: the policy network's weights (SB3's ``policy.state_dict()``, one array per tensor) and a
   header (``__header__``, JSON: format, algorithm, env steps, run id);
@@ -12,7 +12,8 @@ folder of ``baselines.train`` therefore also holds the **safe format**, which is
 
 Both are read with ``numpy.load(allow_pickle=False)``; the network is rebuilt from the run's
 ``config.yaml`` (the algorithm's policy class and the config's ``policy_kwargs``) and the weights are
-loaded into it. Checkpoints carry the same pair (``rl_model_policy_<N>_steps.npz``,
+loaded into it. Building the network needs stable-baselines3 and torch (the ``train`` extra), imported
+only then. Checkpoints carry the same pair (``rl_model_policy_<N>_steps.npz``,
 ``rl_model_normalizer_<N>_steps.npz``). SB3's own files stay beside them for ``--resume``, which
 continues the run's own checkpoints, checked against their manifest (``baselines.train``).
 
@@ -34,8 +35,9 @@ import numpy as np
 
 from omni_gym.config import ConfigError
 
-__all__ = ["FORMAT", "Normalizer", "atomic_write", "build_policy", "file_digest", "load_policy_arrays",
-           "load_normalizer", "save_normalizer", "save_policy"]
+__all__ = ["ACTIVATIONS", "FORMAT", "Normalizer", "atomic_write", "build_policy", "file_digest",
+           "load_policy_arrays", "load_normalizer", "load_weights", "save_normalizer", "save_policy",
+           "sb3_policy_kwargs", "write_text_atomic"]
 
 FORMAT = "omni_gym.policy/1"
 """The safe format's name and version, in every ``policy.npz`` header."""
@@ -90,18 +92,34 @@ def load_policy_arrays(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray
     return header, data
 
 
-def build_policy(cfg: Any, observation_space: Any, action_space: Any) -> Any:
-    """The untrained SB3 policy network a config describes, as its algorithm builds it (to load weights
-    into): the algorithm's ``MlpPolicy`` class with the config's ``policy_kwargs``."""
+ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "silu": "SiLU",
+               "gelu": "GELU"}
+"""``policy_kwargs.activation_fn`` of a config, by name (the torch.nn class it stands for)."""
+
+
+def sb3_policy_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """A config's ``policy_kwargs`` as SB3 takes them (``activation_fn`` by name becomes the torch.nn class)."""
+    kw = dict(policy_kwargs)
+    if kw.get("activation_fn") is not None:
+        import torch
+
+        kw["activation_fn"] = getattr(torch.nn, ACTIVATIONS[kw["activation_fn"]])
+    return kw
+
+
+def build_policy(algo: str, policy_kwargs: dict[str, Any], hyperparams: dict[str, Any], observation_space: Any,
+                 action_space: Any) -> Any:
+    """The untrained SB3 policy network of a config (its ``algo``, ``policy_kwargs`` and ``hyperparams``),
+    as the algorithm builds it, to load weights into: the algorithm's ``MlpPolicy`` class."""
     from stable_baselines3 import PPO, SAC, TD3
 
-    algo = {"sac": SAC, "td3": TD3, "ppo": PPO}[cfg.algo]
-    kw = cfg.sb3_policy_kwargs()
-    if cfg.algo == "ppo":  # PPO hands use_sde to its policy; SAC only when it is on
-        kw["use_sde"] = bool(cfg.hyperparams.get("use_sde", False))
-    elif cfg.algo == "sac" and cfg.hyperparams.get("use_sde"):
+    algo_cls = {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
+    kw = sb3_policy_kwargs(policy_kwargs)
+    if algo == "ppo":  # PPO hands use_sde to its policy; SAC only when it is on
+        kw["use_sde"] = bool(hyperparams.get("use_sde", False))
+    elif algo == "sac" and hyperparams.get("use_sde"):
         kw["use_sde"] = True
-    policy = algo.policy_aliases[cfg.policy](observation_space, action_space, lambda _: 0.0, **kw)
+    policy = algo_cls.policy_aliases["MlpPolicy"](observation_space, action_space, lambda _: 0.0, **kw)
     policy.set_training_mode(False)
     return policy
 

@@ -1,6 +1,6 @@
 """How far a residual policy on a config's inputs could go: fitted to a retuned baseline.
 
-    python -m baselines.residual_ceiling --config configs/base_residual_ppo_errors.yaml \\
+    python -m baselines.experiments.residual_ceiling --config configs/base_residual_ppo_errors.yaml \\
         --gains '{"kp": 400, "kd": 60}' [--scenarios nominal delay_noise all] [--episodes 3] [--fit mlp]
 
 A residual policy with ``net_arch: {pi: []}`` is affine in the (normalised, hence also in the raw)
@@ -32,6 +32,7 @@ import omni_gym
 from baselines.common import acting_wrapper_kwargs
 from baselines.config import load_train_config
 from omni_gym.config import ConfigError, load_scenario
+from omni_gym.rollout import run_episode
 from omni_gym.wrappers import ResidualWrapper
 
 FIT_SEED, TEST_SEED = 4000, 3000
@@ -71,16 +72,14 @@ def make_ceiling_env(cfg, scenario: str) -> ResidualWrapper:
 
 def rollout(env: ResidualWrapper, residual, seed: int, skip: float, record: list | None = None) -> float:
     """One episode with ``residual(raw_obs, learner_obs)``; the RMS position error after ``skip`` s."""
-    seen, _ = env.reset(seed=seed)
-    errors, done = [], False
-    while not done:
+    def act(seen):
         r = residual(env.env.last, seen)
         if record is not None:
             record.append((seen.copy(), r))
-        seen, _, terminated, truncated, info = env.step(r)
-        done = terminated or truncated
-        if info["time"] > skip:
-            errors.append(info["position_error"])
+        return r
+
+    ep = run_episode(env, act, seed=seed, record=("time", "position_error"))
+    errors = ep["position_error"][ep["time"] > skip]
     return float(np.sqrt(np.mean(np.square(errors))))
 
 
