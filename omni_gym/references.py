@@ -19,7 +19,8 @@ task); the random families draw smooth paths and setpoints the robot can follow:
   ``setpoints`` (poses held a few seconds each);
 - whole body: ``setpoints`` (end-effector poses held a few seconds each) and ``paths`` (minimum-jerk
   segments between such poses, orientation included). Every pose is the forward kinematics of a base
-  pose and arm joints inside the joint limits (the nominal model), so it is reachable.
+  pose and arm joints inside the joint limits (the nominal model), so it is reachable;
+- both: ``mixed``, each episode one of the env's families (:class:`Mixture`), for training on all of them.
 
 The limits of the vehicle families (``max_speed`` 0.8 m/s, ``max_accel`` 1 m/s², ``max_yaw_rate`` 1 rad/s)
 are well inside what J_b⁺ and the motor envelope give: the paper's lemniscate peaks at 1.41 m/s, and the
@@ -35,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["VEHICLE_WIDTH", "WHOLE_BODY_WIDTH", "Lissajous", "Paths", "PoseSetpoints", "ReferenceRows",
+__all__ = ["VEHICLE_WIDTH", "WHOLE_BODY_WIDTH", "Lissajous", "Mixture", "Paths", "PoseSetpoints", "ReferenceRows",
            "Waypoints", "WholeBodySetpoints", "make_reference", "reference_families"]
 
 VEHICLE_WIDTH = 9
@@ -263,10 +264,29 @@ class Paths(_PoseSequence):
         return np.concatenate([self.pos[k] + s[:, None] * d, quat, v * d, v * r, a * d, a * r], axis=1)
 
 
+class Mixture:
+    """Each episode one of ``members`` (reference objects), drawn uniformly, then reset: a task
+    distribution over several families (``"mixed"``: every built-in random family of the env)."""
+
+    def __init__(self, members: Sequence[Any]) -> None:
+        self.members = list(members)
+        self.current = self.members[0]
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.current = self.members[int(rng.integers(len(self.members)))]
+        if callable(getattr(self.current, "reset", None)):
+            self.current.reset(rng)
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        return self.current.at(t)
+
+
 # ------------------------------------------------------------------------------ by name, and rows
-_FAMILIES: dict[str, dict[str, type]] = {
-    "omni_gym/YoubotBaseTracking-v0": {"lissajous": Lissajous, "waypoints": Waypoints, "setpoints": PoseSetpoints},
-    "omni_gym/YoubotWholeBodyTracking-v0": {"setpoints": WholeBodySetpoints, "paths": Paths},
+_FAMILIES: dict[str, dict[str, Any]] = {
+    "omni_gym/YoubotBaseTracking-v0": {"lissajous": Lissajous, "waypoints": Waypoints, "setpoints": PoseSetpoints,
+                                       "mixed": lambda: Mixture([Lissajous(), Waypoints(), PoseSetpoints()])},
+    "omni_gym/YoubotWholeBodyTracking-v0": {"setpoints": WholeBodySetpoints, "paths": Paths,
+                                            "mixed": lambda: Mixture([WholeBodySetpoints(), Paths()])},
 }
 
 

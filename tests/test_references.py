@@ -38,8 +38,8 @@ class Circle:
 
 
 def test_families_are_listed_and_unknown_ones_refused():
-    assert omni_gym.reference_families(BASE_ID) == ["paper", "lissajous", "waypoints", "setpoints"]
-    assert omni_gym.reference_families(WB_ID) == ["paper", "setpoints", "paths"]
+    assert omni_gym.reference_families(BASE_ID) == ["paper", "lissajous", "waypoints", "setpoints", "mixed"]
+    assert omni_gym.reference_families(WB_ID) == ["paper", "setpoints", "paths", "mixed"]
     with pytest.raises(ValueError, match=r"unknown reference 'circle' .*built-in: paper, lissajous"):
         gym.make(BASE_ID, reference="circle")
     with pytest.raises(TypeError, match=r"reference must be a name .* or an object with an at\(t\) method"):
@@ -183,3 +183,12 @@ def test_evaluate_on_a_family_and_on_a_user_reference(tmp_path, monkeypatch):
     rc = evaluate.main(["--env", BASE_ID, "--reference", "nowhere:Nothing", "--episodes", "1", "--out",
                         str(tmp_path / "x")])
     assert rc == 2
+
+
+def test_mixed_draws_every_family():
+    env = gym.make(BASE_ID, wheel_model="ideal", reference="mixed")
+    drawn = set()
+    for seed in range(30):
+        env.reset(seed=seed)
+        drawn.add(type(env.unwrapped.reference_rows.rows[0].current).__name__)
+    assert drawn == {"Lissajous", "Waypoints", "PoseSetpoints"}

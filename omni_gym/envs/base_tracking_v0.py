@@ -115,10 +115,13 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, floor_friction, wheel_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
     | scenario | None | mismatch arguments of a shipped scenario (``omni_gym.config.scenario_names()``) or a file |
+    | reference | "paper" | a built-in family (``omni_gym.reference_families``) or an object with ``at(t)``: |
+    |  |  | :mod:`omni_gym.references`; ``info["stage"]`` is 0 on any reference but the paper's |
 
     ## Version history
     - v0: initial release (omni_gym 0.1.0). Since then: the ``scenario`` argument, and an episode is
-      truncated when the base leaves ±5 km (it was flagged diverged past 10 km); nothing else changed.
+      truncated when the base leaves ±5 km (it was flagged diverged past 10 km); the ``reference``
+      argument (default ``"paper"``, as before).
     """
 
     core_class: type[YoubotCore]  # BaseTrackingCore, set below

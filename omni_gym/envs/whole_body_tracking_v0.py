@@ -192,11 +192,14 @@ class YoubotWholeBodyTrackingEnv(YoubotEnv, EzPickle):
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, payload_location, floor_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
     | scenario | None | mismatch arguments of a shipped scenario (``omni_gym.config.scenario_names()``) or a file |
+    | reference | "paper" | a built-in family (``omni_gym.reference_families``) or an object with ``at(t)``: |
+    |  |  | :mod:`omni_gym.references`; ``info["stage"]`` is 0 on any reference but the paper's |
 
     ## Version history
     - v0: initial release (omni_gym 0.1.0). Since then: the ``include_base_frame_errors`` and
       ``reference_preview`` kwargs (default off, which leaves the observation as it was); the ``scenario``
-      argument; an episode is truncated when the base leaves ±5 km (it was flagged diverged past 10 km).
+      argument; an episode is truncated when the base leaves ±5 km (it was flagged diverged past 10 km);
+      the ``reference`` argument (default ``"paper"``, as before).
     """
 
     core_class: type[YoubotCore]  # WholeBodyCore, set below
