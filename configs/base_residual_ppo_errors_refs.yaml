@@ -1,10 +1,12 @@
 # Residual PPO on references other than the paper's (issue 17): the shipped vehicle recipe's stage 1
 # (base_residual_ppo_errors.yaml) with every episode on a random reference family ("mixed": lissajous,
 # waypoints or setpoints, drawn from the episode's seed). The shipped residual, trained on the paper's
-# path, is 7x worse than the baseline on nominal Lissajous curves (docs/references.md).
+# path, is 7-60x worse than the baseline on references whose heading turns (docs/references.md): its
+# linear correction acts on world-frame errors, which match the body frame only at the paper's ψ = 0.
+# Here the learner sees the errors in the base's heading frame (include_base_frame_errors).
 #
 # The stage-1 recipe: a linear policy on the tracking errors alone, on the nominal robot.
-# The learner sees pose_error, velocity_error and the baseline's action (observation_keys), so its
+# The learner sees pose_error_base, velocity_error_base and the baseline's action (observation_keys), so its
 # residual is a linear function of them: in effect a correction of the paper's PD gains (K_P = 200,
 # K_D = 150) plus a bias. alpha = 1 gives the residual the whole action range (with alpha = 0.2 it
 # cannot undo the baseline's chattering under delay). Nominal first, because there returns vary least
@@ -28,10 +30,11 @@ env_kwargs:
   effort_weight: 0.01
   tracking_reward_start: 2.0
   reference: mixed
+  include_base_frame_errors: true
 scenario: nominal
 residual: true
 wrapper_kwargs: {alpha: 1.0, append_baseline_action: true, residual_penalty: 0.01,
-                 observation_keys: [pose_error, velocity_error]}
+                 observation_keys: [pose_error_base, velocity_error_base]}
 initial_std: 0.05
 seed: 0
 eval_freq: 100000

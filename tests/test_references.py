@@ -192,3 +192,20 @@ def test_mixed_draws_every_family():
         env.reset(seed=seed)
         drawn.add(type(env.unwrapped.reference_rows.rows[0].current).__name__)
     assert drawn == {"Lissajous", "Waypoints", "PoseSetpoints"}
+
+
+def test_vehicle_base_frame_errors():
+    """``include_base_frame_errors``: the pose and velocity errors turned by −ψ (what a heading-invariant
+    residual needs once the reference turns); the baseline ignores the extra entries."""
+    env = gym.make(BASE_ID, wheel_model="ideal", include_base_frame_errors=True, reference="waypoints")
+    assert env.observation_space.shape == (34,)
+    obs, _ = env.reset(seed=0)
+    policy = omni_gym.make_baseline(env)
+    for _ in range(400):
+        obs, _, _, _, info = env.step(policy(obs))
+    c, s = np.cos(obs[2]), np.sin(obs[2])
+    for world, base in ((obs[22:25], obs[28:31]), (obs[25:28], obs[31:34])):
+        np.testing.assert_allclose([c * base[0] - s * base[1], s * base[0] + c * base[1], base[2]], world, atol=1e-12)
+    assert abs(obs[2]) > 0.1 and info["position_error"] < 2e-3  # the heading turned; still tracking
+    with pytest.raises(TypeError, match="include_base_frame_errors must be True or False"):
+        gym.make(BASE_ID, include_base_frame_errors="yes")

@@ -47,6 +47,7 @@ def make_baseline(env: Any, **gains: Any) -> BaselinePolicy:
         if gains.pop("anticipate", False):
             raise ValueError("anticipate is for the whole-body env (its reference_preview); the vehicle's "
                              "controller has no such option")
+        gains.setdefault("observation_size", base.observation_space.shape[0])  # more with base-frame errors
         return VehicleComputedTorque(scale, mode, params, arm_q=params.arm.home_q, **gains)
     if issubclass(kind, WholeBodyCore):
         gains.setdefault("observation_size", base.observation_space.shape[0])  # more with base-frame or preview errors

@@ -139,8 +139,14 @@ class VehicleComputedTorque(BaselinePolicy):
         kd: float | Sequence[float] = 150.0,
         include_wheel_inertia: bool = True,
         arm_q: Sequence[float] | None = None,
+        observation_size: int = sum(BASE_OBSERVATION_STRUCTURE.values()),
     ) -> None:
         super().__init__(action_scale, action_mode, params)
+        n_min = sum(BASE_OBSERVATION_STRUCTURE.values())
+        if isinstance(observation_size, bool) or not isinstance(observation_size, (int, np.integer)) \
+                or observation_size < n_min:
+            raise ValueError(f"observation_size must be an integer ≥ {n_min}; got {observation_size!r}")
+        self.n_obs = int(observation_size)  # entries past the first n_min (base-frame errors) unused
         self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (3,)).copy()
         self.kd = np.broadcast_to(np.asarray(kd, dtype=float), (3,)).copy()
         self.model = NominalModel(params, arm="fixed", arm_q=arm_q, include_wheel_inertia=include_wheel_inertia)

@@ -14,7 +14,7 @@ from omni_gym.envs.youbot_env import YoubotEnv
 from omni_gym.plant import YoubotPlant
 from omni_gym.references import VEHICLE_WIDTH, ReferenceRows, make_reference
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import BaseTrackingTask, pose_errors
+from omni_gym.tasks import BaseTrackingTask, pose_errors, to_heading_frame
 
 __all__ = ["YoubotBaseTrackingEnv", "BaseTrackingCore", "BASE_OBSERVATION_STRUCTURE"]
 
@@ -73,6 +73,8 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | 19:22 | reference_acceleration | ẍ_d, ÿ_d, ψ̈_d | m/s², rad/s² |
     | 22:25 | pose_error | x − x_d, y − y_d, wrap(ψ − ψ_d) | m, rad |
     | 25:28 | velocity_error | ẋ − ẋ_d, ẏ − ẏ_d, ψ̇ − ψ̇_d | m/s, rad/s |
+    | 28:31 | pose_error_base | with ``include_base_frame_errors``: pose_error in the base's heading frame | m, rad |
+    | 31:34 | velocity_error_base | with ``include_base_frame_errors``: velocity_error in that frame | m/s, rad/s |
 
     ## Rewards
     reward = reward_position + reward_orientation + reward_effort + reward_divergence, with
@@ -115,6 +117,7 @@ class YoubotBaseTrackingEnv(YoubotEnv, EzPickle):
     | render_mode, width, height, camera_name | None, 640, 480, "track" | rendering |
     | payload_mass, floor_friction, wheel_friction, ... | nominal | model mismatch: :mod:`omni_gym.envs.mismatch` |
     | scenario | None | mismatch arguments of a shipped scenario (``omni_gym.config.scenario_names()``) or a file |
+    | include_base_frame_errors | False | append the errors turned into the base's heading frame (34 entries) |
     | reference | "paper" | a built-in family (``omni_gym.reference_families``) or an object with ``at(t)``: |
     |  |  | :mod:`omni_gym.references`; ``info["stage"]`` is 0 on any reference but the paper's |
 
@@ -176,7 +179,10 @@ class BaseTrackingCore(YoubotCore):
     def __init__(self, n: int = 1, *, tracking_end: float = 25.0, origin_tolerance: float = 0.005,
                  arm_q: tuple[float, ...] | None = None, params: YoubotParams = DEFAULT_PARAMS,
                  position_weight: float = 1.0, orientation_weight: float = 0.5, reference: Any = "paper",
-                 **kwargs: Any) -> None:
+                 include_base_frame_errors: bool = False, **kwargs: Any) -> None:
+        if not isinstance(include_base_frame_errors, (bool, np.bool_)):
+            raise TypeError(f"include_base_frame_errors must be True or False; got {include_base_frame_errors!r}")
+        self.include_base_frame_errors = bool(include_base_frame_errors)
         # task arguments first: a bad one fails before the model is built
         self.task = BaseTrackingTask(tracking_end, origin_tolerance)
         source = make_reference(reference, self.env_id)
@@ -186,7 +192,10 @@ class BaseTrackingCore(YoubotCore):
             params = _with_home(params, arm_q)
         super().__init__(n, arm="fixed", params=params, position_weight=position_weight,
                          orientation_weight=orientation_weight, **kwargs)
-        self._set_observation(dict(BASE_OBSERVATION_STRUCTURE))
+        structure = dict(BASE_OBSERVATION_STRUCTURE)
+        if self.include_base_frame_errors:  # the errors in the base's heading frame, as the robot sees them
+            structure.update(pose_error_base=3, velocity_error_base=3)
+        self._set_observation(structure)
         self.stage = np.ones(self.n, dtype=int)
         """Each row's stage of the reference (1 lemniscate, 2 return, 3 circle)."""
         self.reference = np.zeros((self.n, 9))
@@ -218,6 +227,10 @@ class BaseTrackingCore(YoubotCore):
             ref = self.reference_rows.at(ids, ph.time[ids])
         self.reference[ids] = ref
         obs = kernels.base_observation(planar, obs_twist, wheel_rates, ref)
+        if self.include_base_frame_errors:  # R_z(ψ)ᵀ of the world-frame errors (ψ error and rate kept)
+            yaw = planar[:, 2]
+            obs = np.concatenate([obs, to_heading_frame(obs[:, 22:25], yaw), to_heading_frame(obs[:, 25:28], yaw)],
+                                 axis=1)
         # rewards and info report the true state; the observation holds the measured one
         self._true, self._true_twist = true, twist
         self._twist_now[ids] = twist
