@@ -473,10 +473,10 @@ def test_evaluate_out_that_cannot_be_written_fails_before_any_episode(tmp_path, 
     read_only.mkdir()
     read_only.chmod(0o500)
     try:
-        if os.access(read_only, os.W_OK):  # root writes anywhere: nothing to test then
-            pytest.skip("running as a user who can write to a read-only folder")
+        # root writes into a mode-0500 folder; /proc/self is an existing folder nobody can create files in
+        target = read_only if not os.access(read_only, os.W_OK) else Path("/proc/self")
         t0 = time.time()
-        rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(read_only)])
+        rc = evaluate.main(["--env", BASE_ID, "--episodes", "1", "--workers", "1", "--out", str(target)])
         assert rc == 2 and "cannot write there" in capsys.readouterr().err
         assert time.time() - t0 < 10  # no episode ran
     finally:
