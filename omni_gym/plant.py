@@ -22,7 +22,7 @@ import numpy as np
 
 from omni_gym import kernels
 from omni_gym.mapping import ForceMapping, mecanum_wheels
-from omni_gym.robot.mjcf import WHEEL_MODELS, WHEEL_NAMES, build_mjcf
+from omni_gym.robot.mjcf import WHEEL_MODELS, WHEEL_NAMES, build_spec
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
 __all__ = ["PAYLOAD_LOCATIONS", "YoubotPlant", "payload_inertia", "youbot_force_mapping", "wheel_inertia_armature"]
@@ -90,8 +90,9 @@ class YoubotPlant:
         armature = (0.0, 0.0, 0.0)
         if wheel_model == "ideal":
             armature = tuple(wheel_inertia_armature(self.mapping, params.base.wheel_spin_inertia))
-        self.xml = build_mjcf(params, wheel_model, arm, arm_q, armature, reference_markers)
-        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.spec = build_spec(params, wheel_model, arm, arm_q, armature, reference_markers)
+        """The model's :class:`mujoco.MjSpec`; its ``home`` keyframe is the settled home state."""
+        self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         """An MjData of the model at the home state (the single env's simulation runs on it)."""
         m = self.model
@@ -126,6 +127,10 @@ class YoubotPlant:
         if not self.ideal:
             self._settle()
         self._qpos_home = self.data.qpos.copy()
+        self.home_key = m.key("home").id
+        """The ``home`` keyframe of :attr:`model` and :attr:`spec`: the state :meth:`reset` puts the robot in
+        at the origin (with rollers, settled into its contacts)."""
+        m.key_qpos[self.home_key] = self.spec.keys[self.home_key].qpos = self.initial_qpos()
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -191,3 +196,25 @@ class YoubotPlant:
     def body_twists(planar: np.ndarray) -> np.ndarray:
         """(vx, vy, ωz) of base_link in the body frame of planar states (N, 6) = (x, y, ψ, ẋ, ẏ, ψ̇) → (N, 3)."""
         return kernels.body_twists(planar)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m omni_gym.plant --out youbot.xml``: write the settled model with its ``home`` keyframe, for
+    MuJoCo's viewer (``python -m mujoco.viewer --mjcf=youbot.xml``, then load the keyframe)."""
+    import argparse
+
+    from omni_gym.robot.mjcf import ARM_MODES
+
+    parser = argparse.ArgumentParser(prog="python -m omni_gym.plant", description=main.__doc__)
+    parser.add_argument("--wheel-model", choices=WHEEL_MODELS, default="rollers")
+    parser.add_argument("--arm", choices=ARM_MODES, default="joints")
+    parser.add_argument("--out", required=True, help="the MJCF file to write")
+    args = parser.parse_args(argv)
+    plant = YoubotPlant(wheel_model=args.wheel_model, arm=args.arm)
+    with open(args.out, "w", encoding="utf-8") as f:
+        f.write(plant.spec.to_xml())
+    print(f"wrote {args.out}: youBot, {args.wheel_model} wheels, arm {args.arm}, keyframe 'home'")
+
+
+if __name__ == "__main__":
+    main()

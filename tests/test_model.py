@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from omni_gym.plant import YoubotPlant
-from omni_gym.robot.mjcf import ARM_MODES, WHEEL_MODELS, WHEEL_NAMES, build_mjcf
+from omni_gym.robot.mjcf import ARM_MODES, WHEEL_MODELS, WHEEL_NAMES, build_mjcf, build_spec
 from omni_gym.robot.params import DEFAULT_PARAMS
 from omni_gym.validation import drive, torque_driven
 
@@ -35,33 +35,32 @@ PINNED_SIZES = {
 }
 
 
-def _compile(xml: str) -> tuple[mujoco.MjModel, list[str]]:
-    """Compile through both MuJoCo entry points and return the model and every warning raised.
-
-    MjModel.from_xml_string reports compiler warnings through mju_user_warning; MjSpec.compile
-    reports them as Python UserWarnings.
-    """
+def _compile(spec: mujoco.MjSpec) -> tuple[mujoco.MjModel, list[str]]:
+    """Compile the spec, and its exported XML through MuJoCo's XML loader; return the spec's model and
+    every warning either raised (MjSpec.compile raises Python UserWarnings, MjModel.from_xml_string
+    reports through mju_user_warning)."""
     messages: list[str] = []
     old = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(messages.append)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            model = mujoco.MjModel.from_xml_string(xml)
-            spec_model = mujoco.MjSpec.from_string(xml).compile()
+            model = spec.compile()
+            xml_model = mujoco.MjModel.from_xml_string(spec.to_xml())
             data = mujoco.MjData(model)
             mujoco.mj_forward(model, data)
     finally:
         mujoco.set_mju_user_warning(old)
     messages += [str(w.message) for w in caught]
     messages += [f"runtime warning {i}: {w.number}" for i, w in enumerate(data.warning) if w.number]
-    assert (spec_model.nq, spec_model.nv, spec_model.nbody) == (model.nq, model.nv, model.nbody)
+    assert (xml_model.nq, xml_model.nv, xml_model.nbody, xml_model.nu, xml_model.nkey) == (
+        model.nq, model.nv, model.nbody, model.nu, model.nkey)
     return model, messages
 
 
 @pytest.fixture(scope="module")
 def models() -> dict[tuple[str, str], tuple[mujoco.MjModel, list[str]]]:
-    return {combo: _compile(build_mjcf(P, *combo)) for combo in COMBOS}
+    return {combo: _compile(build_spec(P, *combo)) for combo in COMBOS}
 
 
 def _pose(core) -> np.ndarray:
@@ -326,7 +325,8 @@ def test_rollers_follow_ideal_model(wrench, axis):
     (dict(arm="welded"), ARM_MODES),
 ])
 def test_bad_arguments(kwargs, valid):
-    for factory in (lambda **kw: build_mjcf(P, **kw), lambda **kw: YoubotPlant(P, **kw)):
+    for factory in (lambda **kw: build_spec(P, **kw), lambda **kw: build_mjcf(P, **kw),
+                    lambda **kw: YoubotPlant(P, **kw)):
         with pytest.raises(ValueError) as err:
             factory(**kwargs)
         message = str(err.value)
@@ -337,7 +337,7 @@ def test_bad_arguments(kwargs, valid):
 
 def test_bad_arm_q_length():
     with pytest.raises(ValueError, match="arm_q"):
-        build_mjcf(P, "ideal", "fixed", arm_q=(0.0, 0.0))
+        build_spec(P, "ideal", "fixed", arm_q=(0.0, 0.0))
 
 
 @pytest.mark.parametrize("wheel_model", WHEEL_MODELS)
@@ -361,3 +361,42 @@ def test_planar_states_and_twists_are_mujocos_base_frame(wheel_model):
         vel_world = np.zeros(6)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vel_world, 0)
         np.testing.assert_allclose(planar[3:], [vel_world[3], vel_world[4], vel_world[2]], atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- home keyframe, exported file
+@pytest.mark.parametrize("combo", COMBOS)
+def test_home_keyframe_stands_still_in_the_exported_file(combo, tmp_path):
+    """The plant's exported MJCF (what MuJoCo's viewer loads) has a ``home`` keyframe at the state every
+    episode starts from; reset to it, the robot stands: the base on its (settled) rollers moves under
+    6 mm in 1 s (free wheels roll on the envelope ripple, see above), the arm held by the keyframe's
+    gravity torques under 0.02 rad."""
+    wheel_model, arm = combo
+    plant = YoubotPlant(P, wheel_model, arm)
+    key = plant.model.key("home").id
+    np.testing.assert_array_equal(plant.model.key_qpos[key], plant.initial_qpos())
+    from omni_gym.plant import main
+
+    out = tmp_path / "youbot.xml"
+    main(["--wheel-model", wheel_model, "--arm", arm, "--out", str(out)])
+    m = mujoco.MjModel.from_xml_path(str(out))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    np.testing.assert_allclose(d.qpos, plant.initial_qpos(), atol=1e-5)  # the file keeps 6 digits
+    start = d.qpos.copy()
+    mujoco.mj_step(m, d, nstep=int(round(1.0 / m.opt.timestep)))
+    assert d.warning.number.sum() == 0
+    b = plant.base_qpos
+    assert np.hypot(*(d.qpos[b: b + 2] - start[b: b + 2])) < 6e-3
+    if plant.n_arm:
+        assert np.abs(d.qpos[plant.arm_qpos] - start[plant.arm_qpos]).max() < 0.02
+
+
+def test_spec_model_matches_its_exported_xml():
+    """The XML written from the spec loads as the same model, to the writer's 6 significant digits."""
+    spec = build_spec(P, "rollers", "joints", reference_markers=1)
+    m, x = spec.compile(), mujoco.MjModel.from_xml_string(spec.to_xml())
+    for field in ("body_mass", "body_inertia", "body_pos", "dof_armature", "dof_damping", "geom_friction",
+                  "geom_size", "jnt_range", "actuator_ctrlrange", "actuator_gear", "opt.timestep"):
+        a = m.opt.timestep if field == "opt.timestep" else getattr(m, field)
+        b = x.opt.timestep if field == "opt.timestep" else getattr(x, field)
+        np.testing.assert_allclose(b, a, rtol=5e-6, atol=1e-9, err_msg=field)

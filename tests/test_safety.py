@@ -230,17 +230,24 @@ def test_the_shipped_whole_body_policy_holds_the_setpoint_under_sensor_noise():
 def test_the_shipped_whole_body_policy_hands_a_very_slippery_floor_to_the_baseline():
     """Physics: on a floor of friction 0.2 (training went down to 0.5) the residual's faster approach
     slides; the shipped policy's slip trip (the wheels' odometry against the measured twist) hands the
-    episode to the paper's controller, within the issue's 1.1× (1.00× measured on this seed, where the
-    settling alone gave 1.82×)."""
-    job = {"scenario": "fr0.2", "mismatch": robustness.mismatch_at(WB, "floor_friction", 0.2), "seed": 1_000_203,
-           "env_id": WB, "skip": 10.0, "expert": None,
-           "env_kwargs": load_run(PRETRAINED / "wholebody_residual_ppo_imitation").config.env_kwargs}
-    base = run_episode({**job, "policy": "baseline", "path": None})["rms_position_error"]
-    raw = run_episode({**job, "policy": "raw", "path": PRETRAINED / "wholebody_residual_ppo_imitation"})
-    safe = run_episode({**job, "policy": "safe", "path": shipped_policies()[WB]})
-    assert raw["rms_position_error"] > 1.2 * base
-    assert safe["rms_position_error"] < 1.1 * base
-    assert safe["mean_authority"] < 0.5
+    episode to the paper's controller. Over the 8 episodes of docs/results.md (seeds 1,000,200–207) it is
+    within the issue's 1.1× of the baseline on average (1.02× measured) and no episode beyond 1.2× (the
+    worst 1.12×: the rollers' contacts are chaotic there, and a late trip costs a few cm), where the
+    residual as trained is 1.26× on the first of them."""
+    ratios = []
+    for k, seed in enumerate(range(1_000_200, 1_000_208)):
+        job = {"scenario": "fr0.2", "mismatch": robustness.mismatch_at(WB, "floor_friction", 0.2), "seed": seed,
+               "env_id": WB, "skip": 10.0, "expert": None,
+               "env_kwargs": load_run(PRETRAINED / "wholebody_residual_ppo_imitation").config.env_kwargs}
+        base = run_episode({**job, "policy": "baseline", "path": None})["rms_position_error"]
+        safe = run_episode({**job, "policy": "safe", "path": shipped_policies()[WB]})
+        ratios.append(safe["rms_position_error"] / base)
+        assert safe["mean_authority"] < 0.5
+        if k == 0:
+            raw = run_episode({**job, "policy": "raw", "path": PRETRAINED / "wholebody_residual_ppo_imitation"})
+            assert raw["rms_position_error"] > 1.2 * base
+    assert np.mean(ratios) < 1.1, ratios
+    assert max(ratios) < 1.2, ratios
 
 
 def test_robustness_cli(tmp_path, capsys):

@@ -2,7 +2,7 @@
 
 The nominal model is the paper's: the base on planar joints q_b = (x, y, ψ) (world frame) plus the arm
 q_a (zero-at-candle), built from the same :class:`~omni_gym.robot.params.YoubotParams` as the plant
-by :func:`~omni_gym.robot.mjcf.build_mjcf` with ``wheel_model="ideal"``. It has no contacts and no
+by :func:`~omni_gym.robot.mjcf.build_spec` with ``wheel_model="ideal"``. It has no contacts and no
 rollers: whatever the plant does beyond that (roller contact, slip, mismatched masses) is model error
 the controller does not know about.
 
@@ -41,7 +41,7 @@ import mujoco.batch
 import numpy as np
 
 from omni_gym.plant import wheel_inertia_armature, youbot_force_mapping
-from omni_gym.robot.mjcf import build_mjcf
+from omni_gym.robot.mjcf import build_spec
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
 __all__ = ["NominalModel", "Dynamics", "quat_rate_matrix"]
@@ -95,7 +95,7 @@ class NominalModel:
         if include_wheel_inertia:
             armature = tuple(wheel_inertia_armature(self.mapping, params.base.wheel_spin_inertia))
         self.include_wheel_inertia = include_wheel_inertia
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, "ideal", arm, arm_q, armature))
+        self.model = build_spec(params, "ideal", arm, arm_q, armature).compile()
         self.data = mujoco.MjData(self.model)
         self.nv = self.model.nv
         self.has_arm = arm == "joints"

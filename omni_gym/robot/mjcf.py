@@ -29,12 +29,12 @@ import numpy as np
 
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
-__all__ = ["WHEEL_NAMES", "WHEEL_MODELS", "ARM_MODES", "build_mjcf"]
+__all__ = ["WHEEL_NAMES", "WHEEL_MODELS", "ARM_MODES", "build_mjcf", "build_spec"]
 
 WHEEL_NAMES = ("fl", "fr", "rl", "rr")
-_PAYLOAD_INERTIAL = '<inertial pos="0 0 0" mass="1e-9" diaginertia="1e-12 1e-12 1e-12"/>'
-"""Payload slots (``payload_base`` on top of the chassis, ``payload_ee`` at the tool tip) are welded,
-effectively massless bodies; the env core gives them a mass per episode (model mismatch)."""
+_GEOM, _TRN = mujoco.mjtGeom, mujoco.mjtTrn
+_HINGE, _SLIDE = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
+_ORIGIN = (0.0, 0.0, 0.0)  # an inertial frame at the body frame (MjSpec's default NaN means "none given")
 WHEEL_MODELS = ("rollers", "ideal")
 ARM_MODES = ("joints", "fixed")
 
@@ -67,10 +67,6 @@ def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
     q[np.abs(q) < 1e-15] = 0.0
     return -q if q[0] < 0 else q
-
-
-def _v(x: Sequence[float] | np.ndarray) -> str:
-    return " ".join(f"{float(v):.9g}" for v in x)
 
 
 def _box_inertia(mass: float, size: Sequence[float]) -> tuple[float, float, float]:
@@ -130,34 +126,33 @@ def hub_inertia(params: YoubotParams, wheel: int) -> np.ndarray:
     return hub
 
 
-def _wheel_xml(params: YoubotParams, i: int, wheel_model: str) -> str:
+def _add_wheel(spec: mujoco.MjSpec, base: mujoco.MjsBody, params: YoubotParams, i: int, wheel_model: str) -> None:
     b = params.base
     name = WHEEL_NAMES[i]
     r, w = b.wheel_radius, b.wheel_width
-    lines = [f'<body name="wheel_{name}" pos="{_v(b.wheel_positions[i])}">']
+    visual, roller = spec.find_default("visual"), spec.find_default("roller")
+    axle = _quat_axis_angle((1, 0, 0), math.pi / 2)
+    wheel = base.add_body(name=f"wheel_{name}", pos=b.wheel_positions[i], explicitinertial=True, ipos=_ORIGIN)
     if wheel_model == "rollers":
         c = params.contact
-        hub_mass = b.wheel_mass - c.n_rollers * c.roller_mass
         hub = hub_inertia(params, i)
-        full = (hub[0, 0], hub[1, 1], hub[2, 2], hub[0, 1], hub[0, 2], hub[1, 2])
-        lines.append(f'  <joint name="wheel_{name}" type="hinge" axis="0 1 0" damping="{b.wheel_damping:.9g}"/>')
-        lines.append(f'  <inertial pos="0 0 0" mass="{hub_mass:.9g}" fullinertia="{_v(full)}"/>')
-        lines.append(f'  <geom class="visual" type="cylinder" size="0.025 {w / 2:.6g}" '
-                     f'quat="{_v(_quat_axis_angle((1, 0, 0), math.pi / 2))}" rgba="0.2 0.2 0.2 1"/>')
+        wheel.add_joint(name=f"wheel_{name}", type=_HINGE, axis=[0, 1, 0],
+                       damping=[b.wheel_damping, 0, 0])  # MuJoCo 4: (linear, quadratic, cubic)
+        wheel.mass = b.wheel_mass - c.n_rollers * c.roller_mass
+        wheel.fullinertia = [hub[0, 0], hub[1, 1], hub[2, 2], hub[0, 1], hub[0, 2], hub[1, 2]]
+        wheel.add_geom(default=visual, type=_GEOM.mjGEOM_CYLINDER, size=[0.025, w / 2, 0], quat=axle,
+                       rgba=[0.2, 0.2, 0.2, 1])
         ri = _roller_inertia(params)
         for k, (pos, rot) in enumerate(_roller_frames(params, i)):
-            lines.append(f'  <body name="roller_{name}_{k}" pos="{_v(pos)}" quat="{_v(_quat_from_matrix(rot))}">')
-            lines.append(f'    <joint name="roller_{name}_{k}" class="roller"/>')
-            lines.append(f'    <inertial pos="0 0 0" mass="{c.roller_mass:.9g}" diaginertia="{_v(ri)}"/>')
-            lines.append(f'    <geom class="roller" size="{_v(c.roller_semi_axes)}"/>')
-            lines.append("  </body>")
+            body = wheel.add_body(name=f"roller_{name}_{k}", pos=pos, quat=_quat_from_matrix(rot),
+                                  explicitinertial=True, ipos=_ORIGIN, mass=c.roller_mass, inertia=ri)
+            body.add_joint(default=roller, name=f"roller_{name}_{k}")
+            body.add_geom(default=roller, size=c.roller_semi_axes)
     else:
-        lines.append(f'  <inertial pos="0 0 0" mass="{b.wheel_mass:.9g}" '
-                     f'diaginertia="{_v(np.diag(wheel_inertia(params)))}"/>')
-        lines.append(f'  <geom class="visual" type="cylinder" size="{r:.6g} {w / 2:.6g}" '
-                     f'quat="{_v(_quat_axis_angle((1, 0, 0), math.pi / 2))}" rgba="0.15 0.15 0.15 1"/>')
-    lines.append("</body>")
-    return "\n".join(lines)
+        wheel.mass = b.wheel_mass
+        wheel.inertia = np.diag(wheel_inertia(params))
+        wheel.add_geom(default=visual, type=_GEOM.mjGEOM_CYLINDER, size=[r, w / 2, 0], quat=axle,
+                       rgba=[0.15, 0.15, 0.15, 1])
 
 
 def _link5_rotation_at_candle(params: YoubotParams) -> np.ndarray:
@@ -191,52 +186,178 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     ])
 
 
-def _arm_xml(params: YoubotParams, arm: str, arm_q: Sequence[float]) -> str:
+def _add_arm(spec: mujoco.MjSpec, base: mujoco.MjsBody, params: YoubotParams, arm: str,
+             arm_q: Sequence[float]) -> None:
     a = params.arm
-    lines = [f'<body name="arm_link_0" pos="{_v(a.mount_xyz)}">',
-             f'<inertial pos="0 0 0" mass="{a.link0_mass:.9g}" '
-             f'diaginertia="{_v(_box_inertia(a.link0_mass, (0.1, 0.1, 0.1)))}"/>',
-             '<geom class="visual" type="cylinder" size="0.05 0.02" pos="0 0 0.02" rgba="1 0.5 0 1"/>']
-    depth = 1
+    visual = spec.find_default("visual")
+    parent = base.add_body(name="arm_link_0", pos=a.mount_xyz, explicitinertial=True, ipos=_ORIGIN, mass=a.link0_mass,
+                           inertia=_box_inertia(a.link0_mass, (0.1, 0.1, 0.1)))
+    parent.add_geom(default=visual, type=_GEOM.mjGEOM_CYLINDER, size=[0.05, 0.02, 0], pos=[0, 0, 0.02],
+                    rgba=[1, 0.5, 0, 1])
     n = a.n_joints
     for i, j in enumerate(a.joints):
+        q_d = j.candle_q_d if arm == "joints" else j.candle_q_d + arm_q[i]
+        link = parent.add_body(name=f"arm_link_{i + 1}", pos=j.origin_xyz,
+                               quat=_quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, q_d)),
+                               explicitinertial=True, ipos=j.com, mass=j.mass, inertia=j.inertia)
         if arm == "joints":
-            q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d))
-        else:
-            q = _quat_mul(_quat_rpy(j.origin_rpy), _quat_axis_angle(j.axis, j.candle_q_d + arm_q[i]))
-        lines.append(f'<body name="arm_link_{i + 1}" pos="{_v(j.origin_xyz)}" quat="{_v(q)}">')
-        if arm == "joints":
-            lines.append(f'  <joint name="{j.name}" type="hinge" axis="{_v(j.axis)}" '
-                         f'range="{_v(j.range)}" armature="{j.armature:.9g}" damping="{j.damping:.9g}"/>')
-        lines.append(f'  <inertial pos="{_v(j.com)}" mass="{j.mass:.9g}" diaginertia="{_v(j.inertia)}"/>')
-        if i + 1 < n:
-            tip = np.asarray(a.joints[i + 1].origin_xyz)
-        else:
-            tip = tool_direction(params) * a.tool_length * 0.5
-        lines.append('  <geom class="visual" type="sphere" size="0.035" rgba="1 0.5 0 1"/>')
+            link.add_joint(name=j.name, type=_HINGE, axis=j.axis, range=j.range, armature=j.armature,
+                           damping=[j.damping, 0, 0])
+        tip = np.asarray(a.joints[i + 1].origin_xyz) if i + 1 < n else tool_direction(params) * a.tool_length * 0.5
+        link.add_geom(default=visual, type=_GEOM.mjGEOM_SPHERE, size=[0.035, 0, 0], rgba=[1, 0.5, 0, 1])
         if np.linalg.norm(tip) > 1e-6:
-            lines.append(f'  <geom class="visual" type="capsule" size="0.03" fromto="0 0 0 {_v(tip)}" '
-                         'rgba="1 0.55 0.1 1"/>')
-        depth += 1
+            link.add_geom(default=visual, type=_GEOM.mjGEOM_CAPSULE, size=[0.03, 0, 0], fromto=[0, 0, 0, *tip],
+                          rgba=[1, 0.55, 0.1, 1])
+        parent = link
     d = tool_direction(params)
-    lines.append('<body name="gripper" pos="0 0 0">')
-    lines.append(f'  <inertial pos="{_v(d * a.gripper_com[2])}" mass="{a.gripper_mass:.9g}" '
-                 f'diaginertia="{_v(a.gripper_inertia)}"/>')
+    gripper = parent.add_body(name="gripper", explicitinertial=True, ipos=d * a.gripper_com[2],
+                              mass=a.gripper_mass, inertia=a.gripper_inertia)
     for side in (-1, 1):
         finger = d * a.tool_length * 0.75
         off = np.cross(d, np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0]))
         off = off / np.linalg.norm(off) * 0.015 * side
-        lines.append(f'  <geom class="visual" type="box" size="0.006 0.006 0.006" pos="{_v(finger + off)}" '
-                     'rgba="0.3 0.3 0.3 1"/>')
+        gripper.add_geom(default=visual, type=_GEOM.mjGEOM_BOX, size=[0.006] * 3, pos=finger + off,
+                         rgba=[0.3, 0.3, 0.3, 1])
     # The end-effector frame is aligned with the base frame at the candle pose, so that the paper's
     # x0 = [p, 1 0 0 0] holds there (§5): its quaternion is the inverse of link 5's at q = 0.
-    ee_quat = _quat_from_matrix(_link5_rotation_at_candle(params).T)
-    lines.append(f'  <site name="ee" pos="{_v(d * a.tool_length)}" quat="{_v(ee_quat)}" size="0.01" rgba="0 1 0 1"/>')
-    # an empty payload slot at the tool tip (mass set at run time by mismatch scenarios)
-    lines.append(f'  <body name="payload_ee" pos="{_v(d * a.tool_length)}">{_PAYLOAD_INERTIAL}</body>')
-    lines.append("</body>")
-    lines.extend(["</body>"] * depth)
-    return "\n".join(lines)
+    gripper.add_site(name="ee", pos=d * a.tool_length, quat=_quat_from_matrix(_link5_rotation_at_candle(params).T),
+                     size=[0.01, 0.005, 0.005], rgba=[0, 1, 0, 1])
+    _add_payload_slot(gripper, "payload_ee", d * a.tool_length)  # mass set at run time by mismatch scenarios
+
+
+def _add_payload_slot(parent: mujoco.MjsBody, name: str, pos: Sequence[float]) -> None:
+    """A payload slot: a welded, effectively massless body (1e-9 kg); the env core gives it a mass per
+    episode (model mismatch)."""
+    parent.add_body(name=name, pos=pos, explicitinertial=True, ipos=_ORIGIN, mass=1e-9,
+                    inertia=[1e-12] * 3)
+
+
+def build_spec(
+    params: YoubotParams = DEFAULT_PARAMS,
+    wheel_model: str = "rollers",
+    arm: str = "joints",
+    arm_q: Sequence[float] | None = None,
+    base_armature: Sequence[float] = (0.0, 0.0, 0.0),
+    reference_markers: int = 0,
+) -> mujoco.MjSpec:
+    """The youBot on a floor as a :class:`mujoco.MjSpec`, with a ``home`` keyframe.
+
+    Args:
+        params: the robot parameter set.
+        wheel_model: ``"rollers"`` or ``"ideal"`` (see the module docstring).
+        arm: ``"joints"`` (five hinges with motors) or ``"fixed"`` (welded at ``arm_q``).
+        arm_q: zero-at-candle joint values of the welded arm (rad); default ``params.arm.home_q``.
+        base_armature: ideal model only: armature (kg, kg, kg·m²) of the planar base joints x, y, yaw,
+            i.e. the wheels' spin inertia seen by the base (eq. 36's H includes it).
+        reference_markers: number of mocap spheres drawn for the reference (0 for none).
+
+    The ``home`` keyframe is the robot at the origin, the arm at ``params.arm.home_q`` and held there
+    by its motors (``ctrl``: the gravity torques). On the rollers it is where the model starts, the
+    rollers not yet sunk into their contacts: :class:`omni_gym.plant.YoubotPlant` settles it, and its
+    ``spec`` holds the settled keyframe (``python -m omni_gym.plant --out youbot.xml`` writes that file
+    for MuJoCo's viewer).
+
+    The env compiles the spec itself. Its XML (``spec.to_xml()``, :func:`build_mjcf`) is for viewers and
+    other tools: MuJoCo's writer keeps 6 significant digits, so the model it loads differs from the
+    compiled spec by up to 4e-6 (relative) in its inertias and frames.
+    """
+    if wheel_model not in WHEEL_MODELS:
+        raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
+    if arm not in ARM_MODES:
+        raise ValueError(f"unknown arm mode {arm!r}; valid: {', '.join(ARM_MODES)}")
+    arm_q = params.arm.home_q if arm_q is None else tuple(arm_q)
+    if len(arm_q) != params.arm.n_joints:
+        raise ValueError(f"arm_q must have {params.arm.n_joints} entries, got {len(arm_q)}")
+    b, c = params.base, params.contact
+    solimp = [*c.solimp, 0.5, 2.0]  # (d0, d_width, width) and MuJoCo's default midpoint and power
+    spec = mujoco.MjSpec()
+    spec.modelname = f"youbot_{wheel_model}_{arm}"
+    spec.compiler.degree = False
+    spec.compiler.autolimits = True
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    o = spec.option
+    o.timestep = params.timestep
+    o.integrator, o.cone = mujoco.mjtIntegrator.mjINT_IMPLICITFAST, mujoco.mjtCone.mjCONE_PYRAMIDAL
+    o.solver, o.iterations, o.ls_iterations = mujoco.mjtSolver.mjSOL_NEWTON, 50, 20
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
+    spec.visual.quality.shadowsize = 2048
+
+    # defaults: nothing collides but the rollers (contype 2) and the floor (conaffinity 2)
+    spec.default.geom.contype = spec.default.geom.conaffinity = 0
+    visual = spec.add_default("visual", spec.default)
+    visual.geom.group = 1
+    roller = spec.add_default("roller", spec.default)
+    g = roller.geom
+    g.type, g.contype, g.conaffinity, g.condim, g.group = _GEOM.mjGEOM_ELLIPSOID, 2, 1, 3, 2
+    g.rgba, g.friction, g.solref, g.solimp = [0.1, 0.1, 0.1, 1], [c.friction, 0.005, 0.0001], c.solref, solimp
+    j = roller.joint
+    j.type, j.axis, j.damping, j.armature, j.frictionloss = _HINGE, [0, 0, 1], [0, 0, 0], 0.0, 0.0
+
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.82, 0.82, 0.85], rgb2=[0.7, 0.7, 0.74], width=512, height=512)
+    grid = spec.add_material(name="grid", texrepeat=[1, 1], texuniform=True, reflectance=0.05)
+    grid.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.4, 0.6, 0.8], rgb2=[0, 0, 0], width=512, height=512)
+
+    world = spec.worldbody
+    world.add_light(name="sun", pos=[0, 0, 6], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                    diffuse=[0.8, 0.8, 0.8])
+    world.add_geom(name="floor", type=_GEOM.mjGEOM_PLANE, size=[0, 0, 0.05], material="grid", contype=1,
+                   conaffinity=2, condim=3, friction=[c.friction, 0.005, 0.0001], solref=c.solref, solimp=solimp)
+    base = world.add_body(name="base_link", pos=[0, 0, b.height], explicitinertial=True, ipos=_ORIGIN,
+                          mass=b.chassis_mass,
+                          inertia=_box_inertia(b.chassis_mass, b.chassis_size))
+    if wheel_model == "rollers":
+        base.add_freejoint(name="base")
+    else:
+        for name, kind, axis, armature in zip(("base_x", "base_y", "base_yaw"), (_SLIDE, _SLIDE, _HINGE),
+                                              np.eye(3), base_armature):
+            base.add_joint(name=name, type=kind, axis=axis, armature=armature)
+    base.add_geom(name="chassis", default=visual, type=_GEOM.mjGEOM_BOX, size=np.asarray(b.chassis_size) / 2,
+                  rgba=[0.95, 0.6, 0.1, 1])
+    base.add_site(name="base", size=[0.01, 0.005, 0.005])
+    _add_payload_slot(base, "payload_base", [0, 0, b.chassis_size[2] / 2])
+    camera = base.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK, pos=[-2.2, -2.2, 1.8])
+    camera.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+    camera.alt.xyaxes = [0.7071, -0.7071, 0, 0.35, 0.35, 0.87]
+    for i in range(4):
+        _add_wheel(spec, base, params, i, wheel_model)
+    _add_arm(spec, base, params, arm, arm_q)
+    for k in range(reference_markers):
+        world.add_body(name=f"ref_{k}", mocap=True).add_geom(
+            default=visual, type=_GEOM.mjGEOM_SPHERE, size=[0.02, 0, 0], rgba=[0.1, 0.8, 0.1, 0.6])
+
+    def motor(name: str, target: str, transmission: mujoco.mjtTrn, gear: Sequence[float], limit: float | None) -> None:
+        act = spec.add_actuator(name=name, target=target, trntype=transmission, gear=[*gear, 0, 0, 0, 0, 0][:6])
+        act.set_to_motor()
+        if limit is not None:
+            act.ctrlrange = [-limit, limit]
+
+    if wheel_model == "rollers":
+        for n in WHEEL_NAMES:
+            motor(f"wheel_{n}", f"wheel_{n}", _TRN.mjTRN_JOINT, [1], b.wheel_torque_limit)
+    else:
+        for i, n in enumerate(("fx", "fy", "mz")):
+            motor(f"base_{n}", "base", _TRN.mjTRN_SITE, np.eye(6)[(0, 1, 5)[i]], None)
+    if arm == "joints":
+        for jnt in params.arm.joints:
+            motor(jnt.name, jnt.name, _TRN.mjTRN_JOINT, [1], jnt.torque_limit)
+
+    # the home keyframe: the model's qpos0 (the base where it was put) with the arm at home, its motors
+    # holding it against gravity (ctrl = the bias torques there), so that it stands still in a viewer
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    ctrl = np.zeros(model.nu)
+    if arm == "joints":
+        names = [jnt.name for jnt in params.arm.joints]
+        data.qpos[[model.joint(n).qposadr[0] for n in names]] = params.arm.home_q
+        mujoco.mj_forward(model, data)
+        ctrl[[model.actuator(n).id for n in names]] = data.qfrc_bias[[model.joint(n).dofadr[0] for n in names]]
+    mocap = model.body_mocapid >= 0
+    spec.add_key(name="home", qpos=data.qpos, ctrl=ctrl, mpos=model.body_pos[mocap].ravel(),
+                 mquat=model.body_quat[mocap].ravel())
+    return spec
 
 
 def build_mjcf(
@@ -247,88 +368,6 @@ def build_mjcf(
     base_armature: Sequence[float] = (0.0, 0.0, 0.0),
     reference_markers: int = 0,
 ) -> str:
-    """Return the MJCF XML of the youBot on a floor.
-
-    Args:
-        params: the robot parameter set.
-        wheel_model: ``"rollers"`` or ``"ideal"`` (see the module docstring).
-        arm: ``"joints"`` (five hinges with motors) or ``"fixed"`` (welded at ``arm_q``).
-        arm_q: zero-at-candle joint values of the welded arm (rad); default ``params.arm.home_q``.
-        base_armature: ideal model only: armature (kg, kg, kg·m²) of the planar base joints x, y, yaw,
-            i.e. the wheels' spin inertia seen by the base (eq. 36's H includes it).
-        reference_markers: number of mocap spheres drawn for the reference (0 for none).
-    """
-    if wheel_model not in WHEEL_MODELS:
-        raise ValueError(f"unknown wheel_model {wheel_model!r}; valid: {', '.join(WHEEL_MODELS)}")
-    if arm not in ARM_MODES:
-        raise ValueError(f"unknown arm mode {arm!r}; valid: {', '.join(ARM_MODES)}")
-    arm_q = params.arm.home_q if arm_q is None else tuple(arm_q)
-    if len(arm_q) != params.arm.n_joints:
-        raise ValueError(f"arm_q must have {params.arm.n_joints} entries, got {len(arm_q)}")
-    b, c = params.base, params.contact
-    if wheel_model == "rollers":
-        base_joints = '<freejoint name="base"/>'
-    else:
-        ax, ay, ayaw = base_armature
-        base_joints = (f'<joint name="base_x" type="slide" axis="1 0 0" armature="{ax:.9g}"/>\n'
-                       f'<joint name="base_y" type="slide" axis="0 1 0" armature="{ay:.9g}"/>\n'
-                       f'<joint name="base_yaw" type="hinge" axis="0 0 1" armature="{ayaw:.9g}"/>')
-    wheels = "\n".join(_wheel_xml(params, i, wheel_model) for i in range(4))
-    arm_xml = _arm_xml(params, arm, arm_q)
-    actuators = []
-    if wheel_model == "rollers":
-        for n in WHEEL_NAMES:
-            actuators.append(f'<motor name="wheel_{n}" joint="wheel_{n}" gear="1" '
-                             f'ctrlrange="{-b.wheel_torque_limit:.9g} {b.wheel_torque_limit:.9g}"/>')
-    else:
-        for n, g in (("fx", "1 0 0 0 0 0"), ("fy", "0 1 0 0 0 0"), ("mz", "0 0 0 0 0 1")):
-            actuators.append(f'<motor name="base_{n}" site="base" gear="{g}"/>')
-    if arm == "joints":
-        for j in params.arm.joints:
-            actuators.append(f'<motor name="{j.name}" joint="{j.name}" gear="1" '
-                             f'ctrlrange="{-j.torque_limit:.9g} {j.torque_limit:.9g}"/>')
-    markers = "\n".join(
-        f'<body name="ref_{k}" mocap="true"><geom class="visual" type="sphere" size="0.02" '
-        f'rgba="0.1 0.8 0.1 0.6"/></body>' for k in range(reference_markers))
-    chassis_inertia = _box_inertia(b.chassis_mass, b.chassis_size)
-    sx, sy, sz = (s / 2 for s in b.chassis_size)
-    return f"""<mujoco model="youbot_{wheel_model}_{arm}">
-<compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
-<option timestep="{params.timestep:.9g}" integrator="implicitfast" cone="pyramidal" solver="Newton"
-        iterations="50" ls_iterations="20"/>
-<visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>
-<default>
-  <geom contype="0" conaffinity="0"/>
-  <default class="visual"><geom contype="0" conaffinity="0" group="1"/></default>
-  <default class="roller">
-    <geom type="ellipsoid" contype="2" conaffinity="1" condim="3" group="2" rgba="0.1 0.1 0.1 1"
-          friction="{c.friction:.9g} 0.005 0.0001" solref="{_v(c.solref)}" solimp="{_v(c.solimp)}"/>
-    <joint type="hinge" axis="0 0 1" damping="0" armature="0" frictionloss="0"/>
-  </default>
-</default>
-<asset>
-  <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.85" rgb2="0.7 0.7 0.74" width="512" height="512"/>
-  <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.05"/>
-  <texture name="sky" type="skybox" builtin="gradient" rgb1="0.4 0.6 0.8" rgb2="0 0 0" width="512" height="512"/>
-</asset>
-<worldbody>
-  <light name="sun" pos="0 0 6" dir="0 0 -1" directional="true" diffuse="0.8 0.8 0.8"/>
-  <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="1" conaffinity="2"
-        condim="3" friction="{c.friction:.9g} 0.005 0.0001" solref="{_v(c.solref)}" solimp="{_v(c.solimp)}"/>
-  <body name="base_link" pos="0 0 {b.height:.9g}">
-    {base_joints}
-    <inertial pos="0 0 0" mass="{b.chassis_mass:.9g}" diaginertia="{_v(chassis_inertia)}"/>
-    <geom name="chassis" class="visual" type="box" size="{sx:.6g} {sy:.6g} {sz:.6g}" rgba="0.95 0.6 0.1 1"/>
-    <site name="base" pos="0 0 0" size="0.01"/>
-    <body name="payload_base" pos="0 0 {b.chassis_size[2] / 2:.9g}">{_PAYLOAD_INERTIAL}</body>
-    <camera name="track" mode="track" pos="-2.2 -2.2 1.8" xyaxes="0.7071 -0.7071 0 0.35 0.35 0.87"/>
-{wheels}
-{arm_xml}
-  </body>
-{markers}
-</worldbody>
-<actuator>
-{chr(10).join(actuators)}
-</actuator>
-</mujoco>
-"""
+    """The MJCF XML of :func:`build_spec` (same arguments): a file MuJoCo's viewer and ``MjModel.from_xml_string``
+    load as the same model."""
+    return build_spec(params, wheel_model, arm, arm_q, base_armature, reference_markers).to_xml()

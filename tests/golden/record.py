@@ -17,6 +17,12 @@ than ``cvel``); the closed loop amplifies those last-bit differences to up to 6e
 one core follows the batched path, and ``tests/test_golden.py`` holds both the single env and the
 vector env to it.
 
+Re-recorded once since, when the model came to be built with ``mujoco.MjSpec`` (issue 15): the text MJCF
+had rounded every number to 9 significant digits, the spec carries them whole. The compiled models agree
+to 1e-8 in every field; replayed open loop, the rollers' contacts amplify the first step's 1.6e-9 to
+0.2 over 600 steps (the ideal plant: 3e-8). With the baseline acting, the mean position error of every
+case but the rollers under ``all`` was unchanged to 0.1 µm; under ``all`` it moved by 0.3 %.
+
 Re-record only for a change of behaviour that is meant (a bug fixed), and say which in the commit.
 """
 
