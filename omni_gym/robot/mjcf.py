@@ -312,7 +312,7 @@ def build_spec(
         base.add_freejoint(name="base")
     else:
         for name, kind, axis, armature in zip(("base_x", "base_y", "base_yaw"), (_SLIDE, _SLIDE, _HINGE),
-                                              np.eye(3), base_armature):
+                                              np.eye(3), base_armature, strict=True):
             base.add_joint(name=name, type=kind, axis=axis, armature=armature)
     base.add_geom(name="chassis", default=visual, type=_GEOM.mjGEOM_BOX, size=np.asarray(b.chassis_size) / 2,
                   rgba=[0.95, 0.6, 0.1, 1])
