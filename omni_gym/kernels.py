@@ -92,17 +92,16 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
     clip to [−1, 1], scale, J_b⁺ (eq. 34) in wrench mode with the uniform scaling into the motor envelope,
     motor strength, the envelope per wheel; on the ideal plant the wrench J_b (τ − D ω − C tanh(ω/0.01)).
 
-    Returns (wheel torques (N, 4), arm torques (N, n_arm), clipped (N,), torque scale (N,), the clipped
-    action (N, n)); rows not in ``rows`` are left zero (and their controls untouched).
+    Returns one (N, 6 + n_arm + n) array, its columns: the wheel torques (4), the arm torques (n_arm),
+    clipped (1.0 or 0.0), the torque scale and the clipped action (n); rows not in ``rows`` are left zero
+    (scale 1) and their controls untouched.
     """
     n, n_act = action.shape
     n_arm = arm_limits.shape[0]
     first_arm = 3 if wrench else 4
-    tau_out = np.zeros((n, 4))
-    arm_out = np.zeros((n, n_arm))
-    clipped = np.zeros(n, dtype=np.bool_)
-    torque_scale = np.ones(n)
-    a_out = np.zeros((n, n_act))
+    out = np.zeros((n, 6 + n_arm + n_act))
+    tau_out, arm_out, a_out = out[:, 0:4], out[:, 4: 4 + n_arm], out[:, 6 + n_arm:]
+    out[:, 5 + n_arm] = 1.0
     tau = np.empty(4)
     for i in rows:
         cut = False
@@ -133,13 +132,13 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
         else:
             for k in range(4):
                 tau[k] = a_out[i, k] * scale[k]
-        torque_scale[i] = s
+        out[i, 5 + n_arm] = s
         for k in range(4):
             d = tau[k] * strength[i, k]  # a weak motor (strength < 1) delivers s·τ
             t = min(max(d, lo[k]), hi[k])
             cut |= t != d
             tau_out[i, k] = t
-        clipped[i] = cut
+        out[i, 4 + n_arm] = 1.0 if cut else 0.0
         if ideal:  # the wrench J_b τ on the planar joints, less the gearbox friction
             drive = np.empty(4)
             for k in range(4):
@@ -157,7 +156,7 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
             arm_out[i, j] = v
             lim = arm_limits[j]
             ctrl[i, arm_act[j]] = min(max(v * arm_strength[i, j], -lim), lim)
-    return tau_out, arm_out, clipped, torque_scale, a_out
+    return out
 
 
 @njit(cache=True)
@@ -362,27 +361,27 @@ def whole_body_observation(n_obs: int, planar: np.ndarray, joints: np.ndarray, j
 @njit(cache=True)
 def reward_terms(pos_err: np.ndarray, ori_err: np.ndarray, action: np.ndarray, time: np.ndarray, w_pos: float,
                  w_ori: float, w_effort: float, start: float, tau: np.ndarray, arm: np.ndarray, jb: np.ndarray):
-    """The reward terms of N rows: −w_pos·e_p and −w_ori·e_o (from ``start`` s on), −w_effort·mean(a²);
-    their sum; and the generalized force applied (N, 3 + n_arm): J_b τ and the arm torques."""
+    """The reward terms of N rows, packed in one (N, 7 + n_arm) array (columns): −w_pos·e_p (0) and −w_ori·e_o
+    (1) from ``start`` s on, −w_effort·mean(a²) (2), their sum (3), and the generalized force applied
+    (4 on): J_b τ and the arm torques. (One returned array: numba boxes each one it returns, ≈1.5 µs.)"""
     n, n_act = action.shape
     n_arm = arm.shape[1]
-    r_pos, r_ori, r_eff, reward = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    force = np.empty((n, 3 + n_arm))
+    out = np.empty((n, 7 + n_arm))
     k_eff = -w_effort / n_act
     for i in range(n):
         gate = 1.0 if (start <= 0.0 or time[i] >= start) else 0.0
-        r_pos[i] = (-w_pos * gate) * pos_err[i]
-        r_ori[i] = (-w_ori * gate) * ori_err[i]
+        r_pos = (-w_pos * gate) * pos_err[i]
+        r_ori = (-w_ori * gate) * ori_err[i]
         s = 0.0
         for k in range(n_act):
             s += action[i, k] * action[i, k]
-        r_eff[i] = s * k_eff
-        reward[i] = (r_pos[i] + r_ori[i]) + r_eff[i]
+        r_eff = s * k_eff
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = r_pos, r_ori, r_eff, (r_pos + r_ori) + r_eff
         for j in range(3):
-            force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
+            out[i, 4 + j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
         for j in range(n_arm):
-            force[i, 3 + j] = arm[i, j]
-    return r_pos, r_ori, r_eff, reward, force
+            out[i, 7 + j] = arm[i, j]
+    return out
 
 
 @njit(cache=True)
@@ -390,13 +389,13 @@ def step_outcome(bad_before: np.ndarray, bad_after: np.ndarray, t_end: np.ndarra
                  elapsed: np.ndarray, duration: float, steps: np.ndarray, max_steps: int):
     """Per row, after the physics step: healthy (no bad-state warning counted and the time advanced as
     asked; MuJoCo resets a diverged simulation) and truncated (the episode's time, or ``max_steps`` > 0
-    steps, is up)."""
+    steps, is up): rows 0 and 1 of one (2, N) array."""
     n = t.shape[0]
-    healthy, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    out = np.empty((2, n), dtype=np.bool_)
     for i in range(n):
-        healthy[i] = bad_after[i] == bad_before[i] and abs(t[i] - t_end[i]) < tolerance
-        truncated[i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
-    return healthy, truncated
+        out[0, i] = bad_after[i] == bad_before[i] and abs(t[i] - t_end[i]) < tolerance
+        out[1, i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
+    return out
 
 
 @njit(cache=True)
