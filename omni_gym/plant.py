@@ -152,6 +152,12 @@ class YoubotPlant:
         d.time = 0.0
 
     @property
+    def xml(self) -> str:
+        """The model as MJCF text (:attr:`spec`'s XML, the settled ``home`` keyframe included; 6 significant
+        digits, MuJoCo's writer)."""
+        return self.spec.to_xml()
+
+    @property
     def dt(self) -> float:
         """Physics time step (s)."""
         return float(self.model.opt.timestep)
@@ -212,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     plant = YoubotPlant(wheel_model=args.wheel_model, arm=args.arm)
     with open(args.out, "w", encoding="utf-8") as f:
-        f.write(plant.spec.to_xml())
+        f.write(plant.xml)
     print(f"wrote {args.out}: youBot, {args.wheel_model} wheels, arm {args.arm}, keyframe 'home'")
 
 
