@@ -54,6 +54,15 @@ _Loader.add_implicit_resolver(
     list("-+0123456789"))
 
 
+def parse_yaml_value(text: str) -> Any:
+    """One value written as in a config file (``1e-3`` a number, ``true`` a bool, ``[64, 64]`` a list), by
+    the same loader; ConfigError if it is not valid YAML."""
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{text!r}: not a valid value: {err}") from None
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a UTF-8 YAML mapping with string keys, each key once, with errors that name the file."""
     path = Path(path)

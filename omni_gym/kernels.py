@@ -231,10 +231,12 @@ def to_heading_frame(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray,
               subtree_com: np.ndarray, site: int, body: int, root: int):
-    """End-effector position (N, 3), quaternion (w ≥ 0) and velocity (N, 6: linear, angular; world frame)
-    of simulations ``rows`` from MuJoCo's site pose and com-based body velocity (v_p = v_O + ω × (p − O))."""
+    """End-effector position (3), quaternion (4, w ≥ 0) and velocity (6: linear, angular; world frame),
+    the columns of one (N, 13) array, of simulations ``rows`` from MuJoCo's site pose and com-based body
+    velocity (v_p = v_O + ω × (p − O))."""
     n = rows.shape[0]
-    pos, quat, vel = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 6))
+    out = np.empty((n, 13))
+    pos, quat, vel = out[:, 0:3], out[:, 3:7], out[:, 7:13]
     for r in range(n):
         i = rows[r]
         sign = -1.0 if site_xquat[i, site, 0] < 0 else 1.0
@@ -248,7 +250,7 @@ def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, c
         vel[r, 1] = cvel[i, body, 4] + (wz * rx - wx * rz)
         vel[r, 2] = cvel[i, body, 5] + (wx * ry - wy * rx)
         vel[r, 3], vel[r, 4], vel[r, 5] = wx, wy, wz
-    return pos, quat, vel
+    return out
 
 
 @njit(cache=True)
@@ -278,14 +280,14 @@ def base_observation(planar: np.ndarray, twist: np.ndarray, wheel_rates: np.ndar
 @njit(cache=True)
 def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.ndarray, setpoint_quat: np.ndarray,
                           height: float, tracking_quat: np.ndarray):
-    """The §5 reference at times t (N,): position (N, 3), quaternion (N, 4), velocity and acceleration
-    (N, 6), stage (N,): the setpoint until ``regulation_end``, then the lemniscate
-    [4 + 2 sin(t/2), 4 + sin t, height]."""
+    """The §5 reference at times t (N,), the columns of one (N, 20) array: position (3), quaternion (4),
+    velocity and acceleration (6 each), stage (1): the setpoint until ``regulation_end``, then the
+    lemniscate [4 + 2 sin(t/2), 4 + sin t, height]."""
     n = t.shape[0]
-    pos, quat = np.empty((n, 3)), np.empty((n, 4))
-    vel, acc = np.zeros((n, 6)), np.zeros((n, 6))
-    stage = np.ones(n, dtype=np.int64)
+    out = np.zeros((n, 20))
+    pos, quat, vel, acc = out[:, 0:3], out[:, 3:7], out[:, 7:13], out[:, 13:19]
     for i in range(n):
+        out[i, 19] = 1.0
         ti = t[i]
         if ti <= regulation_end:
             for k in range(3):
@@ -299,8 +301,8 @@ def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.nda
                 quat[i, k] = tracking_quat[k]
             vel[i, 0], vel[i, 1] = math.cos(ti / 2), math.cos(ti)
             acc[i, 0], acc[i, 1] = -s2 / 2, -s
-            stage[i] = 2
-    return pos, quat, vel, acc, stage
+            out[i, 19] = 2.0
+    return out
 
 
 @njit(cache=True)

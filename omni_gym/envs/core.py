@@ -385,7 +385,7 @@ class YoubotCore(abc.ABC):
         terminated = np.zeros(n, dtype=bool)
         rewards_seen, info_seen = self._step_info(seen, applied if everyone else
                                                   {k: v[seen] for k, v in applied.items()})
-        far = np.abs(info_seen["base_pose"][:, :2]).max(axis=1) > WORLD_HALF_WIDTH  # the edge of the world
+        far = ~kernels.within(info_seen["base_pose"][:, :2], WORLD_HALF_WIDTH)  # the edge of the world
         if far.any():
             truncated[seen[far]] = True
         if everyone and in_bound.all():  # the usual step: every row stepped and observed
