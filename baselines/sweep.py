@@ -140,6 +140,23 @@ def stage_configs(paths: list[str], point: dict[str, Any], seed: int, n_timestep
 
 
 # ----------------------------------------------------------------------------- one trial
+def check_same_sweep(out: Path, specs: list[dict[str, Any]]) -> None:
+    """A sweep folder holds one sweep: the first run writes its trials to ``OUT/sweep.json``; a later run
+    into the folder (a resume) must ask for the same trials, or it is refused before anything changes."""
+    record = out / "sweep.json"
+    wanted = [{k: v for k, v in spec.items() if k != "workdir"} for spec in specs]
+    if record.is_file():
+        saved = json.loads(record.read_text())
+        if saved != json.loads(json.dumps(wanted)):
+            raise ConfigError(f"{out} holds another sweep (its trials differ from these: configs, seeds, grid, "
+                              f"steps or evaluation); use a new --out, or the same arguments to resume it")
+    elif out.exists() and any(out.iterdir()):
+        raise ConfigError(f"{out} is not empty and holds no sweep; use a new --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(record, wanted)
+
+
 def _python(args: list[str], log: Path, threads: int, workdir: str) -> None:
     """``python ARGS`` in the repository root ``workdir`` (where ``baselines`` is), its output to ``log``."""
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads),
@@ -277,8 +294,12 @@ def main(argv: list[str] | None = None) -> int:
                               "scenarios": args.scenarios, "eval_episodes": args.eval_episodes,
                               "eval_seed": args.eval_seed, "threads": args.threads,
                               "workdir": str(Path(__file__).resolve().parent.parent)})
+        envs = sorted({s["env_id"] for s in specs for s in s["stages"]})
+        if len(envs) > 1:
+            raise ConfigError(f"the stages train different envs ({', '.join(envs)}); a recipe is one env")
         for sc in args.scenarios:  # a bad scenario name fails here, not in every trial
             load_scenario(sc, specs[0]["env_id"])
+        check_same_sweep(out, specs)
     except (ConfigError, ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -286,10 +307,15 @@ def main(argv: list[str] | None = None) -> int:
     import ray
     from ray import tune
 
-    if args.address:
-        ray.init(address=args.address, log_to_driver=False)
-    else:
-        ray.init(num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+    try:
+        if args.address:
+            ray.init(address=args.address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+    except (ConnectionError, ValueError, RuntimeError) as err:
+        print(f"error: cannot start or join Ray{f' at {args.address}' if args.address else ''}: {err}",
+              file=sys.stderr)
+        return 2
     print(f"{len(specs)} trials ({len(points)} points × {len(args.seeds)} seeds) on "
           f"{ray.cluster_resources().get('CPU', 0):g} CPUs, {args.cpus_per_trial:g} per trial; out {out}")
     run = tune.with_resources(trainable, {"cpu": args.cpus_per_trial})

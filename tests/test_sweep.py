@@ -49,6 +49,24 @@ def test_stages_keep_their_share_of_the_steps_and_chain():
     assert stages[1]["init_from"] == "<the previous stage>"
 
 
+def test_a_folder_holds_one_sweep(tmp_path, capsys):
+    """A second sweep into a folder (other seeds) is refused before Ray starts, naming the folder; so is a
+    folder that holds something else, and stages of different envs."""
+    out = tmp_path / "sweep"
+    specs = [{"folder": str(out / "trials" / "default_seed0"), "seed": 0, "workdir": "/somewhere"}]
+    sweep.check_same_sweep(out, specs)
+    sweep.check_same_sweep(out, [{**specs[0], "workdir": "/elsewhere"}])  # the same sweep: a resume
+    assert sweep.main([*QUICK, "--seeds", "0", "1", "--out", str(out)]) == 2
+    assert "holds another sweep" in capsys.readouterr().err
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    assert sweep.main([*QUICK, "--seeds", "0", "--out", str(tmp_path / "other")]) == 2
+    assert "not empty" in capsys.readouterr().err
+    wb = str(ROOT / "configs" / "wholebody_residual_ppo_imitation.yaml")
+    assert sweep.main(["--config", CONFIG, "--config", wb, "--seeds", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "different envs" in capsys.readouterr().err
+
+
 def test_interval_is_student_t():
     mean, half = sweep.interval([1.0, 2.0, 3.0])
     assert mean == 2.0 and half == pytest.approx(4.303 * 1.0 / math.sqrt(3))
