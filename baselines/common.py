@@ -51,16 +51,17 @@ def acting_wrapper_kwargs(wrapper_kwargs: dict[str, Any]) -> dict[str, Any]:
 
 
 def make_native_vec_env(env_id: str, env_kwargs: dict[str, Any], scenario: str, residual: bool,
-                        wrapper_kwargs: dict[str, Any], n_envs: int):
-    """The same stack on omni_gym's batched env, for SB3: batched env (same-step autoreset, + scenario)
-    → ResidualVectorWrapper → SB3VecEnv → VecMonitor."""
+                        wrapper_kwargs: dict[str, Any], n_envs: int, nthread: int | None = None):
+    """The same stack on omni_gym's batched env, for SB3: batched env (same-step autoreset, + scenario; its
+    physics on ``nthread`` threads, default one per CPU) → ResidualVectorWrapper → SB3VecEnv → VecMonitor."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from omni_gym.sb3 import SB3VecEnv
     from omni_gym.wrappers import ResidualVectorWrapper
 
+    threads = {} if nthread is None else {"nthread": int(nthread)}
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", autoreset_mode="same_step",
-                        **env_kwargs, **load_scenario(scenario, env_id))
+                        **threads, **env_kwargs, **load_scenario(scenario, env_id))
     venv = ResidualVectorWrapper(venv, baseline=None if residual else "none", **wrapper_kwargs)
     keys = ("expert_residual",) if wrapper_kwargs.get("expert") is not None else ()  # the imitation stage's labels
     return VecMonitor(SB3VecEnv(venv, info_keys=keys))

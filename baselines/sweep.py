@@ -18,9 +18,10 @@ The sweep writes ``OUT/summary.json`` and ``OUT/summary.md``: per grid point, th
 change). ``OUT/tune/`` is Tune's experiment: running the same command again resumes it (finished trials
 are not rerun; a trial cut short restarts, resuming its training from the last whole checkpoint).
 
-CPU budget: each trial takes ``--cpus-per-trial`` CPUs (default 1: one training process, whose env
-batch and torch run on ``--threads`` threads, default 1); Tune runs as many trials at once as the
-cluster's CPUs allow. Local by default: a Ray instance on this machine's cores (``--num-cpus``, default
+CPU budget: each trial is one training process whose physics (the native batched env) and torch each run
+on ``--threads`` threads (default 1), and it takes ``--cpus-per-trial`` CPUs (default: ``--threads``);
+Tune runs as many trials at once as the cluster's CPUs allow (fewer CPUs per trial than threads
+oversubscribes the cores). Local by default: a Ray instance on this machine's cores (``--num-cpus``, default
 all of them). ``--address HOST:PORT`` (or ``auto``) joins a running cluster instead; ``OUT`` must then be
 a folder that every node sees (a shared file system), as each trial writes its run there.
 """
@@ -63,7 +64,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", required=True, help="sweep folder (the same folder again resumes)")
     p.add_argument("--address", default=None, help="a running Ray cluster (HOST:PORT or auto); default: a local one")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
-    p.add_argument("--cpus-per-trial", type=float, default=1.0, help="CPUs each trial takes (default 1)")
+    p.add_argument("--cpus-per-trial", type=float, default=None,
+                   help="CPUs each trial takes (default: --threads)")
     p.add_argument("--threads", type=int, default=1, help="torch and physics threads of each training (default 1)")
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), help="held-out evaluation scenarios")
     p.add_argument("--eval-episodes", type=int, default=10, help="held-out episodes per scenario (default 10)")
@@ -73,6 +75,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     for name in ("eval_episodes", "threads"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be at least 1")
+    if args.cpus_per_trial is None:
+        args.cpus_per_trial = float(args.threads)
     if args.cpus_per_trial <= 0:
         p.error("--cpus-per-trial must be positive")
     if args.n_timesteps is not None and args.n_timesteps < 1:
@@ -191,7 +195,8 @@ def run_trial(spec: dict[str, Any]) -> dict[str, Any]:
         if not done.is_file():
             again = ["--resume"] if _has_run(run) and any((run / "checkpoints").glob("*.json")) else ["--force"]
             _python(["-m", "baselines.train", "--config", str(config), "--out", str(run), "--no-progress",
-                     "--threads", str(spec["threads"]), *again], log, spec["threads"], spec["workdir"])
+                     "--threads", str(spec["threads"]), "--physics-threads", str(spec["threads"]), *again],
+                    log, spec["threads"], spec["workdir"])
         previous = run
     results = folder / "eval" / "results.json"
     if not (results.is_file() and json.loads(results.read_text()).get("complete")):

@@ -81,6 +81,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    "carry, so only for files from a source you trust")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads (≥ 1)")
+    p.add_argument("--physics-threads", type=_positive_int, default=None,
+                   help="physics threads of the native batched env (default: one per CPU, at most n_envs)")
     p.add_argument("--vec-env", choices=["auto", "dummy", "subproc", "native"], default=None,
                    help="override the config's vec_env: SB3's DummyVecEnv or SubprocVecEnv of single envs, or "
                         "omni_gym's batched env on mujoco.batch (native); auto = subproc for n_envs > 1, else dummy")
@@ -269,7 +271,7 @@ def _train(args: argparse.Namespace, cfg: Any, out: Path, argv: list[str] | None
         """The n_envs training envs of ``kind`` with these residual-wrapper kwargs (not normalised)."""
         if kind == "native":
             return make_native_vec_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, wrapper_kwargs,
-                                       cfg.n_envs)
+                                       cfg.n_envs, nthread=args.physics_threads)
         make = lambda: make_env(cfg.env_id, cfg.env_kwargs, cfg.scenario, cfg.residual, wrapper_kwargs)  # noqa: E731
         if kind == "dummy":
             return DummyVecEnv([make] * cfg.n_envs)

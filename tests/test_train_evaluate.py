@@ -954,3 +954,17 @@ def test_a_full_disk_is_reported_and_the_run_resumes(tmp_path, capsys, monkeypat
     monkeypatch.undo()
     assert train.main(["--config", str(cfg), "--out", str(out), "--no-progress", "--resume"]) == 0
     assert info_of(out)["resumed_from_steps"] == 100 and load_run(out).num_timesteps == 300
+
+
+def test_physics_threads_reach_the_native_env():
+    """``--physics-threads`` (what baselines.sweep budgets per trial) sets the batched env's physics threads;
+    without it the env takes one per CPU."""
+    from baselines.common import make_native_vec_env
+
+    for nthread, expected in ((1, 1), (None, min(os.cpu_count() or 1, 4))):
+        venv = make_native_vec_env("omni_gym/YoubotBaseTracking-v0", {"wheel_model": "ideal"}, "nominal", True,
+                                   {"alpha": 1.0}, 4, nthread=nthread)
+        assert venv.venv.venv.unwrapped.core.physics.nthread == expected
+        venv.close()
+    with pytest.raises(SystemExit):
+        train.parse_args(["--config", "x.yaml", "--physics-threads", "0"])
