@@ -1,0 +1,101 @@
+"""Record a log of the simulated robot as a real session would give it: a stand-in for the real youBot.
+
+    python -m baselines.record --env omni_gym/YoubotWholeBodyTracking-v0 --scenario all --seconds 60 \\
+        --seed 0 --out runs/logs/wb_all_0.npz
+
+The robot (:class:`omni_gym.driver.SimulatedRobot`, the rollers plant behind the driver's interface)
+tracks the env's reference with the paper's controller, plus a designed excitation added to its
+torques: a multisine of the base wrench (Fx, Fy, Mz, mapped to the wheels by J_b⁺, eq. 34) and of each
+arm joint, 8 frequencies from 0.2 to 3 Hz with phases drawn from the seed. Turning and sideways motion
+(Mz, Fy) load the wheels differently from driving forward, and the arm's swings load its joints through
+gravity and the payload, which is meant to keep apart what a straight run confounds (a heavier robot
+and weaker motors). The amplitude is ``--excitation`` of each torque limit (default 0.25). The paper's
+controller rejects much of a torque disturbance: on the vehicle the base turns about twice as much as
+without it (``tests/test_driver.py``); a reference that turns would excite more.
+
+Writes the log (:func:`omni_gym.driver.save_log`, format ``omni_gym.robot_log`` v1) with the drawn
+mismatch in its ``meta`` (the truth an identification is checked against) and prints a summary. The
+loop's delay is ``--latency`` plus the scenario's ``action_delay`` (``meta["total_delay_periods"]``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from omni_gym.config import ConfigError
+from omni_gym.control import make_baseline
+from omni_gym.driver import SimulatedRobot, save_log
+
+FREQUENCIES = np.geomspace(0.2, 3.0, 8)
+"""Hz of the excitation's sines."""
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="omni_gym/YoubotWholeBodyTracking-v0", help="env id")
+    p.add_argument("--scenario", default="nominal", help="mismatch scenario (name or YAML)")
+    p.add_argument("--seconds", type=float, default=60.0, help="length of the session (s)")
+    p.add_argument("--seed", type=int, default=0, help="scenario draw, start pose and excitation phases")
+    p.add_argument("--latency", type=int, default=1, help="control periods from command to effect")
+    p.add_argument("--excitation", type=float, default=0.25, help="multisine amplitude, share of the torque limit")
+    p.add_argument("--out", required=True, help="the log file (.npz)")
+    args = p.parse_args(argv)
+    if not (args.seconds > 0 and math.isfinite(args.seconds)):
+        p.error("--seconds must be a positive number")
+    if not 0 <= args.excitation <= 1:
+        p.error("--excitation must be between 0 and 1")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        robot = SimulatedRobot(args.env, latency=args.latency, scenario=args.scenario)
+    except (ConfigError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    env = robot.env
+    baseline = make_baseline(env)
+    limits = env.action_scale  # N·m: the four wheels, then the joints
+    jb_pinv = env.plant.mapping.J_b_pinv
+    rng = np.random.default_rng(args.seed)
+    n_arm = robot.n_arm
+    phases = rng.uniform(0, 2 * np.pi, size=(3 + n_arm, FREQUENCIES.size))
+    wrench_max = env.wrench_scale  # what the wheels give along each axis alone
+
+    readings, commands = [robot.reset(seed=args.seed)], [np.zeros(4 + n_arm)]
+    steps = int(round(args.seconds / robot.control_period))
+    for k in range(steps):
+        t = k * robot.control_period
+        wave = np.sin(2 * np.pi * FREQUENCIES * t + phases).mean(axis=1) * np.sqrt(2)  # unit RMS per channel
+        wrench = args.excitation * wave[:3] * wrench_max
+        tau = baseline(robot.observation) * limits
+        tau[:4] += jb_pinv @ wrench
+        tau[4:] += args.excitation * wave[3:] * limits[4:]
+        robot.send(tau[:4], tau[4:])
+        readings.append(robot.read())
+        commands.append(tau)
+    meta = {"env_id": args.env, "scenario_name": args.scenario, "scenario": robot.scenario, "seed": args.seed,
+            "seconds": args.seconds, "latency": args.latency, "control_period": robot.control_period,
+            "total_delay_periods": args.latency + int(robot.scenario.get("action_delay", 0)),
+            "driver": asdict(robot.driver), "excitation": {"share_of_limit": args.excitation,
+                                                           "frequencies_hz": FREQUENCIES.tolist()},
+            "wheel_model": "rollers", "command": "python -m baselines.record " + " ".join(argv or sys.argv[1:])}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_log(out, readings, np.array(commands), meta)
+    last = readings[-1]
+    print(f"{len(readings)} readings over {last.time:.1f} s of {args.env} under {args.scenario} → {out}")
+    print("  drawn: " + ", ".join(f"{k} {v if v is None else np.round(v, 4).tolist()}"
+                                  for k, v in robot.scenario.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
