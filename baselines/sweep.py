@@ -334,15 +334,18 @@ def main(argv: list[str] | None = None) -> int:
                            run_config=tune.RunConfig(name="sweep", storage_path=str(storage), verbose=1,
                                                      failure_config=tune.FailureConfig(max_failures=1)))
     grid_results = tuner.fit()
-    trials, failed = [], []
+    trials, failed, unfinished = [], [], []
     for r in grid_results:
-        if r.error is not None or "change" not in (r.metrics or {}):
+        if r.error is not None:
             failed.append(f"{r.path}: {r.error}")
+            continue
+        if "change" not in (r.metrics or {}):  # stopped before it reported (the sweep was interrupted)
+            unfinished.append(r.path)
             continue
         keep = ["point", "seed", "node_id", "wall_s", "change", *(f"change_{sc}" for sc in args.scenarios)]
         trials.append({k: r.metrics[k] for k in keep})
     summary = summarize(trials, args.scenarios, points)
-    summary["trials"], summary["failed"] = len(trials), failed
+    summary["trials"], summary["failed"], summary["unfinished"] = len(trials), failed, unfinished
     summary["command"] = "python -m baselines.sweep " + " ".join(argv if argv is not None else sys.argv[1:])
     write_json(out / "summary.json", summary)
     (out / "summary.md").write_text(summary_markdown(summary, summary["command"]))
@@ -351,6 +354,10 @@ def main(argv: list[str] | None = None) -> int:
     if failed:
         print(f"error: {len(failed)} trial(s) failed:\n  " + "\n  ".join(failed), file=sys.stderr)
         return 1
+    if unfinished:
+        print(f"the sweep stopped with {len(unfinished)} trial(s) unfinished; run the same command again to "
+              "resume it", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -100,12 +100,14 @@ def test_a_sweep_cut_short_resumes_without_rerunning_finished_trials(tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert not (out / "summary.json").is_file() or json.loads((out / "summary.json").read_text())["trials"] < 2
+    if (out / "summary.json").is_file():  # what the interrupted run wrote: one trial done, none failed
+        cut = json.loads((out / "summary.json").read_text())
+        assert cut["trials"] < 2 and cut["failed"] == [] and len(cut["unfinished"]) == 2 - cut["trials"]
     again = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
     assert "resuming the sweep" in again.stdout
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["trials"] == 2 and summary["failed"] == []
+    assert summary["trials"] == 2 and summary["failed"] == [] and summary["unfinished"] == []
     assert _train_commands(first) == 1  # the finished trial was not trained again
     point = summary["points"][0]
     assert point["seeds"] == [0, 1] and math.isfinite(point["change"]["ci95"])
