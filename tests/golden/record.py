@@ -19,7 +19,7 @@ vector env to it.
 
 Re-recorded once since, when the model came to be built with ``mujoco.MjSpec`` (issue 15): the text MJCF
 had rounded every number to 9 significant digits, the spec carries them whole. The compiled models agree
-to 1e-8 in every field; replayed open loop, the rollers' contacts amplify the first step's 1.6e-9 to
+to 1e-8 in every field; replayed open loop, the rollers' contacts amplify the first step's 1.7e-9 to
 0.2 over 600 steps (the ideal plant: 3e-8). With the baseline acting, the mean position error of every
 case but the rollers under ``all`` was unchanged to 0.1 µm; under ``all`` it moved by 0.3 %.
 
