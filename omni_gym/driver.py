@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import math
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -109,12 +109,6 @@ class Robot(Protocol):
     def read(self) -> Reading: ...
 
 
-@dataclass
-class _Loop:
-    latency: int
-    pending: deque = field(default_factory=deque)
-
-
 class SimulatedRobot:
     """:class:`Robot` on the simulated youBot (rollers plant), with the real loop's effects.
 
@@ -151,7 +145,8 @@ class SimulatedRobot:
         self._tick = driver.tick_angles(self.n_arm)
         self._amps_per_nm = 1.0 / (driver.torque_constants(self.n_arm) * driver.gears(self.n_arm))
         self._joints = np.concatenate([plant.wheel_qpos, plant.arm_qpos]).astype(int)
-        self._loop = _Loop(latency)
+        self.latency = latency
+        self._pending: deque[np.ndarray] = deque()  # commands sent, not yet in effect
         self._ticks = np.zeros(4 + self.n_arm, dtype=np.int64)
         self._time = 0.0
         self.scenario: dict[str, Any] = {}
@@ -164,7 +159,7 @@ class SimulatedRobot:
         """A new run: the robot at rest at its start pose, a scenario drawn, no command pending."""
         self.observation, info = self.env.reset(seed=seed)
         self.scenario = info["scenario"]
-        self._loop.pending = deque(np.zeros(4 + self.n_arm) for _ in range(self._loop.latency))
+        self._pending = deque(np.zeros(4 + self.n_arm) for _ in range(self.latency))
         self._time = 0.0
         self._ticks = self._read_ticks()
         return self._reading(np.zeros(4 + self.n_arm), np.zeros(4 + self.n_arm))
@@ -181,14 +176,14 @@ class SimulatedRobot:
             raise ValueError(f"the command has non-finite entries at {np.flatnonzero(~np.isfinite(cmd)).tolist()}")
         if mode == "current":
             cmd = cmd / self._amps_per_nm
-        self._loop.pending.append(cmd)
+        self._pending.append(cmd)
 
     def read(self) -> Reading:
         """One control period under the command in effect (sent ``latency`` periods ago), then the reading."""
-        if not self._loop.pending:
+        if not self._pending:
             raise RuntimeError("send() a command before each read(): a control loop sends once per period")
-        command = self._loop.pending.popleft()
-        action = np.clip(command / self._limits, -1.0, 1.0).astype(np.float32)
+        command = self._pending.popleft()
+        action = (command / self._limits).astype(np.float32)  # the env's action path clips to ±1
         self.observation, _, terminated, _, info = self.env.step(action)
         if terminated:
             raise RuntimeError("the simulation diverged; reset() the robot")

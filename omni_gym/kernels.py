@@ -92,16 +92,17 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
     clip to [−1, 1], scale, J_b⁺ (eq. 34) in wrench mode with the uniform scaling into the motor envelope,
     motor strength, the envelope per wheel; on the ideal plant the wrench J_b (τ − D ω − C tanh(ω/0.01)).
 
-    Returns one (N, 6 + n_arm + n) array, its columns: the wheel torques (4), the arm torques (n_arm),
-    clipped (1.0 or 0.0), the torque scale and the clipped action (n); rows not in ``rows`` are left zero
-    (scale 1) and their controls untouched.
+    Returns (wheel torques (N, 4), arm torques (N, n_arm), clipped (N,), torque scale (N,), the clipped
+    action (N, n)); rows not in ``rows`` are left zero (and their controls untouched).
     """
     n, n_act = action.shape
     n_arm = arm_limits.shape[0]
     first_arm = 3 if wrench else 4
-    out = np.zeros((n, 6 + n_arm + n_act))
-    tau_out, arm_out, a_out = out[:, 0:4], out[:, 4: 4 + n_arm], out[:, 6 + n_arm:]
-    out[:, 5 + n_arm] = 1.0
+    tau_out = np.zeros((n, 4))
+    arm_out = np.zeros((n, n_arm))
+    clipped = np.zeros(n, dtype=np.bool_)
+    torque_scale = np.ones(n)
+    a_out = np.zeros((n, n_act))
     tau = np.empty(4)
     for i in rows:
         cut = False
@@ -132,13 +133,13 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
         else:
             for k in range(4):
                 tau[k] = a_out[i, k] * scale[k]
-        out[i, 5 + n_arm] = s
+        torque_scale[i] = s
         for k in range(4):
             d = tau[k] * strength[i, k]  # a weak motor (strength < 1) delivers s·τ
             t = min(max(d, lo[k]), hi[k])
             cut |= t != d
             tau_out[i, k] = t
-        out[i, 4 + n_arm] = 1.0 if cut else 0.0
+        clipped[i] = cut
         if ideal:  # the wrench J_b τ on the planar joints, less the gearbox friction
             drive = np.empty(4)
             for k in range(4):
@@ -156,7 +157,7 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
             arm_out[i, j] = v
             lim = arm_limits[j]
             ctrl[i, arm_act[j]] = min(max(v * arm_strength[i, j], -lim), lim)
-    return out
+    return tau_out, arm_out, clipped, torque_scale, a_out
 
 
 @njit(cache=True)
@@ -231,12 +232,10 @@ def to_heading_frame(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray,
               subtree_com: np.ndarray, site: int, body: int, root: int):
-    """End-effector position (3), quaternion (4, w ≥ 0) and velocity (6: linear, angular; world frame),
-    the columns of one (N, 13) array, of simulations ``rows`` from MuJoCo's site pose and com-based body
-    velocity (v_p = v_O + ω × (p − O))."""
+    """End-effector position (N, 3), quaternion (w ≥ 0) and velocity (N, 6: linear, angular; world frame)
+    of simulations ``rows`` from MuJoCo's site pose and com-based body velocity (v_p = v_O + ω × (p − O))."""
     n = rows.shape[0]
-    out = np.empty((n, 13))
-    pos, quat, vel = out[:, 0:3], out[:, 3:7], out[:, 7:13]
+    pos, quat, vel = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 6))
     for r in range(n):
         i = rows[r]
         sign = -1.0 if site_xquat[i, site, 0] < 0 else 1.0
@@ -250,7 +249,7 @@ def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, c
         vel[r, 1] = cvel[i, body, 4] + (wz * rx - wx * rz)
         vel[r, 2] = cvel[i, body, 5] + (wx * ry - wy * rx)
         vel[r, 3], vel[r, 4], vel[r, 5] = wx, wy, wz
-    return out
+    return pos, quat, vel
 
 
 @njit(cache=True)
@@ -280,14 +279,14 @@ def base_observation(planar: np.ndarray, twist: np.ndarray, wheel_rates: np.ndar
 @njit(cache=True)
 def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.ndarray, setpoint_quat: np.ndarray,
                           height: float, tracking_quat: np.ndarray):
-    """The §5 reference at times t (N,), the columns of one (N, 20) array: position (3), quaternion (4),
-    velocity and acceleration (6 each), stage (1): the setpoint until ``regulation_end``, then the
-    lemniscate [4 + 2 sin(t/2), 4 + sin t, height]."""
+    """The §5 reference at times t (N,): position (N, 3), quaternion (N, 4), velocity and acceleration
+    (N, 6), stage (N,): the setpoint until ``regulation_end``, then the lemniscate
+    [4 + 2 sin(t/2), 4 + sin t, height]."""
     n = t.shape[0]
-    out = np.zeros((n, 20))
-    pos, quat, vel, acc = out[:, 0:3], out[:, 3:7], out[:, 7:13], out[:, 13:19]
+    pos, quat = np.empty((n, 3)), np.empty((n, 4))
+    vel, acc = np.zeros((n, 6)), np.zeros((n, 6))
+    stage = np.ones(n, dtype=np.int64)
     for i in range(n):
-        out[i, 19] = 1.0
         ti = t[i]
         if ti <= regulation_end:
             for k in range(3):
@@ -301,8 +300,8 @@ def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.nda
                 quat[i, k] = tracking_quat[k]
             vel[i, 0], vel[i, 1] = math.cos(ti / 2), math.cos(ti)
             acc[i, 0], acc[i, 1] = -s2 / 2, -s
-            out[i, 19] = 2.0
-    return out
+            stage[i] = 2
+    return pos, quat, vel, acc, stage
 
 
 @njit(cache=True)
@@ -363,27 +362,27 @@ def whole_body_observation(n_obs: int, planar: np.ndarray, joints: np.ndarray, j
 @njit(cache=True)
 def reward_terms(pos_err: np.ndarray, ori_err: np.ndarray, action: np.ndarray, time: np.ndarray, w_pos: float,
                  w_ori: float, w_effort: float, start: float, tau: np.ndarray, arm: np.ndarray, jb: np.ndarray):
-    """The reward terms of N rows, packed in one (N, 7 + n_arm) array (columns): −w_pos·e_p (0) and −w_ori·e_o
-    (1) from ``start`` s on, −w_effort·mean(a²) (2), their sum (3), and the generalized force applied
-    (4 on): J_b τ and the arm torques. (One returned array: numba boxes each one it returns, ≈1.5 µs.)"""
+    """The reward terms of N rows: −w_pos·e_p and −w_ori·e_o (from ``start`` s on), −w_effort·mean(a²);
+    their sum; and the generalized force applied (N, 3 + n_arm): J_b τ and the arm torques."""
     n, n_act = action.shape
     n_arm = arm.shape[1]
-    out = np.empty((n, 7 + n_arm))
+    r_pos, r_ori, r_eff, reward = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    force = np.empty((n, 3 + n_arm))
     k_eff = -w_effort / n_act
     for i in range(n):
         gate = 1.0 if (start <= 0.0 or time[i] >= start) else 0.0
-        r_pos = (-w_pos * gate) * pos_err[i]
-        r_ori = (-w_ori * gate) * ori_err[i]
+        r_pos[i] = (-w_pos * gate) * pos_err[i]
+        r_ori[i] = (-w_ori * gate) * ori_err[i]
         s = 0.0
         for k in range(n_act):
             s += action[i, k] * action[i, k]
-        r_eff = s * k_eff
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = r_pos, r_ori, r_eff, (r_pos + r_ori) + r_eff
+        r_eff[i] = s * k_eff
+        reward[i] = (r_pos[i] + r_ori[i]) + r_eff[i]
         for j in range(3):
-            out[i, 4 + j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
+            force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
         for j in range(n_arm):
-            out[i, 7 + j] = arm[i, j]
-    return out
+            force[i, 3 + j] = arm[i, j]
+    return r_pos, r_ori, r_eff, reward, force
 
 
 @njit(cache=True)
@@ -391,13 +390,13 @@ def step_outcome(bad_before: np.ndarray, bad_after: np.ndarray, t_end: np.ndarra
                  elapsed: np.ndarray, duration: float, steps: np.ndarray, max_steps: int):
     """Per row, after the physics step: healthy (no bad-state warning counted and the time advanced as
     asked; MuJoCo resets a diverged simulation) and truncated (the episode's time, or ``max_steps`` > 0
-    steps, is up): rows 0 and 1 of one (2, N) array."""
+    steps, is up)."""
     n = t.shape[0]
-    out = np.empty((2, n), dtype=np.bool_)
+    healthy, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
     for i in range(n):
-        out[0, i] = bad_after[i] == bad_before[i] and abs(t[i] - t_end[i]) < tolerance
-        out[1, i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
-    return out
+        healthy[i] = bad_after[i] == bad_before[i] and abs(t[i] - t_end[i]) < tolerance
+        truncated[i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
+    return healthy, truncated
 
 
 @njit(cache=True)

@@ -22,7 +22,7 @@ import numpy as np
 
 from omni_gym import kernels
 from omni_gym.mapping import ForceMapping, mecanum_wheels
-from omni_gym.robot.mjcf import WHEEL_MODELS, WHEEL_NAMES, build_spec
+from omni_gym.robot.mjcf import ARM_MODES, WHEEL_MODELS, WHEEL_NAMES, build_spec
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
 
 __all__ = ["PAYLOAD_LOCATIONS", "YoubotPlant", "payload_inertia", "youbot_force_mapping", "wheel_inertia_armature"]
@@ -208,8 +208,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     """``python -m omni_gym.plant --out youbot.xml``: write the settled model with its ``home`` keyframe, for
     MuJoCo's viewer (``python -m mujoco.viewer --mjcf=youbot.xml``, then load the keyframe)."""
     import argparse
-
-    from omni_gym.robot.mjcf import ARM_MODES
 
     parser = argparse.ArgumentParser(prog="python -m omni_gym.plant", description=main.__doc__)
     parser.add_argument("--wheel-model", choices=WHEEL_MODELS, default="rollers")

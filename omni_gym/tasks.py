@@ -126,7 +126,6 @@ class WholeBodyTask:
         """The end-effector reference at times ``t`` (N,): the setpoint until ``regulation_end``, then the
         lemniscate. Returns position (N, 3), quat (N, 4), velocity and acceleration (N, 6; linear then
         angular, world frame) and stage (N,)."""
-        r = kernels.whole_body_references(np.asarray(t, dtype=float), self.regulation_end, self.setpoint,
-                                          self.setpoint_quat, self.tracking_height, self.tracking_quat)
-        return r[:, 0:3], r[:, 3:7], r[:, 7:13], r[:, 13:19], r[:, 19].astype(np.int64)
+        return kernels.whole_body_references(np.asarray(t, dtype=float), self.regulation_end, self.setpoint,
+                                             self.setpoint_quat, self.tracking_height, self.tracking_quat)
 

@@ -385,7 +385,7 @@ class YoubotCore(abc.ABC):
         terminated = np.zeros(n, dtype=bool)
         rewards_seen, info_seen = self._step_info(seen, applied if everyone else
                                                   {k: v[seen] for k, v in applied.items()})
-        far = ~kernels.within(info_seen["base_pose"][:, :2], WORLD_HALF_WIDTH)  # the edge of the world
+        far = np.abs(info_seen["base_pose"][:, :2]).max(axis=1) > WORLD_HALF_WIDTH  # the edge of the world
         if far.any():
             truncated[seen[far]] = True
         if everyone and in_bound.all():  # the usual step: every row stepped and observed
@@ -434,14 +434,13 @@ class YoubotCore(abc.ABC):
         # the ideal plant's wheel speeds come from the body twist of the current state, which is the one
         # observed last (every row is observed after each step or reset that it goes through)
         speeds = self.wheel_speeds(self.physics.qvel, self._twist_now)
-        out = kernels.action_path(
+        tau, arm, clipped, scale, a = kernels.action_path(
             action, self.action_scale, self.action_mode == "wrench", p.mapping.J_b_pinv, speeds,
             p.wheel_torque_limit, p._inv_no_load, self._wheel_strength, self._arm_strength, p.arm_torque_limits,
             p.ideal, self._wheel_damping, self._wheel_coulomb, COULOMB_SMOOTHING, p.mapping.J_b, self.physics.ctrl,
             self._wheel_act, self._wrench_act, p.arm_act, self.all_rows)
-        k = 4 + self.n_arm
-        return {"wheel_torques": out[:, :4], "arm_torques": out[:, 4:k], "action_clipped": out[:, k] != 0.0,
-                "torque_scale": out[:, k + 1], "clipped_action": out[:, k + 2:]}
+        return {"wheel_torques": tau, "arm_torques": arm, "action_clipped": clipped, "torque_scale": scale,
+                "clipped_action": a}
 
     # ------------------------------------------------------------------ sensing
     def measure(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
@@ -489,10 +488,9 @@ class YoubotCore(abc.ABC):
         """The reward terms and the info every task reports: the true base pose and twist, the errors,
         the time, divergence flags, the applied action and generalized force."""
         time = self.physics.time[ids]  # a copy (fancy index)
-        terms = kernels.reward_terms(
+        r_pos, r_ori, r_eff, reward, force = kernels.reward_terms(
             pos_err, ori_err, applied["clipped_action"], time, self.position_weight, self.orientation_weight,
             self.effort_weight, self.tracking_reward_start, applied["wheel_torques"], applied["arm_torques"], self._jb)
-        r_pos, r_ori, r_eff, reward, force = terms[:, 0], terms[:, 1], terms[:, 2], terms[:, 3], terms[:, 4:]
         info = {"base_pose": planar[:, :3].copy(), "base_twist": twist, **task_info,
                 "position_error": pos_err, "orientation_error": ori_err, "time": time,
                 "reward_position": r_pos, "reward_orientation": r_ori, "reward_effort": r_eff,

@@ -303,9 +303,8 @@ class WholeBodyCore(YoubotCore):
 
     def _ee_state(self, ids: np.ndarray, site_xpos, site_xquat, cvel, subtree_com):
         """End-effector position, quaternion (w ≥ 0) and velocity (linear, angular; world frame)."""
-        s = kernels.ee_states(ids, site_xpos, site_xquat, cvel, subtree_com, self._site, self._site_body,
-                              self._site_root)
-        return s[:, 0:3], s[:, 3:7], s[:, 7:13]
+        return kernels.ee_states(ids, site_xpos, site_xquat, cvel, subtree_com, self._site, self._site_body,
+                                 self._site_root)
 
     def _measured_ee(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray):
         """What the robot can know: the end effector by forward kinematics of the measured state."""

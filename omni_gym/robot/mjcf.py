@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -360,14 +361,7 @@ def build_spec(
     return spec
 
 
-def build_mjcf(
-    params: YoubotParams = DEFAULT_PARAMS,
-    wheel_model: str = "rollers",
-    arm: str = "joints",
-    arm_q: Sequence[float] | None = None,
-    base_armature: Sequence[float] = (0.0, 0.0, 0.0),
-    reference_markers: int = 0,
-) -> str:
-    """The MJCF XML of :func:`build_spec` (same arguments): a file MuJoCo's viewer and ``MjModel.from_xml_string``
-    load as the same model."""
-    return build_spec(params, wheel_model, arm, arm_q, base_armature, reference_markers).to_xml()
+def build_mjcf(*args: Any, **kwargs: Any) -> str:
+    """The MJCF XML of :func:`build_spec` (the same arguments), for MuJoCo's viewer and other tools: MuJoCo's
+    writer keeps 6 significant digits, so the model it loads differs from the compiled spec by up to 4e-6."""
+    return build_spec(*args, **kwargs).to_xml()
