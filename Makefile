@@ -31,7 +31,7 @@ else
 	@# torch==2.13.0 is a local CPU wheel on the project machines; elsewhere fall back to PyPI.
 	$(VPIP) install torch==2.13.0 || $(VPIP) install torch
 endif
-	$(VPIP) install -e ".[train,dev,render,ray]"
+	$(VPIP) install -e ".[train,dev,render,ray,sysid]"
 	touch $@
 
 test: venv

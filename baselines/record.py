@@ -28,12 +28,18 @@ from pathlib import Path
 
 import numpy as np
 
-from omni_gym.config import ConfigError
+from omni_gym.config import ConfigError, load_scenario
 from omni_gym.control import make_baseline
-from omni_gym.driver import SimulatedRobot, save_log
+from omni_gym.driver import DriverSpec, SimulatedRobot, save_log
 
 FREQUENCIES = np.geomspace(0.2, 3.0, 8)
 """Hz of the excitation's sines."""
+
+VEHICLE_GAINS = {"kp": 50.0, "kd": 30.0}
+"""The vehicle controller's gains in a session (the paper's are 200 and 150): with the paper's gains and
+one period of loop delay the rollers chatter (wheel speeds jumping by 30 rad/s from period to period) and
+slip, and a log of slip is not the rigid-body dynamics an identification fits; with these, the motion is
+(the force it needs and the force the motors gave correlate at 0.996 in x and y)."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -44,24 +50,55 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="scenario draw, start pose and excitation phases")
     p.add_argument("--latency", type=int, default=1, help="control periods from command to effect")
     p.add_argument("--excitation", type=float, default=0.25, help="multisine amplitude, share of the torque limit")
+    p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
+                   help="a gain of the paper's controller during the session (repeatable; vehicle default: kp=50 "
+                        "kd=30, see the module docstring)")
+    p.add_argument("--reference", default=None,
+                   help="the env's reference family (default: lissajous on the vehicle, which turns and drives "
+                        "sideways; paths on the whole body)")
+    p.add_argument("--ticks-per-rev", type=int, default=None,
+                   help="encoder ticks per motor revolution (default: the scenario's encoder_counts, else the "
+                        "driver's 4000)")
+    p.add_argument("--mocap-noise", type=float, default=None,
+                   help="motion-capture noise, m and rad (default: the scenario's obs_noise_std, else 0)")
     p.add_argument("--out", required=True, help="the log file (.npz)")
     args = p.parse_args(argv)
     if not (args.seconds > 0 and math.isfinite(args.seconds)):
         p.error("--seconds must be a positive number")
     if not 0 <= args.excitation <= 1:
         p.error("--excitation must be between 0 and 1")
+    gains = dict(VEHICLE_GAINS) if args.env.endswith("BaseTracking-v0") else {}
+    for item in args.gain:
+        key, sep, value = item.partition("=")
+        try:
+            gains[key] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not key:
+            p.error(f"--gain takes KEY=VALUE with a number, got {item!r}")
+    args.gains = gains
     return args
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
-        robot = SimulatedRobot(args.env, latency=args.latency, scenario=args.scenario)
+        sensing = load_scenario(args.scenario, args.env)
+        ticks = args.ticks_per_rev or sensing.get("encoder_counts") or DriverSpec.wheel_ticks_per_rev
+        noise = sensing.get("obs_noise_std", 0.0) if args.mocap_noise is None else args.mocap_noise
+        reference = args.reference or ("lissajous" if args.env.endswith("BaseTracking-v0") else "paths")
+        robot = SimulatedRobot(args.env, latency=args.latency, scenario=args.scenario, mocap_noise=noise,
+                               driver=DriverSpec(wheel_ticks_per_rev=ticks, arm_ticks_per_rev=ticks),
+                               reference=reference)
     except (ConfigError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     env = robot.env
-    baseline = make_baseline(env)
+    try:
+        baseline = make_baseline(env, **args.gains)
+    except TypeError as err:
+        print(f"error: --gain: {err}", file=sys.stderr)
+        return 2
     limits = env.action_scale  # N·m: the four wheels, then the joints
     jb_pinv = env.plant.mapping.J_b_pinv
     rng = np.random.default_rng(args.seed)
@@ -83,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         commands.append(tau)
     meta = {"env_id": args.env, "scenario_name": args.scenario, "scenario": robot.scenario, "seed": args.seed,
             "seconds": args.seconds, "latency": args.latency, "control_period": robot.control_period,
+            "mocap_noise": robot.mocap_noise, "reference": reference, "gains": args.gains,
             "total_delay_periods": args.latency + int(robot.scenario.get("action_delay", 0)),
             "driver": asdict(robot.driver), "excitation": {"share_of_limit": args.excitation,
                                                            "frequencies_hz": FREQUENCIES.tolist()},

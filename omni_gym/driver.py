@@ -27,7 +27,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from omni_gym._checks import as_real_array
+from omni_gym._checks import as_real_array, check_number
 from omni_gym.policy_files import atomic_write
 from omni_gym.robot.params import DEFAULT_PARAMS
 
@@ -117,17 +117,22 @@ class SimulatedRobot:
             (the arm welded).
         latency: control periods between a command and its effect (1: applied from the next period on).
         mocap: read the base pose (a motion-capture system); False: ``base_pose`` is None.
+        mocap_noise: standard deviation of Gaussian noise on that pose (m on x, y; rad on ψ), drawn from the
+            reset's seed.
         driver: the conversions (:class:`DriverSpec`).
         **env_kwargs: the env's arguments (``scenario=``, mismatch, ``frame_skip``...); ``action_mode`` and
             ``wheel_model`` are this class's.
 
     The commands reach the plant as joint torques through the env's motor model (the torque limits, the
-    back-EMF envelope and any drawn motor strength): ``wheel_current`` reports the current of the torque
-    the motor actually gave, rounded to the driver's resolution.
+    back-EMF envelope and any drawn motor strength). ``wheel_current`` and ``arm_current`` report the
+    current the driver's current loop makes flow: the command in effect (after the latency and any
+    ``action_delay``) inside the torque limits and the back-EMF envelope at the period's start, rounded to
+    the driver's resolution. A weak motor (``motor_strength`` < 1) gives less torque for that current, as a
+    real one with a lower torque constant or a lossy gearbox would: the current does not show it.
     """
 
     def __init__(self, env_id: str = "omni_gym/YoubotWholeBodyTracking-v0", *, latency: int = 1, mocap: bool = True,
-                 driver: DriverSpec = DriverSpec(), **env_kwargs: Any) -> None:
+                 mocap_noise: float = 0.0, driver: DriverSpec = DriverSpec(), **env_kwargs: Any) -> None:
         for key in ("action_mode", "wheel_model"):
             if key in env_kwargs:
                 raise ValueError(f"{key} is set by SimulatedRobot (wheel_torque on the rollers plant: real wheels "
@@ -141,6 +146,8 @@ class SimulatedRobot:
         self.n_arm = plant.n_arm
         self.control_period = float(self.env.dt)
         self.driver, self.mocap = driver, bool(mocap)
+        self.mocap_noise = check_number("mocap_noise", mocap_noise, low=0.0, high=1.0, unit="(m, rad)")
+        self._noise = np.random.default_rng()
         self._limits = self.env.action_scale  # τ_max of each wheel, then each joint
         self._tick = driver.tick_angles(self.n_arm)
         self._amps_per_nm = 1.0 / (driver.torque_constants(self.n_arm) * driver.gears(self.n_arm))
@@ -158,6 +165,7 @@ class SimulatedRobot:
     def reset(self, seed: int | None = None) -> Reading:
         """A new run: the robot at rest at its start pose, a scenario drawn, no command pending."""
         self.observation, info = self.env.reset(seed=seed)
+        self._noise = np.random.default_rng(None if seed is None else [int(seed), 0x6D6F636170])  # "mocap"
         self.scenario = info["scenario"]
         self._pending = deque(np.zeros(4 + self.n_arm) for _ in range(self.latency))
         self._time = 0.0
@@ -184,14 +192,17 @@ class SimulatedRobot:
             raise RuntimeError("send() a command before each read(): a control loop sends once per period")
         command = self._pending.popleft()
         action = (command / self._limits).astype(np.float32)  # the env's action path clips to ±1
+        plant = self.env.plant
+        low, high = plant.wheel_torque_envelope(self.env.data.qvel[plant.wheel_dof][None])
         self.observation, _, terminated, _, info = self.env.step(action)
         if terminated:
             raise RuntimeError("the simulation diverged; reset() the robot")
         self._time += self.control_period
-        applied = np.concatenate([info["wheel_torques"], info["arm_torques"]])
+        driven = info["clipped_action"] * self._limits  # the command in effect, inside the torque limits
+        driven[:4] = np.clip(driven[:4], low[0], high[0])
         previous, self._ticks = self._ticks, self._read_ticks()
         velocity = (self._ticks - previous) * self._tick / self.control_period
-        return self._reading(velocity, applied)
+        return self._reading(velocity, driven)
 
     # ------------------------------------------------------------------ internals
     def _read_ticks(self) -> np.ndarray:
@@ -204,6 +215,8 @@ class SimulatedRobot:
         if self.mocap:
             d = self.env.data
             pose = self.env.plant.planar_states(d.qpos[None], d.qvel[None])[0, :3].copy()
+            if self.mocap_noise > 0:
+                pose += self._noise.normal(0.0, self.mocap_noise, 3)
         return Reading(self._time, self._ticks[:4].copy(), velocity[:4], current[:4], self._ticks[4:].copy(),
                        velocity[4:], current[4:], pose)
 

@@ -46,8 +46,9 @@ def test_the_simulated_robot_is_a_robot_and_its_encoders_count_the_wheels():
 
 
 def test_currents_and_torques_and_the_motor_envelope():
-    """A current command is the torque k_t·N·i at the wheel; the measured current is that of the torque the
-    motor gave: at rest the whole command, beyond the torque limit the limit."""
+    """A current command is the torque k_t·N·i at the wheel; the measured current is the one the driver makes
+    flow: at rest the whole command, beyond the torque limit the limit; a weak motor draws the same current
+    and gives less torque (the current does not show it, as on a real motor)."""
     robot = SimulatedRobot(BASE, latency=0)
     robot.reset(seed=0)
     robot.send([1.0, 1.0, 1.0, 1.0], mode="current")
@@ -57,6 +58,12 @@ def test_currents_and_torques_and_the_motor_envelope():
     robot.send(np.full(4, 3 * limit))
     reading = robot.read()
     np.testing.assert_allclose(reading.wheel_current, limit / 0.866, rtol=2e-3)
+    weak = SimulatedRobot(BASE, latency=0, motor_strength=0.8)
+    weak.reset(seed=0)
+    weak.send([1.0, 1.0, 1.0, 1.0], mode="current")
+    reading = weak.read()
+    np.testing.assert_allclose(reading.wheel_current, 1.0, atol=1e-3)
+    np.testing.assert_allclose(weak.env.data.ctrl[weak.env.plant.wheel_act], 0.8 * 0.866, rtol=2e-3)
 
 
 def test_latency_delays_the_command_by_whole_periods():
@@ -142,16 +149,16 @@ def test_the_log_round_trips_and_bad_logs_are_refused(tmp_path):
 
 def test_record_writes_a_log_whose_excitation_turns_the_base(tmp_path):
     """baselines.record: the log loads, carries the drawn mismatch, and the designed excitation reaches the
-    plant through the baseline's feedback: the base turns about twice as much as the paper's reference
-    alone makes it (ψ_d = 0; 0.083 against 0.037 rad measured after the start transient). The feedback
-    rejects most of a torque disturbance; a turning reference would excite more (issue 21 goes on)."""
+    plant through the baseline's feedback: on the paper's reference (ψ_d = 0) the base turns about twice as
+    much as the reference alone makes it. The feedback rejects most of a torque disturbance, so the default
+    reference of a vehicle session is a Lissajous curve that turns by itself."""
     from baselines import record
 
     yaw = {}
     for share in (0.0, 0.25):
         out = tmp_path / f"log_{share}.npz"
-        assert record.main(["--env", BASE, "--scenario", "nominal", "--seconds", "6", "--seed", "1",
-                            "--excitation", str(share), "--out", str(out)]) == 0
+        assert record.main(["--env", BASE, "--scenario", "nominal", "--seconds", "6", "--seed", "1", "--reference",
+                            "paper", "--excitation", str(share), "--out", str(out)]) == 0
         data, meta = load_log(out)
         assert data["time"].shape == (601,) and meta["scenario_name"] == "nominal"
         assert meta["total_delay_periods"] == 1 + meta["scenario"]["action_delay"]
@@ -161,5 +168,9 @@ def test_record_writes_a_log_whose_excitation_turns_the_base(tmp_path):
     assert record.main(["--env", WB, "--scenario", "all", "--seconds", "1", "--seed", "2", "--out", str(out)]) == 0
     data, meta = load_log(out)
     assert data["arm_current"].shape == (101, 5) and meta["scenario"]["payload_mass"] > 0
+    assert meta["mocap_noise"] == 0.002 and meta["driver"]["wheel_ticks_per_rev"] == 400  # the scenario's sensing
+    assert meta["gains"] == {} and meta["reference"] == "paths"
     with pytest.raises(SystemExit):
         record.parse_args(["--out", "x.npz", "--seconds", "0"])
+    with pytest.raises(SystemExit):
+        record.parse_args(["--out", "x.npz", "--gain", "kp"])

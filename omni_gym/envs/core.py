@@ -300,6 +300,58 @@ class YoubotCore(abc.ABC):
         for k, v in info.items():
             self._last_info[k][ids] = v
 
+    def set_scenario(self, ids: np.ndarray, scenarios: list[dict[str, Any]]) -> None:
+        """Give rows ``ids`` the mismatch values ``scenarios`` (one dict each, as ``info["scenario"]`` reports
+        them) instead of a draw, from their next step on; their state is kept. What a fit of the model to
+        a log (:mod:`omni_gym.identify`) evaluates its candidates with. A value whose model field the env
+        did not set up (its argument was left at the default, e.g. no ``payload_mass`` range) is an error."""
+        ids = np.asarray(ids, dtype=int)
+        if len(scenarios) != ids.size:
+            raise ValueError(f"{ids.size} rows but {len(scenarios)} scenarios")
+        changed = []
+        for i, given in zip(ids.tolist(), scenarios, strict=True):
+            nominal = {"payload_mass": 0.0, "payload_offset": self.mismatch.payload_offset, "floor_friction": None,
+                       "wheel_friction": 0.0, "wheel_viscous_friction": 0.0, "motor_strength": 1.0,
+                       "action_delay": 0}
+            unknown = sorted(set(given) - set(nominal))
+            if unknown:
+                raise ValueError(f"unknown scenario values {unknown}; valid: {', '.join(nominal)}")
+            sc = {**nominal, **given}
+            if sc["floor_friction"] is None and self._friction is not None:
+                sc["floor_friction"] = self.params.contact.friction
+            for key, ready in (("payload_mass", self._payload_fields is not None),
+                               ("payload_offset", self._payload_fields is not None),
+                               ("floor_friction", self._friction is not None or self.plant.ideal),
+                               ("wheel_friction", self._dof_friction is not None or self.plant.ideal),
+                               ("wheel_viscous_friction", self._dof_friction is not None or self.plant.ideal)):
+                if key in given and np.any(np.asarray(given[key], dtype=float)) and not ready:
+                    raise ValueError(f"{key} can be set only on an env made with a {key} argument (its model "
+                                     "field is per-simulation only then)")
+            sc["motor_strength"] = np.broadcast_to(np.asarray(sc["motor_strength"], dtype=float),
+                                                   (4 + self.n_arm,)).copy()
+            self.scenarios[i] = sc
+            self._delay[i] = int(sc["action_delay"])
+            if self._delay[i] >= self._delay_len:
+                raise ValueError(f"action_delay {self._delay[i]} beyond the env's range (made with action_delay "
+                                 f"up to {self._delay_len - 1})")
+            if self._apply_scenario(i, sc):
+                changed.append(i)
+        if changed:
+            self.physics.set_const(np.asarray(changed))
+
+    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """Put rows ``ids`` at the state ``qpos`` (len(ids), nq), ``qvel`` (len(ids), nv) and observe them
+        there (returns their observations); their episode and scenario go on. For re-simulating stretches
+        of a log from states estimated from it."""
+        ids = np.asarray(ids, dtype=int)
+        self.physics.qpos[ids] = qpos
+        self.physics.qvel[ids] = qvel
+        self.physics.forward(ids)
+        with np.errstate(all="ignore"):
+            obs = self._observe(ids)
+        self.last_obs[ids] = obs
+        return obs
+
     def _apply_scenario(self, i: int, sc: dict[str, Any]) -> bool:
         """Set row i's drawn mismatch on its simulation; True if its masses changed."""
         p, mm = self.plant, self.mismatch
@@ -308,9 +360,10 @@ class YoubotCore(abc.ABC):
             mass_f, ipos_f, inertia_f = self._payload_fields
             body = self._payload_body
             mass = max(float(sc["payload_mass"]), 1e-9)
-            if not (mass_f[i, body] == mass and np.array_equal(ipos_f[i, body], mm.payload_offset)):
+            offset = sc.get("payload_offset", mm.payload_offset)
+            if not (mass_f[i, body] == mass and np.array_equal(ipos_f[i, body], offset)):
                 mass_f[i, body] = mass
-                ipos_f[i, body] = mm.payload_offset
+                ipos_f[i, body] = offset
                 inertia_f[i, body] = payload_inertia(mass)
                 changed = True
         if self._friction is not None:

@@ -1,0 +1,247 @@
+"""Identify the robot from logs: payload, floor and gearbox friction, motor strengths and the loop's delay.
+
+    python -m baselines.record --env omni_gym/YoubotBaseTracking-v0 --scenario all --seconds 60 --seed 3 \\
+        --out runs/logs/veh.npz
+    python -m baselines.identify --env omni_gym/YoubotBaseTracking-v0 --log runs/logs/veh.npz --out runs/id_veh
+
+The method is :mod:`omni_gym.identify`'s: the delay from the currents, a first fit of the rigid-body model
+(filtered inverse dynamics), refined by re-simulating windows of the log on the rollers plant. Writes into
+``--out``:
+
+- ``identified.yaml``: a scenario file of the identified robot (``scenario=`` of the envs,
+  ``baselines.train``/``evaluate --scenario``); the motor strengths as their mean (the scenario format has
+  one range for all motors; each motor's value is in the report), the action delay as the loop's delay
+  less the session's ``latency``;
+- ``report.md`` and ``fit.json``: each parameter with its 95 % interval, the pairs the logs cannot tell
+  apart (correlation of their estimates beyond ±0.9), the fit's residuals and, for a simulated log, the
+  truth and the error;
+- ``forces.png`` (what the motion needed against what the motors gave, rigid model, at the fit) and
+  ``windows.png`` (measured against re-simulated, start values and fit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.common import write_json
+from omni_gym.driver import load_log
+from omni_gym.identify import VEHICLE, WHEELS, LogSignals, effective_inertia, identify, parameter_space
+
+IDENTIFIABLE = 0.01
+"""The least rise of the residual (sum of squares) with a parameter moved by a tenth of its range for it to
+count as identified."""
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", required=True, help="the env the logs were recorded on")
+    p.add_argument("--log", nargs="+", required=True, help="log files (.npz) of one robot")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                   help="hold a parameter at a known value (repeatable), e.g. payload_offset_x=0.1")
+    p.add_argument("--no-refine", action="store_true", help="the rigid-model fit only (seconds, not minutes)")
+    p.add_argument("--window", type=float, default=0.25, help="re-simulated window length (s)")
+    p.add_argument("--max-windows", type=int, default=48, help="re-simulated windows per log")
+    p.add_argument("--cutoff", type=float, default=2.0, help="low-pass cutoff of the rigid-model fit (Hz)")
+    p.add_argument("--threads", type=int, default=1, help="physics threads of the re-simulation")
+    p.add_argument("--no-plots", action="store_true")
+    args = p.parse_args(argv)
+    args.fixed = {}
+    for item in args.fix:
+        key, sep, value = item.partition("=")
+        try:
+            args.fixed[key] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            p.error(f"--fix takes NAME=VALUE with a number, got {item!r}")
+    if not (args.window > 0 and args.max_windows >= 1 and args.cutoff > 0 and args.threads >= 1):
+        p.error("--window, --cutoff must be positive; --max-windows, --threads at least 1")
+    return args
+
+
+def truth_of(meta: dict[str, Any], env_id: str, n_arm: int) -> dict[str, float] | None:
+    """The parameters a simulated log was recorded with (its ``meta["scenario"]``), or None."""
+    sc = meta.get("scenario")
+    if not sc:
+        return None
+    from omni_gym.config import load_scenario
+
+    offset = load_scenario(meta["scenario_name"], env_id).get("payload_offset", (0.0, 0.0, 0.0))
+    strength = sc["motor_strength"]
+    out = {"payload_mass": sc["payload_mass"], "payload_offset_x": offset[0], "payload_offset_y": offset[1],
+           "floor_friction": 1.0 if sc["floor_friction"] is None else sc["floor_friction"],
+           "wheel_friction": sc["wheel_friction"], "wheel_viscous_friction": sc["wheel_viscous_friction"],
+           **{f"motor_strength_{w}": strength[i] for i, w in enumerate(WHEELS)},
+           **{f"motor_strength_a{j + 1}": strength[4 + j] for j in range(n_arm)}}
+    return {k: float(v) for k, v in out.items() if k in parameter_space(env_id, "rollers", n_arm)}
+
+
+def scenario_yaml(values: dict[str, float], env_id: str, action_delays: list[int], logs: list[str]) -> str:
+    vehicle = env_id.endswith("BaseTracking-v0")
+    strengths = [v for k, v in values.items() if k.startswith("motor_strength_")]
+    delay = action_delays[0] if len(set(action_delays)) == 1 else [min(action_delays), max(action_delays)]
+    offset = [values.get("payload_offset_x", 0.0), values.get("payload_offset_y", 0.0), 0.0]
+    lines = [f"description: The robot identified by baselines.identify from {', '.join(Path(p).name for p in logs)}.",
+             f"payload_mass: {values['payload_mass']:.4g}",
+             f"payload_location: {'base' if vehicle else 'ee'}",
+             f"payload_offset: [{', '.join(f'{v:.4g}' for v in offset)}]",
+             f"floor_friction: {values['floor_friction']:.4g}" if "floor_friction" in values else None,
+             f"wheel_friction: {values['wheel_friction']:.4g}",
+             f"wheel_viscous_friction: {values['wheel_viscous_friction']:.4g}",
+             f"motor_strength: {float(np.mean(strengths)):.4g}  # the mean; per motor: "
+             + ", ".join(f"{v:.3f}" for v in strengths),
+             f"action_delay: {delay}"]
+    return "\n".join(x for x in lines if x is not None) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    try:
+        loaded = [load_log(p) for p in args.log]
+        logs = [LogSignals.from_log(data, meta) for data, meta in loaded]
+        for path, (_, meta) in zip(args.log, loaded, strict=True):
+            if meta.get("env_id", args.env) != args.env:
+                raise ValueError(f"{path} was recorded on {meta['env_id']}, not {args.env}")
+        if len({log.n_arm for log in logs}) != 1:
+            raise ValueError("the logs have different numbers of arm joints")
+        started = time.time()
+        fit, rigid, sims = identify(logs, args.env, fixed=args.fixed, cutoff=args.cutoff, refine=not args.no_refine,
+                                    window=args.window, max_windows=args.max_windows, nthread=args.threads)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    seconds = time.time() - started
+    out.mkdir(parents=True, exist_ok=True)
+    n_arm = logs[0].n_arm
+    truths = [truth_of(meta, args.env, n_arm) for _, meta in loaded]
+    truth = truths[0] if truths[0] is not None and all(t == truths[0] for t in truths) else None
+    action_delays = [max(0, d - int(meta.get("latency", 0))) for d, (_, meta) in zip(fit.delay, loaded, strict=True)]
+    (out / "identified.yaml").write_text(scenario_yaml(fit.values, args.env, action_delays, args.log))
+
+    rows = []
+    for name in [*args.fixed, *fit.names]:
+        v = fit.values[name]
+        row = {"name": name, "value": v, "interval": fit.interval.get(name), "fixed": name in args.fixed,
+               "sensitivity": fit.sensitivity.get(name)}
+        if truth is not None:
+            t = truth[name]
+            lo, hi = parameter_space(args.env, "rollers", n_arm)[name][1:]
+            row.update(truth=t, error=v - t, relative_error=(v - t) / t if t else None,
+                       error_of_range=(v - t) / (hi - lo))
+        rows.append(row)
+    combos = []
+    if args.env == VEHICLE:  # what the base's motion pins down where payload and strength trade off
+        ef = effective_inertia(args.env, fit.values)
+        et = effective_inertia(args.env, truth) if truth is not None else None
+        for key in ("mass_x", "yaw_inertia"):
+            combos.append({"name": f"effective_{key}", "value": ef[key], **({} if et is None else
+                           {"truth": et[key], "relative_error": ef[key] / et[key] - 1})})
+    true_delays = [meta.get("total_delay_periods") for _, meta in loaded]
+    report = {"env_id": args.env, "logs": args.log, "seconds": round(seconds, 1), "parameters": rows,
+              "delay_periods": fit.delay, "true_delay_periods": true_delays, "action_delay": action_delays,
+              "confounded": fit.confounded, "combinations": combos, "rigid_model_rms": {"start": fit.rms_start.tolist(),
+                                                                "fit": fit.rms_fit.tolist()},
+              "iterations": fit.iterations, "refined": not args.no_refine, "command": "python -m baselines.identify "
+              + " ".join(argv or sys.argv[1:])}
+    write_json(out / "fit.json", report)
+    (out / "report.md").write_text(report_markdown(report))
+    if not args.no_plots:
+        plot(out, fit, rigid[0], sims[0] if sims else None, args.env)
+    print(report_markdown(report))
+    plots = "" if args.no_plots else ", forces.png, windows.png"
+    print(f"wrote {out / 'identified.yaml'}, report.md, fit.json{plots}")
+    return 0
+
+
+def report_markdown(r: dict[str, Any]) -> str:
+    sim = any("truth" in row for row in r["parameters"])
+    head = "| parameter | identified | ± 95 % | residual rise at ±10 % of its range |" + (
+        " truth | error | error / range |" if sim else "")
+    lines = [f"# Identified: {r['env_id']}", "", f"From {', '.join(r['logs'])} in {r['seconds']} s "
+             f"({'rigid model, then re-simulated windows' if r['refined'] else 'rigid model only'}).", "",
+             f"Delay (control periods, from the currents): {r['delay_periods']}"
+             + (f"; truth {r['true_delay_periods']}" if any(d is not None for d in r['true_delay_periods']) else ""),
+             "", head, "|---|---:|---:|---:|" + ("---:|---:|---:|" if sim else "")]
+    for row in r["parameters"]:
+        ci = "fixed" if row["fixed"] else ("∞" if row["interval"] is None or not math.isfinite(row["interval"])
+                                           else f"{row['interval']:.3g}")
+        rise = "–" if row["sensitivity"] is None else f"{100 * row['sensitivity']:.0f} %" + (
+            " (not identifiable)" if row["sensitivity"] < IDENTIFIABLE else "")
+        line = f"| {row['name']} | {row['value']:.4g} | {ci} | {rise} |"
+        if sim:
+            rel = "–" if row.get("relative_error") is None else f"{100 * row['relative_error']:+.1f} %"
+            line += f" {row['truth']:.4g} | {rel} | {100 * row['error_of_range']:+.1f} % |"
+        lines.append(line)
+    if r["combinations"]:
+        lines += ["", "The base's inertia over the wheels' mean motor strength (kg, kg·m²; a heavier payload and "
+                  "weaker motors slow the base alike, this is what its motion measures):", ""]
+        for c in r["combinations"]:
+            lines.append(f"- {c['name']}: {c['value']:.4g}" + (f" (truth {c['truth']:.4g}, "
+                         f"{100 * c['relative_error']:+.1f} %)" if "truth" in c else ""))
+    lines += ["", "Pairs the logs cannot tell apart (|correlation| > 0.9): "
+              + (", ".join(f"{a} & {b} ({c:+.2f})" for a, b, c in r["confounded"]) or "none"),
+              "", "A parameter whose move by a tenth of its search range raises the residual's sum of squares by "
+              f"less than {100 * IDENTIFIABLE:.0f} % is not identifiable from these logs: its value is a guess.",
+              "", "The 95 % intervals assume the residual is white noise; it is not (what the model misses is "
+              "correlated in time), so they are lower bounds on the uncertainty: the error column of a simulated "
+              "log is the honest measure.", ""]
+    return "\n".join(lines)
+
+
+def plot(out: Path, fit: Any, rigid: Any, sim: Any, env_id: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    values = {k: v for k, v in fit.values.items() if k in rigid.space}
+    start = rigid.start_values()
+    t = rigid.rows * rigid.log.period
+    need, got, got0 = rigid.needed(values), rigid.applied(values), rigid.applied(start)
+    names = ["Fx (N)", "Fy (N)", "Mz (N·m)"] + [f"joint {j + 1} (N·m)" for j in range(rigid.log.n_arm)]
+    fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.0 * len(names)), sharex=True)
+    for i, ax in enumerate(np.atleast_1d(axes)):
+        ax.plot(t, need[:, i], "k", lw=1, label="needed by the motion")
+        ax.plot(t, got0[:, i], "C1", lw=0.8, alpha=0.7, label="applied, start values")
+        ax.plot(t, got[:, i], "C0", lw=0.8, label="applied, identified")
+        ax.set_ylabel(names[i], fontsize=8)
+    np.atleast_1d(axes)[0].legend(fontsize=7, loc="upper right")
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    fig.suptitle(f"{env_id}: generalized forces, rigid model (low-passed)")
+    fig.tight_layout()
+    fig.savefig(out / "forces.png", dpi=90)
+    plt.close(fig)
+    if sim is None:
+        return
+    space = parameter_space(env_id, "rollers", rigid.log.n_arm)
+    pred = sim.simulate([{k: v[0] for k, v in space.items()}, fit.values])
+    labels = ["wheel FL (rad)", "x (m)", "y (m)", "ψ (rad)"]
+    cols = [0, 4, 5, 6]
+    fig, axes = plt.subplots(len(cols), 3, figsize=(11, 8), sharex="col")
+    for c, w in enumerate(np.linspace(0, sim.n_windows - 1, 3).round().astype(int)):
+        tw = (sim.starts[w] + np.arange(1, sim.W + 1)) * sim.log.period
+        for r, (col, lab) in enumerate(zip(cols, labels, strict=True)):
+            ax = axes[r, c]
+            ax.plot(tw, sim.measured[w, :, col], "k", lw=1.2, label="measured")
+            ax.plot(tw, pred[0, w, :, col], "C1", lw=0.8, label="start values")
+            ax.plot(tw, pred[1, w, :, col], "C0", lw=0.8, label="identified")
+            if c == 0:
+                ax.set_ylabel(lab, fontsize=8)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{env_id}: re-simulated windows on the rollers plant")
+    fig.tight_layout()
+    fig.savefig(out / "windows.png", dpi=90)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

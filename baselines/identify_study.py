@@ -1,0 +1,112 @@
+"""How well `baselines.identify` recovers injected parameters: many draws, shorter logs, more noise.
+
+    python -m baselines.identify_study --env omni_gym/YoubotBaseTracking-v0 --seeds 0 1 2 3 4 \\
+        --out runs/id_study_vehicle
+
+For each case (``--seconds`` × noise level) and seed: ``baselines.record`` drives the simulated robot
+under ``--scenario`` (every parameter drawn from its evaluation range) and writes a log; the
+identification fits it; the error of each parameter against the drawn truth is kept. Noise level 1 is
+the scenario's (``all``: 400 encoder ticks per motor revolution, 2 mm / 2 mrad motion capture); level 2
+halves the ticks and doubles the motion capture's noise. Writes ``OUT/study.json`` and ``OUT/study.md``:
+per case and parameter the mean and worst error (relative to the truth) and how many draws are within
+5 %, and how often the delay came out exactly; on the vehicle also the combinations its motion pins
+down where payload and motor strength trade off (``effective_mass_x``, ``effective_yaw_inertia``: the
+base's inertia over the wheels' mean strength).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from baselines import record
+from baselines.common import write_json
+from baselines.identify import IDENTIFIABLE, truth_of
+from omni_gym.driver import load_log
+from omni_gym.identify import VEHICLE, LogSignals, effective_inertia, identify
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="omni_gym/YoubotBaseTracking-v0")
+    p.add_argument("--scenario", default="all")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--seconds", type=float, nargs="+", default=[60.0])
+    p.add_argument("--noise", type=float, nargs="+", default=[1.0], help="noise levels (1: the scenario's)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--summarize", action="store_true", help="only rewrite OUT/study.md from OUT/study.json")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    if args.summarize:
+        results = json.loads((out / "study.json").read_text())["results"]
+        (out / "study.md").write_text(summary(results, args))
+        print(summary(results, args))
+        return 0
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    from omni_gym.config import load_scenario
+
+    base = load_scenario(args.scenario, args.env)
+    results = []
+    for seconds in args.seconds:
+        for level in args.noise:
+            for seed in args.seeds:
+                log_path = out / "logs" / f"s{seconds:g}_n{level:g}_seed{seed}.npz"
+                ticks = int(round(base.get("encoder_counts", 4000) / level))
+                noise = base.get("obs_noise_std", 0.0) * level
+                record.main(["--env", args.env, "--scenario", args.scenario, "--seconds", str(seconds),
+                             "--seed", str(seed), "--excitation", "0.1", "--ticks-per-rev", str(ticks),
+                             "--mocap-noise", str(noise), "--out", str(log_path)])
+                data, meta = load_log(log_path)
+                started = time.time()
+                fit, _, _ = identify([LogSignals.from_log(data, meta)], args.env)
+                truth = truth_of(meta, args.env, data["arm_ticks"].shape[1])
+                results.append({"seconds": seconds, "noise": level, "seed": seed, "fit_s": time.time() - started,
+                                "delay": fit.delay[0], "true_delay": meta["total_delay_periods"],
+                                "values": fit.values, "truth": truth, "sensitivity": fit.sensitivity})
+                write_json(out / "study.json", {"env_id": args.env, "scenario": args.scenario, "results": results})
+                print(f"{seconds:g} s, noise ×{level:g}, seed {seed}: fit in {time.time() - started:.0f} s, "
+                      + ", ".join(f"{k} {100 * (fit.values[k] / t - 1):+.1f}%" for k, t in truth.items() if t),
+                      flush=True)
+    (out / "study.md").write_text(summary(results, args))
+    print(summary(results, args))
+    return 0
+
+
+def summary(results: list[dict], args: argparse.Namespace) -> str:
+    if args.env == VEHICLE:  # the combinations a vehicle's log pins down (omni_gym.identify.effective_inertia)
+        for r in results:
+            for key in ("values", "truth"):
+                r[key] = {**r[key], **{f"effective_{k}": v for k, v in effective_inertia(args.env, r[key]).items()
+                                       if k != "mass_y"}}
+    names = list(results[0]["truth"])
+    lines = [f"# Identification study: {args.env}, scenario {args.scenario}", "",
+             "Error of each parameter relative to the drawn truth: mean |error| / worst |error| / draws "
+             "within 5 %. A parameter marked * was not identifiable in some draws (moving it by a tenth of its "
+             f"range raised the residual by less than {100 * IDENTIFIABLE:.0f} %).", "",
+             "| case | draws | delay exact | " + " | ".join(names) + " |",
+             "|---|---:|---:|" + "---:|" * len(names)]
+    cases = sorted({(r["seconds"], r["noise"]) for r in results})
+    for seconds, level in cases:
+        rs = [r for r in results if r["seconds"] == seconds and r["noise"] == level]
+        cells = []
+        for n in names:
+            err = np.array([abs(r["values"][n] / r["truth"][n] - 1) for r in rs if r["truth"][n]])
+            flag = "*" if any(r["sensitivity"].get(n, 1.0) < IDENTIFIABLE for r in rs) else ""
+            cells.append("–" if err.size == 0 else
+                         f"{100 * err.mean():.1f} / {100 * err.max():.1f} / {int((err <= 0.05).sum())}{flag}")
+        exact = sum(r["delay"] == r["true_delay"] for r in rs)
+        lines.append(f"| {seconds:g} s, noise ×{level:g} | {len(rs)} | {exact}/{len(rs)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

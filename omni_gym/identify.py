@@ -1,0 +1,543 @@
+"""Identify the plant from a log: payload, floor and gearbox friction, motor strength and loop delay.
+
+A log (:mod:`omni_gym.driver`, one run of the robot) holds the commands sent, the currents the motors
+drew, the encoders and, with motion capture, the base pose. The identification fits the mismatch
+arguments of the envs (:mod:`omni_gym.envs.mismatch`) so that the nominal model with them re-simulates
+what was measured:
+
+1. **Delay, exactly**, from the currents: the current of period k is the command sent d periods before
+   it (inside the motor's limits), so d is the lag at which they agree (:func:`estimate_delay`). On the
+   real robot this is the loop's latency plus the driver's; the current shows it, the torque does not.
+2. **The rest by least squares on re-simulated windows** (multiple shooting): the log is cut into
+   windows (default 1 s); each window starts from the state estimated from the log at its start (base
+   pose from motion capture, the base twist from the wheel encoders through J_bᵀ (eq. 33), arm angles
+   and rates from the arm encoders, each by a local quadratic fit over a few periods) and is driven by the
+   commands sent, ``d`` periods late, through the env's own motor model (limits, back-EMF envelope, the
+   candidate's motor strengths). The residual is what the model predicts minus what was
+   measured over the window: wheel angles, base pose and arm angles, each over its noise (the encoder
+   step over √12, the motion capture's noise), so that the fit is the maximum-likelihood one if the
+   model is right. Short windows keep the open-loop error of the rollers' contacts small.
+
+The fit runs on the env core itself (:class:`omni_gym.envs.core.YoubotCore`), one row per window and
+candidate, with ``set_scenario`` and ``set_state``; the solver is ``mujoco.sysid.optimize`` (MuJoCo's
+box-constrained Gauss-Newton, finite-difference Jacobians in one batched call), and the uncertainty
+``mujoco.sysid.calculate_intervals`` (the 95 % interval from JᵀJ and the residual variance). Parameters
+are fitted in units of their search range, so one finite-difference step suits all of them.
+
+What the data can tell apart is read from the fit, not assumed: the correlation of two parameters'
+estimates near ±1 means the log constrains only a combination of them (on a straight run a heavier
+payload and weaker motors both slow the base); :func:`identify` reports every such pair.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from omni_gym.driver import DriverSpec
+from omni_gym.envs.core import COULOMB_SMOOTHING
+from omni_gym.plant import payload_inertia
+
+__all__ = ["FitResult", "InverseDynamics", "LogSignals", "Resimulator", "effective_inertia", "estimate_delay",
+           "identify", "parameter_space"]
+
+WHEELS = ("fl", "fr", "rl", "rr")
+VEHICLE, WHOLE_BODY = "omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0"
+_HALF_SPAN = 5  # periods each side of a window's start in the local fit of its base pose
+_RATE_SPAN = 2  # and of the encoders (the wheels can reverse within a few periods)
+
+
+def parameter_space(env_id: str, wheel_model: str, n_arm: int) -> dict[str, tuple[float, float, float]]:
+    """The fitted parameters: name → (start, low, high). Scalars of the mismatch arguments, the payload
+    offset as ``payload_offset_x``/``_y`` (vehicle: on the chassis top) and one ``motor_strength_*`` per
+    motor (wheels FL, FR, RL, RR, then the arm joints). The floor friction only on the rollers model (the
+    ideal plant does not slip)."""
+    space: dict[str, tuple[float, float, float]] = {}
+    if env_id == VEHICLE:
+        space["payload_mass"] = (5.0, 0.0, 25.0)
+        space["payload_offset_x"] = (0.0, -0.2, 0.2)
+        space["payload_offset_y"] = (0.0, -0.15, 0.15)
+    else:
+        space["payload_mass"] = (0.5, 0.0, 2.0)
+    if wheel_model == "rollers":
+        space["floor_friction"] = (0.9, 0.2, 1.5)
+    space["wheel_friction"] = (0.05, 0.0, 0.3)
+    space["wheel_viscous_friction"] = (0.002, 0.0, 0.012)
+    for name in WHEELS:
+        space[f"motor_strength_{name}"] = (0.95, 0.5, 1.2)
+    for j in range(n_arm):
+        space[f"motor_strength_a{j + 1}"] = (0.95, 0.5, 1.2)
+    return space
+
+
+def to_scenario(values: dict[str, float], n_arm: int) -> dict[str, Any]:
+    """Fitted values → the mismatch values of one row (``YoubotCore.set_scenario``)."""
+    sc: dict[str, Any] = {"motor_strength": np.array([values[f"motor_strength_{n}"] for n in WHEELS]
+                                                     + [values[f"motor_strength_a{j + 1}"] for j in range(n_arm)])}
+    for key in ("payload_mass", "floor_friction", "wheel_friction", "wheel_viscous_friction"):
+        if key in values:
+            sc[key] = float(values[key])
+    if "payload_offset_x" in values:
+        sc["payload_offset"] = (float(values["payload_offset_x"]), float(values["payload_offset_y"]), 0.0)
+    return sc
+
+
+def _sysid() -> Any:
+    """``mujoco.sysid``, or an ImportError saying how to install it (without its extra the module imports
+    but is empty)."""
+    import mujoco.sysid as sysid
+
+    if not hasattr(sysid, "optimize"):
+        raise ImportError("the identification needs mujoco's sysid extra: pip install 'omni_gym[sysid]' "
+                          "(or 'mujoco[sysid]')")
+    return sysid
+
+
+def effective_inertia(env_id: str, values: dict[str, float]) -> dict[str, float]:
+    """What a log of the vehicle pins down even where payload and motor strength trade off: the base's
+    inertia in x, y and yaw (kg, kg, kg·m²: the rigid model's mass matrix, the wheels' spin inertia and
+    the payload included) over the wheels' mean motor strength, i.e. in units of commanded torque. A
+    heavier payload and weaker motors slow the base alike; these ratios are what its motion measures."""
+    from omni_gym.plant import YoubotPlant
+
+    plant = YoubotPlant(wheel_model="ideal", arm="fixed" if env_id == VEHICLE else "joints")
+    m, d = plant.model, mujoco.MjData(plant.model)
+    b = m.body("payload_base" if env_id == VEHICLE else "payload_ee").id
+    m.body_sameframe[b] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+    mass = max(float(values["payload_mass"]), 1e-9)
+    m.body_mass[b], m.body_inertia[b] = mass, payload_inertia(mass)
+    m.body_ipos[b] = (values.get("payload_offset_x", 0.0), values.get("payload_offset_y", 0.0), 0.0)
+    d.qpos[:] = plant.initial_qpos()
+    mujoco.mj_forward(m, d)
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full)
+    s = float(np.mean([values[f"motor_strength_{w}"] for w in WHEELS]))
+    return {"mass_x": full[0, 0] / s, "mass_y": full[1, 1] / s, "yaw_inertia": full[2, 2] / s}
+
+
+# ---------------------------------------------------------------------------------------------- the log
+@dataclass
+class LogSignals:
+    """A log's signals in SI units at the output: per reading k (T rows; reading 0 is the reset's)."""
+
+    period: float
+    wheel_angle: np.ndarray  # (T, 4) rad, the middle of each encoder step
+    arm_angle: np.ndarray  # (T, n_arm)
+    pose: np.ndarray | None  # (T, 3) motion capture, or None
+    command: np.ndarray  # (T, 4 + n_arm) N·m sent before reading k
+    driven: np.ndarray  # (T, 4 + n_arm) N·m the motors were driven with in period k (from the currents)
+    tick: np.ndarray  # (4 + n_arm,) rad per encoder step
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_log(cls, data: dict[str, np.ndarray], meta: dict[str, Any]) -> LogSignals:
+        driver = DriverSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["driver"].items()})
+        n_arm = data["arm_ticks"].shape[1]
+        tick = driver.tick_angles(n_arm)
+        nm_per_amp = driver.torque_constants(n_arm) * driver.gears(n_arm)
+        ticks = np.concatenate([data["wheel_ticks"], data["arm_ticks"]], axis=1).astype(float)
+        angle = (ticks + 0.5) * tick
+        current = np.concatenate([data["wheel_current"], data["arm_current"]], axis=1)
+        command = np.concatenate([data["wheel_torque_command"], data["arm_torque_command"]], axis=1)
+        return cls(float(meta["control_period"]), angle[:, :4], angle[:, 4:], data.get("base_pose"), command,
+                   current * nm_per_amp, tick, meta)
+
+    @property
+    def n_arm(self) -> int:
+        return self.arm_angle.shape[1]
+
+    def __len__(self) -> int:
+        return self.command.shape[0]
+
+
+def estimate_delay(log: LogSignals, max_delay: int = 20) -> tuple[int, np.ndarray]:
+    """The loop's delay (control periods) from command to motor: the lag d at which the currents match
+    the commands sent d periods earlier; and the mean mismatch (N·m) at each lag 0..max_delay. The
+    commands are clipped to the currents' range at each step (the motors' limits), so saturation does
+    not bias it."""
+    T = len(log)
+    errors = np.full(max_delay + 1, np.inf)
+    for d in range(min(max_delay, T - 2) + 1):
+        sent = log.command[1: T - d]  # sent before reading k, in effect d periods later
+        got = log.driven[1 + d: T]
+        errors[d] = np.mean(np.abs(np.clip(sent, -np.abs(got) - 1e-3, np.abs(got) + 1e-3) - got))
+    return int(np.argmin(errors)), errors
+
+
+def _local_fit(y: np.ndarray, k: int, dt: float, h: int = _HALF_SPAN) -> tuple[np.ndarray, np.ndarray]:
+    """Value and rate at sample k of a quadratic fitted to y[k−h: k+h+1] (least squares)."""
+    seg = y[k - h: k + h + 1]
+    t = np.arange(-h, h + 1) * dt
+    A = np.stack([np.ones_like(t), t, t * t], axis=1)
+    coef, *_ = np.linalg.lstsq(A, seg, rcond=None)
+    return coef[0], coef[1]
+
+
+# ---------------------------------------------------------------------------------------------- re-simulation
+class Resimulator:
+    """Windows of a log re-simulated on the nominal model with candidate parameters, in one batch.
+
+    Args:
+        log: the log's signals.
+        env_id: the env the log was recorded on (vehicle: the arm welded).
+        delay: periods from command to effect (:func:`estimate_delay`); each window is driven by the
+            commands sent that long before.
+        wheel_model: the model to fit, ``"rollers"`` (what the log was recorded on) or ``"ideal"``.
+        window: window length (s); ``skip`` (s) of the log's start are left out (the robot at rest).
+        max_windows: use at most this many windows, spread over the log.
+        columns: candidates evaluated at once (the finite-difference Jacobian needs one per parameter).
+        nthread: physics threads.
+    """
+
+    def __init__(self, log: LogSignals, env_id: str, delay: int, *, wheel_model: str = "rollers", window: float = 1.0,
+                 skip: float = 0.5, max_windows: int | None = None, columns: int = 1, nthread: int = 1) -> None:
+        if env_id not in (VEHICLE, WHOLE_BODY):
+            raise ValueError(f"unknown env {env_id!r}; logs come from {VEHICLE} or {WHOLE_BODY}")
+        if log.pose is None:
+            raise ValueError("the log has no base_pose: the fit needs motion capture of the base")
+        self.log, self.env_id, self.delay = log, env_id, int(delay)
+        self.W = w = int(round(window / log.period))
+        first = max(_HALF_SPAN, self.delay + 1, int(round(skip / log.period)))
+        starts = np.arange(first, len(log) - w - _HALF_SPAN, w)
+        if max_windows is not None and starts.size > max_windows:
+            starts = starts[np.linspace(0, starts.size - 1, max_windows).round().astype(int)]
+        if starts.size == 0:
+            raise ValueError(f"the log ({len(log) * log.period:.1f} s) is shorter than one {window} s window "
+                             f"after the first {skip} s")
+        self.starts = starts
+        self.n_windows = starts.size
+        self.columns = columns
+        self.space = parameter_space(env_id, wheel_model, log.n_arm)
+        ranges = {k: [lo, hi] for k, (_, lo, hi) in self.space.items()
+                  if k in ("payload_mass", "floor_friction", "wheel_friction", "wheel_viscous_friction")}
+        kwargs = dict(wheel_model=wheel_model, action_mode="wheel_torque", episode_duration=math.inf,
+                      reset_noise_scale=0.0, motor_strength=[0.5, 1.2], **ranges)
+        if env_id == VEHICLE:
+            kwargs["payload_offset"] = (0.1, 0.0, 0.0)  # any non-zero offset: per-row offsets then
+        else:
+            kwargs["payload_location"] = "ee"
+        self.env = gym.make_vec(env_id, num_envs=self.n_windows * columns, vectorization_mode="vector_entry_point",
+                                nthread=nthread, **kwargs)
+        self.core = core = self.env.unwrapped.core
+        self.env.reset(seed=0)
+        self.plant = p = core.plant
+        if p.n_arm != log.n_arm:
+            raise ValueError(f"the log has {log.n_arm} arm joints, {env_id} has {p.n_arm}")
+        self.limits = core.action_scale
+        self._qpos, self._qvel = self._initial_states()
+        self.measured = self._measured()
+
+    def _initial_states(self) -> tuple[np.ndarray, np.ndarray]:
+        log, p, dt = self.log, self.plant, self.log.period
+        jb = p.mapping.J_b  # wheel speeds ω = J_bᵀ ν (eq. 33): ν = (J_bᵀ)⁺ ω
+        twist_of_speeds = np.linalg.pinv(jb.T)
+        qpos = np.empty((self.n_windows, p.model.nq))
+        qvel = np.zeros((self.n_windows, p.model.nv))
+        self._wheel0 = np.empty((self.n_windows, 4))
+        poses = log.pose.copy()
+        poses[:, 2] = np.unwrap(poses[:, 2])
+        for w, k in enumerate(self.starts):
+            pose, _ = _local_fit(poses, k, dt)
+            wheel, speeds = _local_fit(log.wheel_angle, k, dt, _RATE_SPAN)
+            self._wheel0[w] = wheel
+            arm_q, arm_rate = (_local_fit(log.arm_angle, k, dt, _RATE_SPAN) if log.n_arm else (None, None))
+            qpos[w] = p.initial_qpos(pose, arm_q)
+            vx, vy, wz = twist_of_speeds @ speeds
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            base = p.base_dof
+            qvel[w, base: base + 2] = (c * vx - s * vy, s * vx + c * vy)
+            if p.ideal:
+                qvel[w, base + 2] = wz
+            else:
+                qvel[w, base + 5] = wz  # the free joint's angular velocity (body frame; the base is level)
+                qvel[w, p.wheel_dof] = speeds  # the hinge angles stay at home: the rollers settled there
+            if log.n_arm:
+                qvel[w, p.arm_dof] = arm_rate
+        return qpos, qvel
+
+    def _signals(self, qpos: np.ndarray, qvel: np.ndarray, wheel_angle: np.ndarray) -> np.ndarray:
+        """(rows, 4 + 3 + n_arm): wheel angles, base pose, arm angles."""
+        planar = self.plant.planar_states(qpos, qvel)
+        return np.concatenate([wheel_angle, planar[:, :3], qpos[:, self.plant.arm_qpos]], axis=1)
+
+    def _measured(self) -> np.ndarray:
+        """(n_windows, W, n_signals): what the log measured at each step of each window."""
+        log = self.log
+        idx = self.starts[:, None] + np.arange(1, self.W + 1)
+        pose = log.pose.copy()
+        pose[:, 2] = np.unwrap(pose[:, 2])
+        return np.concatenate([log.wheel_angle[idx], pose[idx], log.arm_angle[idx]], axis=2)
+
+    def noise(self) -> np.ndarray:
+        """The standard deviation of each signal's measurement: an encoder step over √12, the motion
+        capture's noise (at least 0.1 mm, 0.1 mrad)."""
+        mocap = max(float(self.log.meta.get("mocap_noise", 0.0)), 1e-4)
+        tick = self.log.tick / math.sqrt(12)
+        return np.concatenate([tick[:4], [mocap] * 3, tick[4:]])
+
+    def simulate(self, values: list[dict[str, float]]) -> np.ndarray:
+        """Re-simulate every window under each candidate (≤ ``columns``) → (len(values), n_windows, W,
+        n_signals)."""
+        k, nw, core, p = len(values), self.n_windows, self.core, self.plant
+        if not 1 <= k <= self.columns:
+            raise ValueError(f"{k} candidates; this re-simulator evaluates 1 to {self.columns} at once")
+        rows = np.arange(k * nw)
+        core.set_scenario(rows, [to_scenario(v, p.n_arm) for v in values for _ in range(nw)])
+        core.set_state(rows, np.tile(self._qpos, (k, 1)), np.tile(self._qvel, (k, 1)))
+        out = np.empty((k * nw, self.W, self.measured.shape[2]))
+        action = np.zeros((core.n, self.limits.size))
+        wheel = np.tile(self._wheel0, (k, 1))  # the wheel angles at the windows' starts, estimated
+        home = self._qpos[0, p.wheel_qpos] if not p.ideal else 0.0
+        jb = p.mapping.J_b
+        for j in range(self.W):
+            drive = self.log.command[self.starts + j + 1 - self.delay]  # (nw, 4 + n_arm), in effect then
+            action[rows] = np.tile(drive / self.limits, (k, 1))
+            _, _, _, _, info = core.step(action, rows)
+            qpos, qvel = core.physics.qpos[rows], core.physics.qvel[rows]
+            if p.ideal:
+                wheel = wheel + info["base_twist"][rows] @ jb * core.dt
+            else:
+                wheel = qpos[:, p.wheel_qpos] - home + np.tile(self._wheel0, (k, 1))
+            out[:, j] = self._signals(qpos, qvel, wheel)
+        return out.reshape(k, nw, self.W, -1)
+
+
+# ---------------------------------------------------------------------------------------------- the fit
+class InverseDynamics:
+    """The log against the paper's rigid-body model, as generalized forces (filtered inverse dynamics).
+
+    The model is the ideal plant (:class:`omni_gym.plant.YoubotPlant`, ``wheel_model="ideal"``: the base's
+    planar joints driven by the wrench J_b·τ, eq. 32, the wheels' spin inertia as their armature; the
+    arm's joints with their nominal damping). At each period of the log, the state (base pose from
+    motion capture, arm angles from the encoders) is smoothed and differentiated twice (Savitzky-Golay,
+    ``smoothing`` s, cubic): MuJoCo's inverse dynamics (``mj_inverse``) on the model with the candidate's
+    payload gives the generalized force the motion needed; the commands sent ``delay`` periods earlier,
+    through the candidate's motor strengths, the motors' limits and back-EMF envelope (at the wheel speeds
+    the encoders measured) and the candidate's gearbox friction, give the force the motors applied. Their
+    difference, both filtered alike, is the residual, per joint over its typical force. The motion's
+    high-frequency content (the rollers' contacts, which the rigid model lacks) is what the filter leaves
+    out; the floor friction is not in this model (it does not slip), so it is not fitted here.
+    """
+
+    def __init__(self, log: LogSignals, env_id: str, delay: int, *, cutoff: float = 2.0, skip: float = 0.5,
+                 decimate: int = 2) -> None:
+        _sysid()  # scipy comes with it
+        from scipy.signal import butter, sosfiltfilt
+
+        from omni_gym.plant import YoubotPlant
+
+        if env_id not in (VEHICLE, WHOLE_BODY):
+            raise ValueError(f"unknown env {env_id!r}; logs come from {VEHICLE} or {WHOLE_BODY}")
+        if log.pose is None:
+            raise ValueError("the log has no base_pose: the fit needs motion capture of the base")
+        self.log, self.env_id, self.delay = log, env_id, int(delay)
+        self.plant = p = YoubotPlant(wheel_model="ideal", arm="joints" if log.n_arm else "fixed")
+        if p.n_arm != log.n_arm:
+            raise ValueError(f"the log has {log.n_arm} arm joints, {env_id} has {p.n_arm}")
+        self.model = m = p.model
+        self.data = mujoco.MjData(m)
+        self.space = parameter_space(env_id, "ideal", log.n_arm)
+        self._payload = m.body("payload_base" if env_id == VEHICLE else "payload_ee").id
+        # the payload's centre of mass moves with the candidate: its inertial frame is not the body's (MuJoCo
+        # skips body_ipos for a body compiled with the two frames the same; mj_setConst would reset this)
+        m.body_sameframe[self._payload] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+        dt = log.period
+        if not 2 * dt < 1.0 / cutoff < len(log) * dt / 10:
+            raise ValueError(f"cutoff {cutoff} Hz must be below the Nyquist frequency ({0.5 / dt:g} Hz) and above "
+                             "10 periods over the log")
+        n = int(round(2.0 / (cutoff * dt)))  # the filter's edge effects die out within two cutoff periods
+        first = max(n, self.delay + 1, int(round(skip / dt)))
+        rows = np.arange(first, len(log) - n, decimate)
+        if rows.size < 10:
+            raise ValueError(f"the log ({len(log) * dt:.1f} s) is too short for the fit")
+        self.rows = rows
+        pose = log.pose.copy()
+        pose[:, 2] = np.unwrap(pose[:, 2])
+        q = np.concatenate([pose, log.arm_angle], axis=1)
+        sos = butter(4, cutoff, fs=1.0 / dt, output="sos")
+        lowpass = lambda x: sosfiltfilt(sos, x, axis=0)  # noqa: E731  (zero phase: forward and back)
+        q_f = lowpass(q)
+        qd = np.gradient(q_f, dt, axis=0)
+        self.q, self.qd, self.qdd = q_f[rows], qd[rows], np.gradient(qd, dt, axis=0)[rows]
+        self.wheel_speed = np.gradient(log.wheel_angle, dt, axis=0)  # the motors see the raw speed
+        self._filter = lambda x: lowpass(x)[rows]
+        sent = np.zeros_like(log.command)
+        sent[self.delay:] = log.command[: len(log) - self.delay]
+        self.sent = sent  # (T, 4 + n_arm): the command in effect in each period
+        self.envelope = p.wheel_torque_envelope(self.wheel_speed)
+        # the actuators' transmission at each row: generalized force = A_k · ctrl (wrench, arm torques)
+        nv, nu = m.nv, m.nu
+        self._moment = np.empty((rows.size, nv, nu))
+        d = self.data
+        for r in range(rows.size):
+            d.qpos[:] = self.q[r]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_transmission(m, d)
+            dense = np.zeros((nu, nv))
+            mujoco.mju_sparse2dense(dense, d.actuator_moment, d.moment_rownnz, d.moment_rowadr, d.moment_colind)
+            self._moment[r] = dense.T
+        self.scale = np.maximum(np.sqrt(np.mean(self.applied(self.start_values()) ** 2, axis=0)), 1e-3)
+
+    def start_values(self) -> dict[str, float]:
+        return {k: v[0] for k, v in self.space.items()}
+
+    def needed(self, values: dict[str, float]) -> np.ndarray:
+        """(rows, nv): the generalized force the smoothed motion needs, with the candidate's payload."""
+        m, d, b = self.model, self.data, self._payload
+        mass = max(float(values["payload_mass"]), 1e-9)
+        m.body_mass[b] = mass
+        m.body_inertia[b] = payload_inertia(mass)
+        if "payload_offset_x" in values:
+            m.body_ipos[b] = (values["payload_offset_x"], values["payload_offset_y"], 0.0)
+        out = np.empty((self.rows.size, m.nv))
+        for r in range(self.rows.size):
+            d.qpos[:], d.qvel[:], d.qacc[:] = self.q[r], self.qd[r], self.qdd[r]
+            mujoco.mj_inverse(m, d)
+            out[r] = d.qfrc_inverse
+        return out
+
+    def applied(self, values: dict[str, float]) -> np.ndarray:
+        """(rows, nv): the generalized force the motors applied under the candidate (filtered as the motion)."""
+        p, n_arm = self.plant, self.log.n_arm
+        strength = np.array([values[f"motor_strength_{w}"] for w in WHEELS])
+        low, high = self.envelope
+        tau = np.clip(self.sent[:, :4] * strength, low, high)
+        omega = self.wheel_speed
+        tau = (tau - (p.params.base.wheel_damping + values["wheel_viscous_friction"]) * omega
+               - values["wheel_friction"] * np.tanh(omega / COULOMB_SMOOTHING))
+        ctrl = [tau @ p.mapping.J_b.T]
+        if n_arm:
+            s_arm = np.array([values[f"motor_strength_a{j + 1}"] for j in range(n_arm)])
+            ctrl.append(np.clip(self.sent[:, 4:] * s_arm, -p.arm_torque_limits, p.arm_torque_limits))
+        ctrl = self._filter(np.concatenate(ctrl, axis=1))  # (rows, nu) in the actuators' order
+        order = np.concatenate([p.wrench_act, p.arm_act]).astype(int)
+        u = np.empty_like(ctrl)
+        u[:, order] = ctrl
+        return np.einsum("rvu,ru->rv", self._moment, u)
+
+    def residual(self, values: dict[str, float]) -> np.ndarray:
+        """(rows, nv): needed − applied, per joint over its typical force."""
+        return (self.needed(values) - self.applied(values)) / self.scale
+
+
+@dataclass
+class FitResult:
+    """What :func:`identify` found."""
+
+    values: dict[str, float]
+    interval: dict[str, float]  # 95 % half-widths
+    correlation: np.ndarray
+    names: list[str]
+    delay: list[int]  # per log, control periods
+    delay_errors: list[np.ndarray]
+    rms_start: np.ndarray  # rigid model: per joint, in units of its typical force, at the start values
+    rms_fit: np.ndarray  # and at its fit
+    iterations: int
+    confounded: list[tuple[str, str, float]]
+    sensitivity: dict[str, float]  # the least rise of the residual's sum of squares with the parameter moved
+    # by a tenth of its range either way (the others at the fit), over its value at the fit
+
+
+def _fit(space: dict[str, tuple[float, float, float]], fixed: dict[str, float], start: dict[str, float],
+         evaluate: Any, max_iters: int, fd_step: float) -> dict[str, Any]:
+    """Least squares over the parameters of ``space`` not in ``fixed`` (``mujoco.sysid.optimize``, in units
+    of each parameter's range) from ``start``; ``evaluate(list of value dicts) → (len, m)`` residuals."""
+    sysid = _sysid()
+
+    names = [n for n in space if n not in fixed]
+    lo = np.array([space[n][1] for n in names])
+    span = np.array([space[n][2] for n in names]) - lo
+    params = sysid.ParameterDict({n: sysid.Parameter(n, float(np.clip((start[n] - lo_) / s, 0.0, 1.0)), 0.0, 1.0)
+                                  for n, lo_, s in zip(names, lo, span, strict=True)})
+
+    def values_of(z: np.ndarray) -> dict[str, float]:
+        return {**fixed, **{n: float(lo_ + s * v) for n, lo_, s, v in zip(names, lo, span, z, strict=True)}}
+
+    def residual(x: np.ndarray, _params: Any) -> tuple[list[np.ndarray], None, None]:
+        z = x.reshape(len(names), -1)
+        r = evaluate([values_of(z[:, c]) for c in range(z.shape[1])]).T
+        return [r if x.ndim > 1 else r[:, 0]], None, None
+
+    r0 = residual(params.as_vector(), params)[0][0]
+    opt, result = sysid.optimize(params, residual, optimizer="mujoco", verbose=False, max_iters=max_iters,
+                                 eps=fd_step)
+    z = opt.as_vector()
+    r1 = residual(z, opt)[0][0]
+    _, half = sysid.calculate_intervals([r1], result.jac)
+    cov = np.linalg.pinv(result.jac.T @ result.jac)
+    sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    corr = cov / np.outer(sd, sd)
+    confounded = [(names[i], names[j], float(corr[i, j])) for i in range(len(names))
+                  for j in range(i + 1, len(names)) if abs(corr[i, j]) > 0.9]
+    return {"values": values_of(z), "interval": {n: float(h * s) for n, h, s in zip(names, half, span, strict=True)},
+            "correlation": corr, "names": names, "r0": r0, "r1": r1, "confounded": confounded,
+            "iterations": len(result.extras.get("objective", []))}
+
+
+def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed: dict[str, float] | None = None,
+             cutoff: float = 2.0, refine: bool = True, window: float = 0.25, max_windows: int = 48,
+             nthread: int = 1) -> tuple[FitResult, list[InverseDynamics], list[Resimulator]]:
+    """Fit the parameters of :func:`parameter_space` (those in ``fixed`` held at the value given) to one or
+    more logs of one robot: each log's delay from its currents, then the filtered inverse dynamics of the
+    rigid model from the start values, then (``refine``) the re-simulated windows (``max_windows`` per
+    log) on the rollers plant from there. Returns the fit, the rigid models and the re-simulators (none
+    without ``refine``)."""
+    if not logs:
+        raise ValueError("no logs to fit")
+    delays = [estimate_delay(log) for log in logs]
+    rigid = [InverseDynamics(log, env_id, d, cutoff=cutoff) for log, (d, _) in zip(logs, delays, strict=True)]
+    space = parameter_space(env_id, "rollers", logs[0].n_arm)
+    fixed = dict(fixed or {})
+    unknown = sorted(set(fixed) - set(space))
+    if unknown:
+        raise ValueError(f"unknown parameters {unknown}; valid: {', '.join(space)}")
+    first = _fit(rigid[0].space, {k: v for k, v in fixed.items() if k in rigid[0].space}, rigid[0].start_values(),
+                 lambda vs: np.stack([np.concatenate([m.residual(v).ravel() for m in rigid]) for v in vs]),
+                 max_iters, 1e-4)
+    if not refine:
+        space = rigid[0].space
+    out, sims = first, []
+    if refine:
+        names = [n for n in space if n not in fixed]
+        sims = [Resimulator(log, env_id, d, window=window, max_windows=max_windows, columns=len(names),
+                            nthread=nthread) for log, (d, _) in zip(logs, delays, strict=True)]
+        start = {**{k: v[0] for k, v in space.items()}, **first["values"]}
+        # each signal over its error at the start: what the windows miss of it (the rollers' unmeasured
+        # state, the encoders' steps) is far above the sensors' noise and differs between signals
+        sigmas = [np.maximum(np.sqrt(((s.simulate([start])[0] - s.measured) ** 2).mean(axis=(0, 1))), s.noise())
+                  for s in sims]
+
+        def windows(vs: list[dict[str, float]]) -> np.ndarray:
+            return np.concatenate([((s.simulate(vs) - s.measured[None]) / g).reshape(len(vs), -1)
+                                   for s, g in zip(sims, sigmas, strict=True)], axis=1)
+
+        out = _fit(space, fixed, start, windows, max_iters, 2e-3)
+        evaluate, width = windows, len(names)
+    else:
+        def evaluate(vs: list[dict[str, float]]) -> np.ndarray:
+            return np.stack([np.concatenate([m.residual(v).ravel() for m in rigid]) for v in vs])
+        width = len(out["names"])
+    # what moving each parameter by a tenth of its range either way does to the fit: where that hardly
+    # raises the residual, the logs do not tell its value (the 95 % interval, which takes the residual for
+    # white noise, would not say so)
+    cost = float(np.sum(evaluate([out["values"]]) ** 2))
+    ends = [{**out["values"], n: float(np.clip(out["values"][n] + k * 0.1 * (space[n][2] - space[n][1]),
+                                               space[n][1], space[n][2]))}
+            for n in out["names"] for k in (-1, 1)]
+    costs = np.concatenate([np.sum(evaluate(ends[i: i + width]) ** 2, axis=1) for i in range(0, len(ends), width)])
+    moved = np.array([e[n] != out["values"][n] for e, n in zip(ends, np.repeat(out["names"], 2), strict=True)])
+    costs = np.where(moved, costs, np.inf)  # at a bound, only the move away from it counts
+    sensitivity = {n: float(min(costs[2 * i], costs[2 * i + 1]) / cost - 1.0) for i, n in enumerate(out["names"])}
+    nv = rigid[0].model.nv
+    fit = FitResult(values=out["values"], interval=out["interval"], correlation=out["correlation"],
+                    names=out["names"], delay=[d for d, _ in delays], delay_errors=[e for _, e in delays],
+                    rms_start=np.sqrt((first["r0"].reshape(-1, nv) ** 2).mean(axis=0)),
+                    rms_fit=np.sqrt((first["r1"].reshape(-1, nv) ** 2).mean(axis=0)), iterations=out["iterations"],
+                    confounded=out["confounded"], sensitivity=sensitivity)
+    return fit, rigid, sims

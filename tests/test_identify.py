@@ -1,0 +1,135 @@
+"""The identification (omni_gym.identify, baselines.identify): the re-simulation machinery, the delay from
+the currents, the rigid model against the simulated robot, and fits of injected parameters."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+from omni_gym.control import make_baseline
+from omni_gym.driver import SimulatedRobot, load_log
+from omni_gym.identify import InverseDynamics, LogSignals, estimate_delay, identify
+
+BASE, WB = "omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0"
+
+
+def _record(tmp_path, name, scenario_yaml, seconds=20.0, seed=0, env=BASE, extra=()):
+    from baselines import record
+
+    sc = tmp_path / f"{name}.yaml"
+    sc.write_text(scenario_yaml)
+    out = tmp_path / f"{name}.npz"
+    assert record.main(["--env", env, "--scenario", str(sc), "--seconds", str(seconds), "--seed", str(seed),
+                        "--excitation", "0.1", "--out", str(out), *extra]) == 0
+    data, meta = load_log(out)
+    return LogSignals.from_log(data, meta), meta, out
+
+
+def test_a_stretch_of_a_run_replays_exactly_from_its_state():
+    """set_state and set_scenario: a vector-env row put at a recorded state with the recorded mismatch and
+    driven by the recorded torques retraces the run to rounding (1e-12 m after 0.4 s), on the rollers plant."""
+    robot = SimulatedRobot(BASE, latency=0, reference="lissajous", payload_mass=8.0, payload_offset=(0.1, 0.05, 0.0),
+                           wheel_friction=0.05)
+    baseline = make_baseline(robot.env, kp=50.0, kd=30.0)
+    robot.reset(seed=3)
+    limits = robot.env.action_scale
+    torques, poses = [], []
+    for k in range(60):
+        if k == 20:
+            state = robot.env.data.qpos.copy(), robot.env.data.qvel.copy()
+        tau = baseline(robot.observation) * limits
+        robot.send(tau)
+        poses.append(robot.read().base_pose)
+        torques.append(tau)
+    venv = gym.make_vec(BASE, num_envs=2, vectorization_mode="vector_entry_point", action_mode="wheel_torque",
+                        episode_duration=math.inf, payload_mass=[0.0, 20.0], payload_offset=(0.1, 0.0, 0.0),
+                        wheel_friction=[0.0, 0.2])
+    core = venv.unwrapped.core
+    venv.reset(seed=0)
+    core.set_scenario(np.arange(2), [{"payload_mass": 8.0, "payload_offset": (0.1, 0.05, 0.0), "wheel_friction": 0.05},
+                                     {"payload_mass": 0.0}])
+    assert core.scenarios[1]["payload_mass"] == 0.0 and core.scenarios[0]["wheel_friction"] == 0.05
+    core.set_state(np.arange(2), np.stack([state[0]] * 2), np.stack([state[1]] * 2))
+    for k in range(20, 60):
+        _, _, _, _, info = core.step(np.tile(torques[k] / limits, (2, 1)))
+    np.testing.assert_allclose(info["base_pose"][0], poses[-1], rtol=0, atol=1e-12)
+    assert np.abs(info["base_pose"][1] - poses[-1]).max() > 1e-4  # without the payload it goes elsewhere
+    with pytest.raises(ValueError, match="unknown scenario values"):
+        core.set_scenario(np.arange(1), [{"payload": 1.0}])
+    plain = gym.make_vec(BASE, num_envs=1, vectorization_mode="vector_entry_point").unwrapped.core
+    with pytest.raises(ValueError, match="payload_mass can be set only"):
+        plain.set_scenario(np.arange(1), [{"payload_mass": 1.0}])
+
+
+def test_the_delay_comes_out_exactly_from_the_currents(tmp_path):
+    """The loop's delay (latency + action_delay) is the lag at which the currents match the commands."""
+    for latency, delay in ((0, 0), (1, 2), (2, 3)):
+        log, meta, _ = _record(tmp_path, f"d{latency}{delay}", f"action_delay: {delay}\nencoder_counts: 400\n"
+                               "obs_noise_std: 0.002\n", seconds=3.0, extra=("--latency", str(latency)))
+        assert estimate_delay(log)[0] == latency + delay == meta["total_delay_periods"]
+
+
+def test_the_rigid_model_explains_the_simulated_robot(tmp_path):
+    """Physics against physics: on a log of the rollers plant (a payload off-centre, gearbox friction), the
+    generalized force the motion needed (mj_inverse on the rigid model with the true payload) and the force
+    the motors gave (the true strengths and friction through J_b) agree: correlation 0.993, 0.988, 0.979
+    in x, y, yaw and their ratio 1.000, 0.966, 0.945 (measured; the rollers deliver a little less than the
+    ideal operator, most in yaw). The same with the nominal robot's values is far off."""
+    log, meta, _ = _record(tmp_path, "rigid", "payload_mass: 10.0\npayload_offset: [0.1, 0.05, 0.0]\n"
+                           "wheel_friction: 0.1\n", seconds=20.0)
+    model = InverseDynamics(log, BASE, estimate_delay(log)[0])
+    truth = {**model.start_values(), "payload_mass": 10.0, "payload_offset_x": 0.1, "payload_offset_y": 0.05,
+             "wheel_friction": 0.1, "wheel_viscous_friction": 0.0, **{f"motor_strength_{w}": 1.0 for w in
+                                                                    ("fl", "fr", "rl", "rr")}}
+    need, got = model.needed(truth), model.applied(truth)
+    for j, (corr, ratio) in enumerate(((0.97, 0.05), (0.97, 0.05), (0.97, 0.08))):
+        assert np.corrcoef(need[:, j], got[:, j])[0, 1] > corr, j
+        assert abs(np.dot(need[:, j], got[:, j]) / np.dot(got[:, j], got[:, j]) - 1) < ratio, j
+    nominal = {**truth, "payload_mass": 0.0, "wheel_friction": 0.0}
+    assert np.sum(model.residual(nominal) ** 2) > 3 * np.sum(model.residual(truth) ** 2)
+
+
+def test_weak_motors_and_gearbox_friction_are_identified(tmp_path):
+    """From 20 s of log (400 ticks, 2 mm motion capture, 2 periods of delay), the rigid-model fit alone
+    recovers per-wheel motor strengths within 5 % (3.6 % measured, worst wheel) and the gearbox Coulomb
+    friction within 10 %."""
+    log, meta, _ = _record(tmp_path, "weak", "motor_strength: [0.8, 0.95]\nwheel_friction: 0.1\n"
+                           "action_delay: 1\nencoder_counts: 400\nobs_noise_std: 0.002\n", seconds=20.0)
+    fit, _, _ = identify([log], BASE, refine=False, fixed={"payload_mass": 0.0, "payload_offset_x": 0.0,
+                                                          "payload_offset_y": 0.0})
+    truth = meta["scenario"]
+    assert fit.delay == [2]
+    strengths = [fit.values[f"motor_strength_{w}"] for w in ("fl", "fr", "rl", "rr")]
+    np.testing.assert_allclose(strengths, truth["motor_strength"], rtol=0.05)
+    assert abs(fit.values["wheel_friction"] / 0.1 - 1) < 0.1
+    assert fit.sensitivity["motor_strength_fl"] > 0.05
+
+
+def test_identify_writes_a_scenario_the_envs_load(tmp_path):
+    """baselines.identify: identified.yaml is a scenario file (gym.make(scenario=...) takes it), the report
+    names truth and errors of a simulated log; bad input is refused by name."""
+    from baselines import identify as cli
+
+    _, _, path = _record(tmp_path, "cli", "payload_mass: 6.0\npayload_offset: [0.1, 0.05, 0.0]\naction_delay: 1\n",
+                         seconds=8.0)
+    out = tmp_path / "id"
+    assert cli.main(["--env", BASE, "--log", str(path), "--out", str(out), "--no-refine", "--no-plots"]) == 0
+    scenario = yaml.safe_load((out / "identified.yaml").read_text())
+    assert scenario["action_delay"] == 1 and scenario["payload_location"] == "base"
+    env = gym.make(BASE, scenario=str(out / "identified.yaml"))
+    env.reset(seed=0)
+    report = (out / "report.md").read_text()
+    assert "truth" in report and "payload_mass" in report
+    refined = tmp_path / "refined"
+    assert cli.main(["--env", BASE, "--log", str(path), "--out", str(refined), "--window", "0.3", "--max-windows",
+                     "3"]) == 0
+    assert (refined / "windows.png").stat().st_size > 0 and (refined / "forces.png").stat().st_size > 0
+    assert "re-simulated windows" in (refined / "report.md").read_text()
+    assert cli.main(["--env", WB, "--log", str(path), "--out", str(out)]) == 2  # recorded on the vehicle
+    assert cli.main(["--env", BASE, "--log", str(tmp_path / "none.npz"), "--out", str(out)]) == 2
+    with pytest.raises(SystemExit):
+        cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--fix", "payload_mass"])
