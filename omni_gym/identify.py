@@ -1,32 +1,39 @@
-"""Identify the plant from a log: payload, floor and gearbox friction, motor strength and loop delay.
+"""Identify the plant from logs: payload, floor and gearbox friction, motor strengths and loop delay.
 
-A log (:mod:`omni_gym.driver`, one run of the robot) holds the commands sent, the currents the motors
+A log (:mod:`omni_gym.driver`, one session of the robot) holds the commands sent, the currents the motors
 drew, the encoders and, with motion capture, the base pose. The identification fits the mismatch
-arguments of the envs (:mod:`omni_gym.envs.mismatch`) so that the nominal model with them re-simulates
-what was measured:
+arguments of the envs (:mod:`omni_gym.envs.mismatch`) so that the nominal model with them explains what
+was measured, in three steps (:func:`identify`):
 
-1. **Delay, exactly**, from the currents: the current of period k is the command sent d periods before
-   it (inside the motor's limits), so d is the lag at which they agree (:func:`estimate_delay`). On the
-   real robot this is the loop's latency plus the driver's; the current shows it, the torque does not.
-2. **The rest by least squares on re-simulated windows** (multiple shooting): the log is cut into
-   windows (default 1 s); each window starts from the state estimated from the log at its start (base
-   pose from motion capture, the base twist from the wheel encoders through J_bᵀ (eq. 33), arm angles
-   and rates from the arm encoders, each by a local quadratic fit over a few periods) and is driven by the
-   commands sent, ``d`` periods late, through the env's own motor model (limits, back-EMF envelope, the
-   candidate's motor strengths). The residual is what the model predicts minus what was
-   measured over the window: wheel angles, base pose and arm angles, each over its noise (the encoder
-   step over √12, the motion capture's noise), so that the fit is the maximum-likelihood one if the
-   model is right. Short windows keep the open-loop error of the rollers' contacts small.
+1. **The delay, exactly**, from the currents: the current of period k is that of the command sent d
+   periods before it (inside the motor's limits), so d is the lag at which they agree
+   (:func:`estimate_delay`). On the real robot this is the loop's latency plus the driver's; the current
+   shows it, the torque does not.
+2. **The rigid-body model** (:class:`InverseDynamics`, filtered inverse dynamics): the ideal plant (the
+   paper's model, eq. 32) with ``mj_inverse`` gives the generalized force the low-passed motion needed;
+   the commands through the candidate's strengths, limits, back-EMF envelope and gearbox friction give
+   the force the motors applied, low-passed alike. A fit of their difference takes seconds and needs no
+   state estimate, but it reads the rollers' small force shortfall against J_b (3–5 % in y and yaw) as
+   weaker motors.
+3. **The rollers plant** (:class:`Resimulator`, multiple shooting), from step 2's values: short windows of
+   the log (default 48 of 0.25 s), each from the state estimated at its start (base pose from motion
+   capture, the base twist from the wheel encoders through J_bᵀ, eq. 33, arm angles and rates from the
+   arm encoders; local quadratic fits) and driven by the commands sent ``d`` periods earlier through the
+   env's own motor model, are re-simulated on the env core (:class:`omni_gym.envs.core.YoubotCore`, one
+   row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus
+   the measured wheel angles, base pose and arm angles, each over its error at the start. The rollers'
+   own state (roller spins, the base rocking on its contacts) is not in a log, and its effect grows with
+   the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %.
 
-The fit runs on the env core itself (:class:`omni_gym.envs.core.YoubotCore`), one row per window and
-candidate, with ``set_scenario`` and ``set_state``; the solver is ``mujoco.sysid.optimize`` (MuJoCo's
-box-constrained Gauss-Newton, finite-difference Jacobians in one batched call), and the uncertainty
-``mujoco.sysid.calculate_intervals`` (the 95 % interval from JᵀJ and the residual variance). Parameters
+The solver is ``mujoco.sysid.optimize`` (MuJoCo's box-constrained Gauss-Newton; its finite-difference
+Jacobian evaluated in one batched call), the intervals ``mujoco.sysid.calculate_intervals``. Parameters
 are fitted in units of their search range, so one finite-difference step suits all of them.
 
-What the data can tell apart is read from the fit, not assumed: the correlation of two parameters'
-estimates near ±1 means the log constrains only a combination of them (on a straight run a heavier
-payload and weaker motors both slow the base); :func:`identify` reports every such pair.
+What the data can tell apart is read from the fit, not assumed: the correlation of two estimates near ±1
+(the pairs are reported), and the rise of the residual when a parameter moves by a tenth of its range
+(``FitResult.sensitivity``; the floor friction, which matters only where the wheels slip, shows none). On a
+flat floor a heavier payload and weaker motors slow the base alike; :func:`effective_inertia` gives what
+the motion measures whatever the split: the base's inertia over the wheels' mean strength.
 """
 
 from __future__ import annotations
@@ -314,14 +321,15 @@ class InverseDynamics:
     The model is the ideal plant (:class:`omni_gym.plant.YoubotPlant`, ``wheel_model="ideal"``: the base's
     planar joints driven by the wrench J_b·τ, eq. 32, the wheels' spin inertia as their armature; the
     arm's joints with their nominal damping). At each period of the log, the state (base pose from
-    motion capture, arm angles from the encoders) is smoothed and differentiated twice (Savitzky-Golay,
-    ``smoothing`` s, cubic): MuJoCo's inverse dynamics (``mj_inverse``) on the model with the candidate's
-    payload gives the generalized force the motion needed; the commands sent ``delay`` periods earlier,
-    through the candidate's motor strengths, the motors' limits and back-EMF envelope (at the wheel speeds
-    the encoders measured) and the candidate's gearbox friction, give the force the motors applied. Their
-    difference, both filtered alike, is the residual, per joint over its typical force. The motion's
-    high-frequency content (the rollers' contacts, which the rigid model lacks) is what the filter leaves
-    out; the floor friction is not in this model (it does not slip), so it is not fitted here.
+    motion capture, arm angles from the encoders) is low-passed (4th-order Butterworth at ``cutoff`` Hz,
+    forward and back, so without phase lag) and differentiated twice: MuJoCo's inverse dynamics
+    (``mj_inverse``) on the model with the candidate's payload gives the generalized force the motion
+    needed; the commands sent ``delay`` periods earlier, through the candidate's motor strengths, the
+    motors' limits and back-EMF envelope (at the wheel speeds the encoders measured) and the candidate's
+    gearbox friction, give the force the motors applied. Their difference, both filtered alike
+    (differentiation commutes with the filter), is the residual, per joint over its typical force. The
+    motion's high-frequency content (the rollers' contacts, which the rigid model lacks) is what the filter
+    leaves out; the floor friction is not in this model (it does not slip), so it is not fitted here.
     """
 
     def __init__(self, log: LogSignals, env_id: str, delay: int, *, cutoff: float = 2.0, skip: float = 0.5,
