@@ -9,9 +9,10 @@ The method is :mod:`omni_gym.identify`'s: the delay from the currents, a first f
 ``--out``:
 
 - ``identified.yaml``: a scenario file of the identified robot (``scenario=`` of the envs,
-  ``baselines.train``/``evaluate --scenario``); the motor strengths as their mean (the scenario format has
-  one range for all motors; each motor's value is in the report), the action delay as the loop's delay
-  less the session's ``latency``;
+  ``baselines.train``/``evaluate --scenario``): one motor strength per motor, the action delay as the
+  loop's delay less the session's ``latency``;
+- ``identified_randomized.yaml``: a training randomization centred on it (``--spread``, default ±10 %),
+  with what the logs cannot tell, and the sensing, taken from ``--prior`` (:func:`scenario_of`);
 - ``report.md`` and ``fit.json``: each parameter with its 95 % interval, the pairs the logs cannot tell
   apart (correlation of their estimates beyond ±0.9), the fit's residuals and, for a simulated log, the
   truth and the error;
@@ -51,6 +52,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--max-windows", type=int, default=48, help="re-simulated windows per log")
     p.add_argument("--cutoff", type=float, default=2.0, help="low-pass cutoff of the rigid-model fit (Hz)")
     p.add_argument("--threads", type=int, default=1, help="physics threads of the re-simulation")
+    p.add_argument("--spread", type=float, default=0.1,
+                   help="identified_randomized.yaml: ± this share around each identified value (default 0.1)")
+    p.add_argument("--prior", default="all", help="scenario (name or YAML) the randomized file takes the sensing, "
+                   "and what the logs cannot tell, from (default all)")
     p.add_argument("--no-plots", action="store_true")
     args = p.parse_args(argv)
     args.fixed = {}
@@ -62,6 +67,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             sep = ""
         if not sep:
             p.error(f"--fix takes NAME=VALUE with a number, got {item!r}")
+    if not 0 < args.spread < 1:
+        p.error(f"--spread must be in (0, 1), got {args.spread}")
     if not (args.window > 0 and args.max_windows >= 1 and args.cutoff > 0 and args.threads >= 1):
         p.error("--window, --cutoff must be positive; --max-windows, --threads at least 1")
     return args
@@ -84,22 +91,55 @@ def truth_of(meta: dict[str, Any], env_id: str, n_arm: int) -> dict[str, float] 
     return {k: float(v) for k, v in out.items() if k in parameter_space(env_id, "rollers", n_arm)}
 
 
-def scenario_yaml(values: dict[str, float], env_id: str, action_delays: list[int], logs: list[str]) -> str:
+def scenario_of(values: dict[str, float], env_id: str, action_delays: list[int], spread: float = 0.0,
+                prior: dict[str, Any] | None = None, sensitivity: dict[str, float] | None = None) -> dict[str, Any]:
+    """A scenario (mismatch arguments) of fitted ``values``: with ``spread`` 0 the identified robot itself
+    (``motor_strength`` one value per motor), with ``spread`` s > 0 a randomization centred on it for
+    training: each value v becomes the range [v(1 − s), v(1 + s)] (the motor strengths one range from the
+    weakest motor's less s to the strongest's plus s; the payload's position and the delay stay points).
+    A parameter the logs cannot tell (``sensitivity`` below :data:`IDENTIFIABLE`) takes the ``prior``
+    scenario's value or range instead of its meaningless fit; the sensing (``encoder_counts``,
+    ``obs_noise_std``) is the ``prior``'s, what the robot's sensors are known to be."""
+    prior, sensitivity = prior or {}, sensitivity or {}
+
+    def unknown(*names: str) -> bool:
+        return any(sensitivity.get(n, 1.0) < IDENTIFIABLE for n in names) and spread > 0
+
+    def value(v: float) -> float | list[float]:
+        return round(v, 5) if spread == 0 else [round(max(0.0, v * (1 - spread)), 5), round(v * (1 + spread), 5)]
+
     vehicle = env_id.endswith("BaseTracking-v0")
+    out: dict[str, Any] = {"payload_mass": prior.get("payload_mass", 0.0) if unknown("payload_mass")
+                           else value(values["payload_mass"]),
+                           "payload_location": "base" if vehicle else "ee"}
+    if unknown("payload_offset_x", "payload_offset_y"):
+        out["payload_offset"] = list(prior.get("payload_offset", (0.0, 0.0, 0.0)))
+    else:
+        out["payload_offset"] = [round(values.get("payload_offset_x", 0.0), 5),
+                                 round(values.get("payload_offset_y", 0.0), 5), 0.0]
+    for key in ("floor_friction", "wheel_friction", "wheel_viscous_friction"):
+        if key in values:
+            out[key] = prior.get(key) if unknown(key) else value(values[key])
     strengths = [v for k, v in values.items() if k.startswith("motor_strength_")]
-    delay = action_delays[0] if len(set(action_delays)) == 1 else [min(action_delays), max(action_delays)]
-    offset = [values.get("payload_offset_x", 0.0), values.get("payload_offset_y", 0.0), 0.0]
-    lines = [f"description: The robot identified by baselines.identify from {', '.join(Path(p).name for p in logs)}.",
-             f"payload_mass: {values['payload_mass']:.4g}",
-             f"payload_location: {'base' if vehicle else 'ee'}",
-             f"payload_offset: [{', '.join(f'{v:.4g}' for v in offset)}]",
-             f"floor_friction: {values['floor_friction']:.4g}" if "floor_friction" in values else None,
-             f"wheel_friction: {values['wheel_friction']:.4g}",
-             f"wheel_viscous_friction: {values['wheel_viscous_friction']:.4g}",
-             f"motor_strength: {float(np.mean(strengths)):.4g}  # the mean; per motor: "
-             + ", ".join(f"{v:.3f}" for v in strengths),
-             f"action_delay: {delay}"]
-    return "\n".join(x for x in lines if x is not None) + "\n"
+    if spread == 0:
+        out["motor_strength"] = [round(v, 5) for v in strengths]
+    else:
+        out["motor_strength"] = [round(min(strengths) * (1 - spread), 5), round(max(strengths) * (1 + spread), 5)]
+    out["action_delay"] = (action_delays[0] if len(set(action_delays)) == 1
+                           else [min(action_delays), max(action_delays)])
+    for key in ("encoder_counts", "obs_noise_std"):
+        if prior.get(key) is not None:
+            out[key] = prior[key]
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def scenario_yaml(scenario: dict[str, Any], description: str) -> str:
+    """A scenario file: ``description`` then the arguments, one per line (JSON values, which YAML reads)."""
+    import json
+
+    lines = [f"description: {json.dumps(description, ensure_ascii=False)}"]
+    lines += [f"{k}: {json.dumps(v, ensure_ascii=False)}" for k, v in scenario.items()]
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,6 +153,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"{path} was recorded on {meta['env_id']}, not {args.env}")
         if len({log.n_arm for log in logs}) != 1:
             raise ValueError("the logs have different numbers of arm joints")
+        from omni_gym.config import load_scenario
+
+        prior = load_scenario(args.prior, args.env)
         started = time.time()
         fit, rigid, sims = identify(logs, args.env, fixed=args.fixed, cutoff=args.cutoff, refine=not args.no_refine,
                                     window=args.window, max_windows=args.max_windows, nthread=args.threads)
@@ -125,7 +168,15 @@ def main(argv: list[str] | None = None) -> int:
     truths = [truth_of(meta, args.env, n_arm) for _, meta in loaded]
     truth = truths[0] if truths[0] is not None and all(t == truths[0] for t in truths) else None
     action_delays = [max(0, d - int(meta.get("latency", 0))) for d, (_, meta) in zip(fit.delay, loaded, strict=True)]
-    (out / "identified.yaml").write_text(scenario_yaml(fit.values, args.env, action_delays, args.log))
+    names = ", ".join(Path(p).name for p in args.log)
+    (out / "identified.yaml").write_text(scenario_yaml(
+        scenario_of(fit.values, args.env, action_delays, prior=prior),
+        f"The robot identified by baselines.identify from {names}; motor_strength per motor (FL, FR, RL, RR"
+        f"{', then the arm joints' if n_arm else ''})."))
+    (out / "identified_randomized.yaml").write_text(scenario_yaml(
+        scenario_of(fit.values, args.env, action_delays, args.spread, prior, fit.sensitivity),
+        f"Training randomization centred on the robot identified from {names}: ±{100 * args.spread:g} % around "
+        f"each identified value; what the logs could not tell, and the sensing, from scenario {args.prior!r}."))
 
     rows = []
     for name in [*args.fixed, *fit.names]:

@@ -4,6 +4,7 @@ the currents, the rigid model against the simulated robot, and fits of injected 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -121,7 +122,17 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
     scenario = yaml.safe_load((out / "identified.yaml").read_text())
     assert scenario["action_delay"] == 1 and scenario["payload_location"] == "base"
     env = gym.make(BASE, scenario=str(out / "identified.yaml"))
-    env.reset(seed=0)
+    _, info = env.reset(seed=0)
+    np.testing.assert_allclose(info["scenario"]["motor_strength"], scenario["motor_strength"])  # one per motor
+    assert len(scenario["motor_strength"]) == 4
+    randomized = yaml.safe_load((out / "identified_randomized.yaml").read_text())
+    low, high = randomized["payload_mass"]
+    assert low == pytest.approx(0.9 * scenario["payload_mass"], rel=1e-3) and high == pytest.approx(
+        1.1 * scenario["payload_mass"], rel=1e-3)
+    assert randomized["motor_strength"][0] < min(scenario["motor_strength"]) < max(scenario["motor_strength"]) \
+        < randomized["motor_strength"][1]
+    assert randomized["encoder_counts"] == 400 and randomized["action_delay"] == 1  # sensing from --prior all
+    gym.make(BASE, scenario=str(out / "identified_randomized.yaml")).reset(seed=0)
     report = (out / "report.md").read_text()
     assert "truth" in report and "payload_mass" in report
     refined = tmp_path / "refined"
@@ -133,3 +144,57 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
     assert cli.main(["--env", BASE, "--log", str(tmp_path / "none.npz"), "--out", str(out)]) == 2
     with pytest.raises(SystemExit):
         cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--fix", "payload_mass"])
+    with pytest.raises(SystemExit):
+        cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--spread", "1.5"])
+
+
+def test_randomization_takes_the_prior_where_the_log_cannot_tell():
+    """scenario_of: a parameter whose residual does not rise (sensitivity below IDENTIFIABLE) takes the
+    prior's range, the others ±spread around their fit; spread 0 is the identified point."""
+    from baselines.identify import IDENTIFIABLE, scenario_of
+
+    values = {"payload_mass": 10.0, "payload_offset_x": 0.1, "payload_offset_y": 0.0, "floor_friction": 1.3,
+              "wheel_friction": 0.1, "wheel_viscous_friction": 0.002, "motor_strength_fl": 0.8,
+              "motor_strength_fr": 0.9, "motor_strength_rl": 1.0, "motor_strength_rr": 0.85}
+    sensitivity = {k: 1.0 for k in values} | {"floor_friction": IDENTIFIABLE / 2}
+    prior = {"floor_friction": [0.5, 0.8], "encoder_counts": 400, "obs_noise_std": 0.002}
+    sc = scenario_of(values, BASE, [2], 0.2, prior, sensitivity)
+    assert sc["floor_friction"] == [0.5, 0.8] and sc["payload_mass"] == [8.0, 12.0]
+    assert sc["motor_strength"] == [pytest.approx(0.64), pytest.approx(1.2)] and sc["action_delay"] == 2
+    point = scenario_of(values, BASE, [2], 0.0, prior, sensitivity)
+    assert point["floor_friction"] == 1.3 and point["motor_strength"] == [0.8, 0.9, 1.0, 0.85]
+
+
+def test_close_loop_tunes_around_identified_and_true_and_compares_on_the_true_plant(tmp_path):
+    """baselines.close_loop, a tiny run: the true plant's files hold the drawn truth, both fine-tunings
+    start from the policy and run their steps on their own scenario, the ratio is the gains' ratio from the
+    evaluation's episodes, and a second run of the same command redoes nothing."""
+    import json
+
+    from baselines import close_loop
+
+    root = Path(__file__).resolve().parents[1]
+    argv = ["--draws", "3", "--seconds", "6", "--steps", "4096", "--episodes", "1", "--no-refine",
+            "--policy", str(root / "omni_gym/pretrained/base_residual_ppo_errors"),
+            "--config", str(root / "configs/base_residual_ppo_errors_all.yaml"), "--out", str(tmp_path / "cl")]
+    assert close_loop.main(argv) == 0
+    d = tmp_path / "cl" / "draw3"
+    _, meta = load_log(d / "log.npz")
+    truth = yaml.safe_load((d / "true.yaml").read_text())
+    np.testing.assert_allclose(truth["motor_strength"], meta["scenario"]["motor_strength"], rtol=1e-4)
+    assert truth["payload_mass"] == pytest.approx(meta["scenario"]["payload_mass"], rel=1e-4)
+    for name, scenario in (("tuned_identified", d / "id" / "identified_randomized.yaml"),
+                           ("tuned_true", d / "true_randomized.yaml")):
+        info = json.loads((d / name / "train_info.json").read_text())
+        assert 2_000_000 + 4096 <= info["env_steps"] < 2_000_000 + 2 * 4096
+        assert yaml.safe_load((d / f"{name}.yaml").read_text())["scenario"] == str(scenario.resolve())
+    summary = json.loads((tmp_path / "cl" / "summary.json").read_text())
+    episodes = json.loads((d / "eval" / "results.json").read_text())["episodes"]
+    err = {e["policy"]: e["rms_position_error"] for e in episodes}
+    assert set(err) == {"baseline", "start", "identified", "true"}
+    kept = (err["baseline"] - err["identified"]) / (err["baseline"] - err["true"])
+    assert summary["draws"][0]["kept"] == pytest.approx(kept) and summary["kept_worst"] == pytest.approx(kept)
+    stamp = (d / "tuned_true" / "train_info.json").stat().st_mtime_ns
+    assert close_loop.main(argv) == 0
+    assert (d / "tuned_true" / "train_info.json").stat().st_mtime_ns == stamp
+    assert "gain kept" in (tmp_path / "cl" / "summary.md").read_text()

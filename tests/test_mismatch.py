@@ -226,6 +226,26 @@ def test_motor_strength_scales_acceleration_on_ideal():
     assert w_half[2] / w1[2] == pytest.approx(0.5, rel=0.01)
 
 
+def test_motor_strength_per_motor():
+    """One value per motor (FL, FR, RL, RR): all alike is the scalar; with the left wheels weak the right
+    ones push harder and a straight push turns left (yaw rate > 0, as a tracked vehicle steers); with the
+    right ones weak it turns right as fast to within 5 %; a wrong count is refused."""
+    v_half = push(motor_strength=0.5)
+    np.testing.assert_allclose(push(motor_strength=[0.5, 0.5, 0.5, 0.5]), v_half)
+    left_weak = push(steps=5, motor_strength=[0.5, 1.0, 0.5, 1.0])
+    right_weak = push(steps=5, motor_strength=[1.0, 0.5, 1.0, 0.5])
+    assert left_weak[2] > 1e-3 and right_weak[2] == pytest.approx(-left_weak[2], rel=0.05)
+    assert 0.5 * push(steps=5)[0] < left_weak[0] < push(steps=5)[0]
+    wb = gym.make(WB_ID, wheel_model="ideal", motor_strength=[0.9] * 4 + [0.5, 0.6, 0.7, 0.8, 1.0])
+    np.testing.assert_array_equal(_scenario(wb, 0)["motor_strength"], [0.9] * 4 + [0.5, 0.6, 0.7, 0.8, 1.0])
+    with pytest.raises(ValueError, match="one value per motor \\(4: the 4 wheels\\); got 3"):
+        gym.make(BASE_ID, motor_strength=[0.9, 0.9, 0.9])
+    with pytest.raises(ValueError, match="9: the 4 wheels then the arm joints"):
+        gym.make(WB_ID, motor_strength=[0.9] * 4)
+    with pytest.raises(ValueError, match="each motor.*finite"):
+        gym.make(BASE_ID, motor_strength=[0.9, 0.9, float("nan"), 0.9])
+
+
 # ============================================================================ action delay
 def _pose_trajectory(delay, wheel_model, n=14):
     env = gym.make(BASE_ID, wheel_model=wheel_model, reset_noise_scale=0.0, action_delay=delay)

@@ -171,7 +171,7 @@ class YoubotCore(abc.ABC):
         else:
             self.action_scale = np.concatenate([np.full(4, tau_max), arm_scale])
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_scale.size,), dtype=np.float32)
-        self.mismatch = mm = Mismatch.from_kwargs(mismatch, has_arm=self.n_arm > 0)
+        self.mismatch = mm = Mismatch.from_kwargs(mismatch, has_arm=self.n_arm > 0, n_arm=self.n_arm)
         self.sensing = mm.obs_noise_std > 0 or mm.encoder_counts is not None
         """Whether the observation is what the sensors report (noise, encoders) rather than the true state."""
         self.encoder_resolution = None

@@ -2,7 +2,8 @@
 
 Every environment takes these keyword arguments; their defaults change nothing. A numeric argument
 takes a value or a ``[low, high]`` range, drawn uniformly per episode from the env's seeded generator
-(``motor_strength`` draws one value per motor).
+(``motor_strength`` draws one value per motor, or takes a list of one fixed value per motor: the four
+wheels FL, FR, RL, RR, then the arm's joints on the whole-body env; an identified robot is such a list).
 
 | argument | default | unit | effect |
 |---|---|---|---|
@@ -12,7 +13,7 @@ takes a value or a ``[low, high]`` range, drawn uniformly per episode from the e
 | floor_friction | params (1.0) | – | roller–floor sliding friction (rollers model: lets the wheels slip) |
 | wheel_friction | 0 | N·m | gearbox Coulomb friction at each wheel |
 | wheel_viscous_friction | 0 | N·m·s/rad | gearbox viscous friction at each wheel |
-| motor_strength | 1 | – | torque delivered / torque commanded, each wheel and arm motor |
+| motor_strength | 1 | – | torque delivered / torque commanded, each wheel and arm motor (or a value per motor) |
 | obs_noise_std | 0 | SI | Gaussian noise on every measured state entry (pose, velocities, joints); ≤ 1 |
 | encoder_counts | None | counts/rev | quantise angles at the motor (paper: 400); rates by differencing |
 | action_delay | 0 | control steps | actions act this many control steps late; whole steps, 0 to 1000 |
@@ -33,8 +34,9 @@ import numpy as np
 
 from omni_gym._checks import check_number
 from omni_gym.plant import PAYLOAD_LOCATIONS
+from omni_gym.robot.params import DEFAULT_PARAMS
 
-__all__ = ["MAX_ACTION_DELAY", "MAX_OBS_NOISE_STD", "MISMATCH_KEYS", "Mismatch", "Range"]
+__all__ = ["MAX_ACTION_DELAY", "MAX_OBS_NOISE_STD", "MISMATCH_KEYS", "Mismatch", "PerMotor", "Range"]
 
 MAX_OBS_NOISE_STD = 1.0
 """Largest ``obs_noise_std`` (SI units)."""
@@ -86,6 +88,28 @@ class Range:
         return rng.uniform(self.low, self.high, size)
 
 
+@dataclass(frozen=True)
+class PerMotor:
+    """One fixed value per motor (``motor_strength``): the four wheels FL, FR, RL, RR, then the arm's
+    joints. Draws nothing from the generator."""
+
+    values: tuple[float, ...]
+
+    @classmethod
+    def parse(cls, name: str, value: Sequence[Any], n_motors: int) -> PerMotor:
+        if len(value) != n_motors:
+            raise ValueError(f"{name} takes a value, [low, high], or one value per motor ({n_motors}: the 4 wheels"
+                             f"{' then the arm joints' if n_motors > 4 else ''}); got {len(value)} values")
+        for v in value:
+            Range.parse(f"{name} (each motor)", v)  # a finite number ≥ 0, by the same rules
+        return cls(tuple(float(v) for v in value))
+
+    def draw(self, rng: np.random.Generator, size: int | None = None) -> np.ndarray:
+        if size != len(self.values):
+            raise ValueError(f"motor_strength has {len(self.values)} values, the robot {size} motors")
+        return np.array(self.values)
+
+
 
 @dataclass
 class Mismatch:
@@ -97,13 +121,15 @@ class Mismatch:
     floor_friction: Range | None = None
     wheel_friction: Range = field(default_factory=lambda: Range(0.0, 0.0))
     wheel_viscous_friction: Range = field(default_factory=lambda: Range(0.0, 0.0))
-    motor_strength: Range = field(default_factory=lambda: Range(1.0, 1.0))
+    motor_strength: Range | PerMotor = field(default_factory=lambda: Range(1.0, 1.0))
     obs_noise_std: float = 0.0
     encoder_counts: int | None = None
     action_delay: tuple[int, int] = (0, 0)
 
     @classmethod
-    def from_kwargs(cls, kwargs: dict[str, Any], has_arm: bool) -> Mismatch:
+    def from_kwargs(cls, kwargs: dict[str, Any], has_arm: bool, n_arm: int | None = None) -> Mismatch:
+        """Parse the mismatch arguments of an env with (``has_arm``) or without the arm on joints;
+        ``n_arm`` (default: the youBot's five) is what a per-motor ``motor_strength`` list is checked against."""
         unknown = sorted(set(kwargs) - set(MISMATCH_KEYS))
         if unknown:
             raise TypeError(f"unknown environment argument(s) {unknown}; mismatch arguments are "
@@ -129,8 +155,13 @@ class Mismatch:
         if kwargs.get("floor_friction") is not None:
             out.floor_friction = Range.parse("floor_friction", kwargs["floor_friction"])
         for key in ("wheel_friction", "wheel_viscous_friction", "motor_strength"):
-            if key in kwargs:
-                setattr(out, key, Range.parse(key, kwargs[key]))
+            value = kwargs.get(key)
+            if (key == "motor_strength" and isinstance(value, Sequence) and not isinstance(value, str)
+                    and len(value) > 2):
+                n_motors = 4 + ((DEFAULT_PARAMS.arm.n_joints if n_arm is None else n_arm) if has_arm else 0)
+                out.motor_strength = PerMotor.parse(key, value, n_motors)
+            elif key in kwargs:
+                setattr(out, key, Range.parse(key, value))
         if "obs_noise_std" in kwargs:
             out.obs_noise_std = check_number("obs_noise_std", kwargs["obs_noise_std"], low=0.0,
                                              high=MAX_OBS_NOISE_STD, unit="(SI)")

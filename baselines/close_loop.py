@@ -1,0 +1,189 @@
+"""Close the loop: does a residual trained around the *identified* robot do as well as one trained around
+the *true* robot? (Issue 21, item 4.)
+
+    python -m baselines.close_loop --env omni_gym/YoubotBaseTracking-v0 --draws 0 1 2 --out runs/close_loop
+
+For each draw k of ``--scenario`` (every mismatch drawn from its evaluation range, as
+``baselines.record --seed k`` draws it), the script reads top to bottom:
+
+1. **Record** 60 s of the simulated robot under that draw (the "true plant"; ``baselines.record``, with the
+   scenario's sensing) and **identify** it (``baselines.identify``: ``identified.yaml`` and
+   ``identified_randomized.yaml``, the latter ±``--spread`` around each identified value).
+2. Write the same randomization centred on the **truth** (``true_randomized.yaml``, the same spread) and
+   the true plant itself (``true.yaml``: the drawn values as points, the sensing of the scenario).
+3. **Fine-tune** the starting policy (``--policy``, default the shipped vehicle network, trained on the
+   broad ``all`` ranges) for ``--steps`` env steps on each randomization, with the stage-2 config
+   (``--config``); same seed, same budget, only the scenario differs.
+4. **Evaluate** on the true plant, held-out seeds: the baseline, the starting policy, the residual tuned
+   around the identified robot and the one tuned around the truth.
+
+The gain of a policy is the baseline's RMS position error less its own (mm); the figure of merit is
+gain(identified) / gain(true), the share of the gain kept by training on what the logs said instead of
+on what is true (the issue asks for ≥ 80 %). Writes ``OUT/summary.md`` and ``OUT/summary.json``: per
+draw, the truth against the identified values, each policy's mean and worst-episode error, and the
+ratio; and the mean and worst ratio over the draws. A finished step is not redone when the command is
+run again (the same ``--out`` resumes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines import evaluate, identify, record, train
+from baselines.common import write_json
+from omni_gym.config import load_scenario, load_yaml
+from omni_gym.driver import load_log
+from omni_gym.policy_files import load_policy_arrays
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="omni_gym/YoubotBaseTracking-v0")
+    p.add_argument("--scenario", default="all", help="the scenario the true plants are drawn from")
+    p.add_argument("--draws", type=int, nargs="+", default=[0, 1, 2], help="draws (record --seed) of the true plant")
+    p.add_argument("--policy", default="omni_gym/pretrained/base_residual_ppo_errors",
+                   help="the run folder fine-tuning starts from")
+    p.add_argument("--config", default="configs/base_residual_ppo_errors_all.yaml", help="fine-tuning config")
+    p.add_argument("--steps", type=int, default=250_000, help="env steps of each fine-tuning")
+    p.add_argument("--spread", type=float, default=0.1, help="± share around each value of the randomizations")
+    p.add_argument("--seconds", type=float, default=60.0, help="length of each recorded log (s)")
+    p.add_argument("--episodes", type=int, default=10, help="held-out episodes on each true plant")
+    p.add_argument("--eval-seed", type=int, default=100, help="held-out seed offset of baselines.evaluate")
+    p.add_argument("--no-refine", action="store_true", help="identify with the rigid-model fit only (quick checks)")
+    p.add_argument("--threads", type=int, default=1, help="torch and physics threads of each training")
+    p.add_argument("--out", required=True)
+    args = p.parse_args(argv)
+    if args.steps < 1 or args.episodes < 1 or not 0 < args.spread < 1:
+        p.error("--steps and --episodes must be positive, --spread in (0, 1)")
+    return args
+
+
+def true_scenario(meta: dict[str, Any], env_id: str, scenario: str, spread: float) -> dict[str, Any]:
+    """The drawn true plant as a scenario (``spread`` 0: points) or a randomization centred on it, in the
+    format of :func:`baselines.identify.scenario_of`."""
+    n_arm = 0 if env_id.endswith("BaseTracking-v0") else len(meta["scenario"]["motor_strength"]) - 4
+    truth = identify.truth_of(meta, env_id, n_arm)
+    return identify.scenario_of(truth, env_id, [int(meta["scenario"]["action_delay"])], spread,
+                                load_scenario(scenario, env_id))
+
+
+def fine_tune(args: argparse.Namespace, scenario: Path, out: Path) -> Path:
+    """``--steps`` of the ``--config`` stage from ``--policy`` on ``scenario``; the run folder."""
+    if (out / "train_info.json").is_file():
+        return out
+    cfg = load_yaml(Path(args.config))
+    steps0 = int(load_policy_arrays(Path(args.policy) / "policy.npz")[0]["num_timesteps"])
+    cfg.update(scenario=str(scenario.resolve()), init_from=str(Path(args.policy).resolve()),
+               n_timesteps=steps0 + args.steps, eval_freq=10 * args.steps, checkpoint_freq=args.steps)
+    config = out.parent / f"{out.name}.yaml"
+    config.write_text(json.dumps(cfg))  # JSON is YAML
+    code = train.main(["--config", str(config), "--out", str(out), "--no-progress", "--force",
+                       "--threads", str(args.threads), "--physics-threads", str(args.threads)])
+    if code:
+        raise RuntimeError(f"baselines.train failed on {config} (exit {code})")
+    return out
+
+
+def errors(results: dict[str, Any], policy: str) -> np.ndarray:
+    rows = sorted((e["seed"], e["rms_position_error"]) for e in results["episodes"] if e["policy"] == policy)
+    return np.array([r[1] for r in rows])
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    draws = []
+    for k in args.draws:
+        d = out / f"draw{k}"
+        d.mkdir(exist_ok=True)
+        started = time.time()
+        # 1. the true plant's log, and what identification makes of it
+        log = d / "log.npz"
+        if not log.is_file():
+            sensing = load_scenario(args.scenario, args.env)
+            record.main(["--env", args.env, "--scenario", args.scenario, "--seconds", str(args.seconds),
+                         "--seed", str(k), "--excitation", "0.1", "--out", str(log),
+                         "--ticks-per-rev", str(sensing.get("encoder_counts") or 4000),
+                         "--mocap-noise", str(sensing.get("obs_noise_std", 0.0))])
+        _, meta = load_log(log)
+        if not (d / "id" / "identified_randomized.yaml").is_file():
+            if identify.main(["--env", args.env, "--log", str(log), "--out", str(d / "id"), "--spread",
+                              str(args.spread), "--prior", args.scenario, "--no-plots",
+                              *(["--no-refine"] if args.no_refine else [])]):
+                raise RuntimeError(f"baselines.identify failed on {log}")
+        # 2. the truth, as a plant and as a randomization of the same spread
+        truth_file, true_rand = d / "true.yaml", d / "true_randomized.yaml"
+        truth_file.write_text(identify.scenario_yaml(true_scenario(meta, args.env, args.scenario, 0.0),
+                                                     f"The true plant of draw {k} of {args.scenario}."))
+        true_rand.write_text(identify.scenario_yaml(
+            true_scenario(meta, args.env, args.scenario, args.spread),
+            f"±{100 * args.spread:g} % around the true plant of draw {k} of {args.scenario}."))
+        # 3. the same fine-tuning around each
+        tuned_id = fine_tune(args, d / "id" / "identified_randomized.yaml", d / "tuned_identified")
+        tuned_true = fine_tune(args, true_rand, d / "tuned_true")
+        # 4. all of them on the true plant, held-out seeds
+        results_file = d / "eval" / "results.json"
+        if not (results_file.is_file() and json.loads(results_file.read_text()).get("complete")):
+            evaluate.main(["--env", args.env, "--policies", "baseline", f"start:{args.policy}",
+                           f"identified:{tuned_id}", f"true:{tuned_true}", "--scenarios", str(truth_file),
+                           "--episodes", str(args.episodes), "--seed", str(args.eval_seed), "--out",
+                           str(d / "eval"), "--workers", "1", "--no-plots"])
+        results = json.loads(results_file.read_text())
+        base = errors(results, "baseline")
+        row: dict[str, Any] = {"draw": k, "true_values": yaml_of(truth_file),
+                               "identified_values": yaml_of(d / "id" / "identified.yaml"),
+                               "baseline_mm": 1e3 * float(base.mean()), "wall_s": round(time.time() - started, 1)}
+        for name in ("start", "identified", "true"):
+            e = errors(results, name)
+            row[name] = {"mm": 1e3 * float(e.mean()), "change_%": 100 * float(e.mean() / base.mean() - 1),
+                         "worst_ratio": float((e / base).max()), "gain_mm": 1e3 * float(base.mean() - e.mean())}
+        row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"]
+        draws.append(row)
+        write_json(out / "summary.json", {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]),
+                                          "draws": draws})
+        print(f"draw {k}: gain kept {100 * row['kept']:.0f} % ({row['wall_s']:.0f} s)", flush=True)
+    kept = [r["kept"] for r in draws]
+    summary = {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]), "draws": draws,
+               "kept_mean": float(np.mean(kept)), "kept_worst": float(np.min(kept))}
+    write_json(out / "summary.json", summary)
+    (out / "summary.md").write_text(markdown(summary, args))
+    print(markdown(summary, args))
+    return 0
+
+
+def yaml_of(path: Path) -> dict[str, Any]:
+    data = load_yaml(path)
+    data.pop("description", None)
+    return data
+
+
+def markdown(s: dict[str, Any], args: argparse.Namespace) -> str:
+    lines = [f"# Closing the loop: {args.env}, true plants drawn from {args.scenario}", "", f"`{s['command']}`", "",
+             f"Fine-tuned {args.steps:,} env steps from `{args.policy}` on ±{100 * args.spread:g} % around the "
+             f"identified and around the true values; evaluated on the true plant, {args.episodes} held-out "
+             "episodes. RMS position error (mm), change against the baseline, worst episode / baseline.", "",
+             "| draw | baseline | start | tuned on identified | tuned on truth | gain kept |",
+             "|---:|---:|---:|---:|---:|---:|"]
+    for r in s["draws"]:
+        cells = [f"{r[n]['mm']:.2f} ({r[n]['change_%']:+.1f} %, worst {r[n]['worst_ratio']:.2f})"
+                 for n in ("start", "identified", "true")]
+        lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells) + f" | {100 * r['kept']:.0f} % |")
+    lines += ["", f"Gain kept (identified / truth): mean {100 * s['kept_mean']:.0f} %, "
+              f"worst {100 * s['kept_worst']:.0f} %.", "", "Truth against identified, per draw:", ""]
+    for r in s["draws"]:
+        t, i = r["true_values"], r["identified_values"]
+        shown = [k for k in t if k not in ("payload_location", "encoder_counts", "obs_noise_std")]
+        lines.append(f"- draw {r['draw']}: " + "; ".join(f"{k} {t[k]} → {i.get(k, '–')}" for k in shown))
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
