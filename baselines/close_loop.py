@@ -19,10 +19,11 @@ For each draw k of ``--scenario`` (every mismatch drawn from its evaluation rang
 
 The gain of a policy is the baseline's RMS position error less its own (mm); the figure of merit is
 gain(identified) / gain(true), the share of the gain kept by training on what the logs said instead of
-on what is true (the issue asks for ≥ 80 %). Writes ``OUT/summary.md`` and ``OUT/summary.json``: per
-draw, the truth against the identified values, each policy's mean and worst-episode error, and the
-ratio; and the mean and worst ratio over the draws. A finished step is not redone when the command is
-run again (the same ``--out`` resumes).
+on what is true (the issue asks for ≥ 80 %); beside it, the share of what fine-tuning on the truth added
+over the starting policy that fine-tuning on the identified robot added too. Writes ``OUT/summary.md``
+and ``OUT/summary.json``: per draw, the truth against the identified values, each policy's mean and
+worst-episode error, and both shares; and the mean and worst over the draws. A finished step is not
+redone when the command is run again (the same ``--out`` resumes).
 """
 
 from __future__ import annotations
@@ -146,13 +147,18 @@ def main(argv: list[str] | None = None) -> int:
             row[name] = {"mm": 1e3 * float(e.mean()), "change_%": 100 * float(e.mean() / base.mean() - 1),
                          "worst_ratio": float((e / base).max()), "gain_mm": 1e3 * float(base.mean() - e.mean())}
         row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"]
+        tuning = row["true"]["gain_mm"] - row["start"]["gain_mm"]
+        added = row["identified"]["gain_mm"] - row["start"]["gain_mm"]
+        row["kept_of_tuning"] = added / tuning if tuning > 0 else None
         draws.append(row)
         write_json(out / "summary.json", {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]),
                                           "draws": draws})
         print(f"draw {k}: gain kept {100 * row['kept']:.0f} % ({row['wall_s']:.0f} s)", flush=True)
     kept = [r["kept"] for r in draws]
+    of_tuning = [r["kept_of_tuning"] for r in draws if r["kept_of_tuning"] is not None]
     summary = {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]), "draws": draws,
-               "kept_mean": float(np.mean(kept)), "kept_worst": float(np.min(kept))}
+               "kept_mean": float(np.mean(kept)), "kept_worst": float(np.min(kept)),
+               "kept_of_tuning_mean": float(np.mean(of_tuning)) if of_tuning else None}
     write_json(out / "summary.json", summary)
     (out / "summary.md").write_text(markdown(summary, args))
     print(markdown(summary, args))
@@ -170,14 +176,18 @@ def markdown(s: dict[str, Any], args: argparse.Namespace) -> str:
              f"Fine-tuned {args.steps:,} env steps from `{args.policy}` on ±{100 * args.spread:g} % around the "
              f"identified and around the true values; evaluated on the true plant, {args.episodes} held-out "
              "episodes. RMS position error (mm), change against the baseline, worst episode / baseline.", "",
-             "| draw | baseline | start | tuned on identified | tuned on truth | gain kept |",
-             "|---:|---:|---:|---:|---:|---:|"]
+             "| draw | baseline | start | tuned on identified | tuned on truth | gain kept | of the tuning's |",
+             "|---:|---:|---:|---:|---:|---:|---:|"]
     for r in s["draws"]:
         cells = [f"{r[n]['mm']:.2f} ({r[n]['change_%']:+.1f} %, worst {r[n]['worst_ratio']:.2f})"
                  for n in ("start", "identified", "true")]
-        lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells) + f" | {100 * r['kept']:.0f} % |")
+        tuning = "–" if r["kept_of_tuning"] is None else f"{100 * r['kept_of_tuning']:.0f} %"
+        lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells)
+                     + f" | {100 * r['kept']:.0f} % | {tuning} |")
     lines += ["", f"Gain kept (identified / truth): mean {100 * s['kept_mean']:.0f} %, "
-              f"worst {100 * s['kept_worst']:.0f} %.", "", "Truth against identified, per draw:", ""]
+              f"worst {100 * s['kept_worst']:.0f} %. \"Of the tuning's\": the share of what fine-tuning on the truth "
+              "added over the starting policy that fine-tuning on the identified robot added too.", "",
+              "Truth against identified, per draw:", ""]
     for r in s["draws"]:
         t, i = r["true_values"], r["identified_values"]
         shown = [k for k in t if k not in ("payload_location", "encoder_counts", "obs_noise_std")]
