@@ -13,8 +13,16 @@ For each draw k of ``--scenario`` (every mismatch drawn from its evaluation rang
    the true plant itself (``true.yaml``: the drawn values as points, the sensing of the scenario).
 3. **Fine-tune** the starting policy (``--policy``, default the shipped vehicle network, trained on the
    broad ``all`` ranges) for ``--steps`` env steps on each randomization, with the stage-2 config
-   (``--config``); same seed, same budget, only the scenario differs.
-4. **Evaluate** on the true plant, held-out seeds: the baseline, the starting policy, the residual tuned
+   (``--config``); same seed, same budget, only the scenario differs. A checkpoint every fifth of the
+   steps.
+4. **Select** for each the policy to keep, as the shipped policy was selected: the starting policy and
+   each checkpoint on ``--select-episodes`` episodes of the model it was tuned on (the identified
+   randomization, or the true one), seeds ``--select-seed`` onwards (neither training's nor the held-out
+   evaluation's); the lowest mean RMS error wins. A user has only the identified model to select on; the
+   comparison gives the truth's run the same rule on the true model. PPO's fine-tuning does not improve
+   monotonically: on some draws its later checkpoints are worse than the baseline on the very model they
+   were tuned on.
+5. **Evaluate** on the true plant, held-out seeds: the baseline, the starting policy, the residual tuned
    around the identified robot and the one tuned around the truth.
 
 The gain of a policy is the baseline's RMS position error less its own (mm); the figure of merit is
@@ -57,6 +65,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seconds", type=float, default=60.0, help="length of each recorded log (s)")
     p.add_argument("--episodes", type=int, default=10, help="held-out episodes on each true plant")
     p.add_argument("--eval-seed", type=int, default=100, help="held-out seed offset of baselines.evaluate")
+    p.add_argument("--select-episodes", type=int, default=4, help="episodes per candidate in the selection")
+    p.add_argument("--select-seed", type=int, default=500_000, help="seed offset of the selection episodes")
     p.add_argument("--no-refine", action="store_true", help="identify with the rigid-model fit only (quick checks)")
     p.add_argument("--threads", type=int, default=1, help="torch and physics threads of each training")
     p.add_argument("--out", required=True)
@@ -82,7 +92,8 @@ def fine_tune(args: argparse.Namespace, scenario: Path, out: Path) -> Path:
     cfg = load_yaml(Path(args.config))
     steps0 = int(load_policy_arrays(Path(args.policy) / "policy.npz")[0]["num_timesteps"])
     cfg.update(scenario=str(scenario.resolve()), init_from=str(Path(args.policy).resolve()),
-               n_timesteps=steps0 + args.steps, eval_freq=10 * args.steps, checkpoint_freq=args.steps)
+               n_timesteps=steps0 + args.steps, eval_freq=10 * args.steps,
+               checkpoint_freq=max(1, args.steps // 5))
     config = out.parent / f"{out.name}.yaml"
     config.write_text(json.dumps(cfg))  # JSON is YAML
     code = train.main(["--config", str(config), "--out", str(out), "--no-progress", "--force",
@@ -90,6 +101,24 @@ def fine_tune(args: argparse.Namespace, scenario: Path, out: Path) -> Path:
     if code:
         raise RuntimeError(f"baselines.train failed on {config} (exit {code})")
     return out
+
+
+def select(args: argparse.Namespace, run: Path, scenario: Path) -> tuple[str, str, dict[str, float]]:
+    """The policy kept of a fine-tuning: the start or one of ``run``'s checkpoints, whichever has the lowest
+    mean RMS error on ``scenario`` (the model it was tuned on): its path, its name (``start`` or
+    ``s<env steps>``), and each candidate's error (mm)."""
+    out = run / "selection"
+    ckpts = sorted((run / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda c: int(c.stem.split("_")[2]))
+    candidates = {"start": str(Path(args.policy)), **{f"s{c.stem.split('_')[2]}": str(c) for c in ckpts}}
+    results_file = out / "results.json"
+    if not (results_file.is_file() and json.loads(results_file.read_text()).get("complete")):
+        evaluate.main(["--env", args.env, "--policies", *(f"{k}:{v}" for k, v in candidates.items()),
+                       "--scenarios", str(scenario), "--episodes", str(args.select_episodes), "--seed",
+                       str(args.select_seed), "--out", str(out), "--workers", "1", "--no-plots"])
+    results = json.loads(results_file.read_text())
+    mm = {k: 1e3 * float(errors(results, k).mean()) for k in candidates}
+    best = min(mm, key=mm.get)
+    return candidates[best], best, mm
 
 
 def errors(results: dict[str, Any], policy: str) -> np.ndarray:
@@ -130,18 +159,23 @@ def main(argv: list[str] | None = None) -> int:
         # 3. the same fine-tuning around each
         tuned_id = fine_tune(args, d / "id" / "identified_randomized.yaml", d / "tuned_identified")
         tuned_true = fine_tune(args, true_rand, d / "tuned_true")
-        # 4. all of them on the true plant, held-out seeds
+        # 4. each keeps its best candidate on the model it was tuned on
+        kept_id, name_id, select_id = select(args, tuned_id, d / "id" / "identified_randomized.yaml")
+        kept_true, name_true, select_true = select(args, tuned_true, true_rand)
+        # 5. all of them on the true plant, held-out seeds
         results_file = d / "eval" / "results.json"
         if not (results_file.is_file() and json.loads(results_file.read_text()).get("complete")):
             evaluate.main(["--env", args.env, "--policies", "baseline", f"start:{args.policy}",
-                           f"identified:{tuned_id}", f"true:{tuned_true}", "--scenarios", str(truth_file),
+                           f"identified:{kept_id}", f"true:{kept_true}", "--scenarios", str(truth_file),
                            "--episodes", str(args.episodes), "--seed", str(args.eval_seed), "--out",
                            str(d / "eval"), "--workers", "1", "--no-plots"])
         results = json.loads(results_file.read_text())
         base = errors(results, "baseline")
         row: dict[str, Any] = {"draw": k, "true_values": yaml_of(truth_file),
                                "identified_values": yaml_of(d / "id" / "identified.yaml"),
-                               "baseline_mm": 1e3 * float(base.mean()), "wall_s": round(time.time() - started, 1)}
+                               "baseline_mm": 1e3 * float(base.mean()), "wall_s": round(time.time() - started, 1),
+                               "selected": {"identified": name_id, "true": name_true},
+                               "selection_mm": {"identified": select_id, "true": select_true}}
         for name in ("start", "identified", "true"):
             e = errors(results, name)
             row[name] = {"mm": 1e3 * float(e.mean()), "change_%": 100 * float(e.mean() / base.mean() - 1),
@@ -174,8 +208,10 @@ def yaml_of(path: Path) -> dict[str, Any]:
 def markdown(s: dict[str, Any], args: argparse.Namespace) -> str:
     lines = [f"# Closing the loop: {args.env}, true plants drawn from {args.scenario}", "", f"`{s['command']}`", "",
              f"Fine-tuned {args.steps:,} env steps from `{args.policy}` on ±{100 * args.spread:g} % around the "
-             f"identified and around the true values; evaluated on the true plant, {args.episodes} held-out "
-             "episodes. RMS position error (mm), change against the baseline, worst episode / baseline.", "",
+             "identified and around the true values, each keeping the start or a checkpoint, whichever was "
+             f"best on {args.select_episodes} episodes of its own model; evaluated on the true plant, "
+             f"{args.episodes} held-out episodes. RMS position error (mm), change against the baseline, worst "
+             "episode / baseline.", "",
              "| draw | baseline | start | tuned on identified | tuned on truth | gain kept | of the tuning's |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
     for r in s["draws"]:
@@ -184,6 +220,8 @@ def markdown(s: dict[str, Any], args: argparse.Namespace) -> str:
         tuning = "–" if r["kept_of_tuning"] is None else f"{100 * r['kept_of_tuning']:.0f} %"
         lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells)
                      + f" | {100 * r['kept']:.0f} % | {tuning} |")
+    lines += ["", "Kept after the selection (identified; truth): " + "; ".join(
+        f"draw {r['draw']}: {r['selected']['identified']}, {r['selected']['true']}" for r in s["draws"]) + "."]
     lines += ["", f"Gain kept (identified / truth): mean {100 * s['kept_mean']:.0f} %, "
               f"worst {100 * s['kept_worst']:.0f} %. \"Of the tuning's\": the share of what fine-tuning on the truth "
               "added over the starting policy that fine-tuning on the identified robot added too.", "",

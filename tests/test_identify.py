@@ -167,14 +167,16 @@ def test_randomization_takes_the_prior_where_the_log_cannot_tell():
 
 def test_close_loop_tunes_around_identified_and_true_and_compares_on_the_true_plant(tmp_path):
     """baselines.close_loop, a tiny run: the true plant's files hold the drawn truth, both fine-tunings
-    start from the policy and run their steps on their own scenario, the ratio is the gains' ratio from the
-    evaluation's episodes, and a second run of the same command redoes nothing."""
+    start from the policy and run their steps on their own scenario, each keeps the best of the start and its
+    checkpoints on its own model, the ratio is the gains' ratio from the evaluation's episodes, and a
+    second run of the same command redoes nothing."""
     import json
 
     from baselines import close_loop
 
     root = Path(__file__).resolve().parents[1]
-    argv = ["--draws", "3", "--seconds", "6", "--steps", "4096", "--episodes", "1", "--no-refine",
+    argv = ["--draws", "3", "--seconds", "6", "--steps", "4096", "--episodes", "1", "--select-episodes", "1",
+            "--no-refine",
             "--policy", str(root / "omni_gym/pretrained/base_residual_ppo_errors"),
             "--config", str(root / "configs/base_residual_ppo_errors_all.yaml"), "--out", str(tmp_path / "cl")]
     assert close_loop.main(argv) == 0
@@ -194,6 +196,9 @@ def test_close_loop_tunes_around_identified_and_true_and_compares_on_the_true_pl
     assert set(err) == {"baseline", "start", "identified", "true"}
     kept = (err["baseline"] - err["identified"]) / (err["baseline"] - err["true"])
     assert summary["draws"][0]["kept"] == pytest.approx(kept) and summary["kept_worst"] == pytest.approx(kept)
+    for name in ("identified", "true"):  # the kept policy is the best of the start and the checkpoints
+        picked, scores = summary["draws"][0]["selected"][name], summary["draws"][0]["selection_mm"][name]
+        assert "start" in scores and len(scores) >= 2 and scores[picked] == min(scores.values())
     stamp = (d / "tuned_true" / "train_info.json").stat().st_mtime_ns
     assert close_loop.main(argv) == 0
     assert (d / "tuned_true" / "train_info.json").stat().st_mtime_ns == stamp
