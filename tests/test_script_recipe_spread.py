@@ -1,0 +1,61 @@
+"""baselines.experiments.recipe_spread on a tiny sweep folder: the candidate it picks follows its written
+rule from the selection episodes, the picked policy runs behind the shipped authority, and a trial the
+sweep has not finished is skipped."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from baselines import evaluate, train
+from baselines.experiments import recipe_spread
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_recipe_spread_picks_by_its_rule_and_adds_the_authority(tmp_path):
+    trial = tmp_path / "sweep" / "trials" / "default_seed0"
+    cfg = yaml.safe_load((ROOT / "configs/base_residual_ppo_errors.yaml").read_text())
+    cfg.update(n_timesteps=8192, checkpoint_freq=4096, eval_freq=10**6, env_kwargs={**cfg["env_kwargs"],
+                                                                                    "episode_duration": 3.0})
+    trial.mkdir(parents=True)
+    (trial / "stage1.yaml").write_text(json.dumps(cfg))
+    assert train.main(["--config", str(trial / "stage1.yaml"), "--out", str(trial / "stage1"), "--no-progress"]) == 0
+    (tmp_path / "sweep" / "trials" / "default_seed1").mkdir()  # a trial still training: no eval yet
+    out = tmp_path / "spread"
+    argv = ["--sweep", str(tmp_path / "sweep"), "--out", str(out), "--from-steps", "0", "--select-scenarios",
+            "nominal", "all", "--select-episodes", "2", "--episodes", "1",
+            "--authority-from", str(ROOT / "omni_gym/pretrained/base_residual_ppo_errors_safe")]
+    assert recipe_spread.main(argv) == 0
+    assert json.loads((out / "summary.json").read_text())["seeds"] == []  # the sweep's eval is missing
+    evaluate.main(["--env", cfg["env_id"], "--policies", "baseline", f"trained:{trial / 'stage1'}", "--scenarios",
+                   "nominal", "--episodes", "1", "--out", str(trial / "eval"), "--workers", "1", "--no-plots"])
+    assert recipe_spread.main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    (row,) = summary["seeds"]
+    sel = json.loads((out / "default_seed0" / "selection" / "results.json").read_text())["episodes"]
+    names = sorted({e["policy"] for e in sel} - {"baseline"})
+    assert names == sorted(["s4096", "s8192", "final"])
+    score = {}
+    for n in names:  # the rule, recomputed: no episode worse than the baseline's first, then the mean change
+        worse, chg = False, []
+        for sc in ("nominal", "all"):
+            rms = {(e["policy"], e["seed"]): e["rms_position_error"] for e in sel if e["scenario"] == sc}
+            mine = {s: v for (p, s), v in rms.items() if p == n}
+            base = {s: v for (p, s), v in rms.items() if p == "baseline"}
+            worse |= any(mine[s] > base[s] for s in mine)
+            chg.append(np.mean(list(mine.values())) / np.mean(list(base.values())) - 1)
+        score[n] = (worse, float(np.mean(chg)))
+    assert row["picked"] == min(score, key=score.get)
+    safe = out / "default_seed0" / "picked_safe"
+    shipped = yaml.safe_load((ROOT / "omni_gym/pretrained/base_residual_ppo_errors_safe/config.yaml").read_text())
+    assert yaml.safe_load((safe / "config.yaml").read_text())["wrapper_kwargs"]["authority"] == \
+        shipped["wrapper_kwargs"]["authority"]
+    source = (trial / "stage1" / "policy.npz" if row["picked"] == "final" else
+              trial / "stage1" / "checkpoints" / f"rl_model_policy_{row['picked'][1:]}_steps.npz")
+    assert (safe / "policy.npz").read_bytes() == source.read_bytes()
+    assert set(row["held_out"]) == set(recipe_spread.SCENARIOS)
+    assert "mean ± 95 %" in (out / "summary.md").read_text()
