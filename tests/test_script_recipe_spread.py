@@ -1,6 +1,6 @@
 """baselines.experiments.recipe_spread on a tiny sweep folder: the candidate it picks follows its written
-rule from the selection episodes, the picked policy runs behind the shipped authority, and a trial the
-sweep has not finished is skipped."""
+rule from the selection episodes, the picked policy runs behind the shipped authority and is judged
+against the sweep's own baseline episodes, and a trial the sweep has not finished is skipped."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from baselines import evaluate, train
@@ -32,7 +33,8 @@ def test_recipe_spread_picks_by_its_rule_and_adds_the_authority(tmp_path):
     assert recipe_spread.main(argv) == 0
     assert json.loads((out / "summary.json").read_text())["seeds"] == []  # the sweep's eval is missing
     evaluate.main(["--env", cfg["env_id"], "--policies", "baseline", f"trained:{trial / 'stage1'}", "--scenarios",
-                   "nominal", "--episodes", "1", "--out", str(trial / "eval"), "--workers", "1", "--no-plots"])
+                   *recipe_spread.SCENARIOS, "--episodes", "1", "--seed", "100", "--out", str(trial / "eval"),
+                   "--workers", "1", "--no-plots"])
     assert recipe_spread.main(argv) == 0
     summary = json.loads((out / "summary.json").read_text())
     (row,) = summary["seeds"]
@@ -58,4 +60,12 @@ def test_recipe_spread_picks_by_its_rule_and_adds_the_authority(tmp_path):
               trial / "stage1" / "checkpoints" / f"rl_model_policy_{row['picked'][1:]}_steps.npz")
     assert (safe / "policy.npz").read_bytes() == source.read_bytes()
     assert set(row["held_out"]) == set(recipe_spread.SCENARIOS)
+    # the held-out baseline is the sweep's own (same seeds): not run again, and the change is against it
+    held = json.loads((out / "default_seed0" / "eval" / "results.json").read_text())["episodes"]
+    swept = json.loads((trial / "eval" / "results.json").read_text())["episodes"]
+    assert {e["policy"] for e in held} == {"picked_safe"}
+    for sc in recipe_spread.SCENARIOS:
+        (mine,) = [e["rms_position_error"] for e in held if e["scenario"] == sc]
+        (base,) = [e["rms_position_error"] for e in swept if e["scenario"] == sc and e["policy"] == "baseline"]
+        assert row["held_out"][sc]["change_%"] == pytest.approx(100 * (mine / base - 1))
     assert "mean ± 95 %" in (out / "summary.md").read_text()

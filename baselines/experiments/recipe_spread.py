@@ -19,7 +19,9 @@ bottom:
    written rule for what was a judgment when the shipped policy was picked (it chose 2.0M because every
    ``all`` episode was better than the baseline there);
 3. copies it into a run folder whose config adds ``--authority-from``'s authority;
-4. evaluates it with the baseline on the held-out seeds (1,000,100 onwards), every scenario, 20 episodes.
+4. evaluates it on the held-out seeds (1,000,100 onwards), every scenario, 20 episodes, against the
+   baseline's episodes on the same seeds from the sweep's own evaluation of the trial (or, where the sweep
+   ran other seeds, the baseline too).
 
 Writes ``OUT/summary.md`` and ``OUT/summary.json``: per seed the step picked and per scenario the change
 against the baseline and the worst episode's ratio; the mean over seeds with its 95 % interval (Student t).
@@ -40,7 +42,7 @@ import numpy as np
 import yaml
 
 from baselines import evaluate
-from baselines.common import write_json
+from baselines.common import EVAL_SEED_BASE, write_json
 from baselines.sweep import interval
 
 SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
@@ -122,12 +124,20 @@ def main(argv: list[str] | None = None) -> int:
             cfg = yaml.safe_load((last / "config.yaml").read_text())
             cfg["wrapper_kwargs"]["authority"] = authority
             (safe / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-        # 4. held out
+        # 4. held out; the baseline's episodes are the sweep's own where it ran the same seeds
+        swept = json.loads((trial / "eval" / "results.json").read_text())["episodes"]
+        swept_base = [e for e in swept if e["policy"] == "baseline"]
+        need = {(sc, EVAL_SEED_BASE + args.seed + i) for sc in SCENARIOS for i in range(args.episodes)}
+        reuse = need <= {(e["scenario"], e["seed"]) for e in swept_base}
         if not complete(d / "eval"):
-            evaluate.main(["--env", cfg_env(safe), "--policies", "baseline", f"picked_safe:{safe}",
-                           "--scenarios", *SCENARIOS, "--episodes", str(args.episodes), "--seed", str(args.seed),
-                           "--out", str(d / "eval"), "--workers", str(args.workers), "--no-plots"])
-        held = changes(json.loads((d / "eval" / "results.json").read_text()), "picked_safe", SCENARIOS)
+            evaluate.main(["--env", cfg_env(safe), "--policies", *([] if reuse else ["baseline"]),
+                           f"picked_safe:{safe}", "--scenarios", *SCENARIOS, "--episodes", str(args.episodes),
+                           "--seed", str(args.seed), "--out", str(d / "eval"), "--workers", str(args.workers),
+                           "--no-plots"])
+        held_results = json.loads((d / "eval" / "results.json").read_text())
+        if not any(e["policy"] == "baseline" for e in held_results["episodes"]):
+            held_results["episodes"] += [e for e in swept_base if (e["scenario"], e["seed"]) in need]
+        held = changes(held_results, "picked_safe", SCENARIOS)
         rows.append({"trial": trial.name, "seed": seed, "picked": picked,
                      "selection": {k: {"any_worse": w, "mean_change_%": m} for k, (w, m) in scored.items()},
                      "held_out": held})
