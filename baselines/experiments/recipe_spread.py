@@ -42,7 +42,7 @@ import numpy as np
 import yaml
 
 from baselines import evaluate
-from baselines.common import EVAL_SEED_BASE, write_json
+from baselines.common import EVAL_SEED_BASE, run_files, write_json
 from baselines.sweep import interval
 
 SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
@@ -113,14 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         safe = d / "picked_safe"
         if not (safe / "config.yaml").is_file():
             safe.mkdir(parents=True, exist_ok=True)
-            src = Path(candidates[picked])
-            if src.suffix == ".zip":
-                step = src.stem.split("_")[2]
-                shutil.copy(src.parent / f"rl_model_policy_{step}_steps.npz", safe / "policy.npz")
-                shutil.copy(src.parent / f"rl_model_normalizer_{step}_steps.npz", safe / "normalizer.npz")
-            else:
-                shutil.copy(src / "policy.npz", safe / "policy.npz")
-                shutil.copy(src / "normalizer.npz", safe / "normalizer.npz")
+            files = run_files(candidates[picked])  # a checkpoint's own files, or the run folder's
+            shutil.copy(files.policy, safe / "policy.npz")
+            shutil.copy(files.normalizer, safe / "normalizer.npz")
             cfg = yaml.safe_load((last / "config.yaml").read_text())
             cfg["wrapper_kwargs"]["authority"] = authority
             (safe / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
