@@ -13,8 +13,9 @@ For each draw k of ``--scenario`` (every mismatch drawn from its evaluation rang
    the true plant itself (``true.yaml``: the drawn values as points, the sensing of the scenario).
 3. **Fine-tune** the starting policy (``--policy``, default the shipped vehicle network, trained on the
    broad ``all`` ranges) for ``--steps`` env steps on each randomization, with the stage-2 config
-   (``--config``); same seed, same budget, only the scenario differs. A checkpoint every fifth of the
-   steps.
+   (``--config``) at ``--learning-rate`` (a quarter of the config's: at its own rate the first run of
+   this script saw the truth's fine-tuning reach 3.2 mm at 50k steps and 25 mm at 250k on its own model);
+   same seed, same budget, only the scenario differs. A checkpoint every fifth of the steps.
 4. **Select** for each the policy to keep, as the shipped policy was selected: the starting policy and
    each checkpoint on ``--select-episodes`` episodes of the model it was tuned on (the identified
    randomization, or the true one), seeds ``--select-seed`` onwards (neither training's nor the held-out
@@ -27,11 +28,14 @@ For each draw k of ``--scenario`` (every mismatch drawn from its evaluation rang
 
 The gain of a policy is the baseline's RMS position error less its own (mm); the figure of merit is
 gain(identified) / gain(true), the share of the gain kept by training on what the logs said instead of
-on what is true (the issue asks for ≥ 80 %); beside it, the share of what fine-tuning on the truth added
-over the starting policy that fine-tuning on the identified robot added too. Writes ``OUT/summary.md``
-and ``OUT/summary.json``: per draw, the truth against the identified values, each policy's mean and
-worst-episode error, and both shares; and the mean and worst over the draws. A finished step is not
-redone when the command is run again (the same ``--out`` resumes).
+on what is true (the issue asks for ≥ 80 %). It is undefined on a draw where the policy tuned on the
+truth is no better than the baseline (both gains negative would give a large, meaningless ratio): such
+draws are listed apart, as are, per policy, the draws where it is worse than the baseline on the true
+plant. Beside it, the share of what fine-tuning on the truth added over the starting policy that
+fine-tuning on the identified robot added too. Writes ``OUT/summary.md`` and ``OUT/summary.json``: per
+draw, the truth against the identified values, each policy's mean and worst-episode error, and both
+shares; and the mean and worst over the draws. A finished step is not redone when the command is run
+again (the same ``--out`` resumes).
 """
 
 from __future__ import annotations
@@ -61,18 +65,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="the run folder fine-tuning starts from")
     p.add_argument("--config", default="configs/base_residual_ppo_errors_all.yaml", help="fine-tuning config")
     p.add_argument("--steps", type=int, default=250_000, help="env steps of each fine-tuning")
+    p.add_argument("--learning-rate", type=float, default=2.5e-4,
+                   help="PPO's learning rate in the fine-tuning (the config's own: 1e-3, made for training "
+                        "from the nominal model, moves the shipped network too far in 50k steps)")
     p.add_argument("--spread", type=float, default=0.1, help="± share around each value of the randomizations")
     p.add_argument("--seconds", type=float, default=60.0, help="length of each recorded log (s)")
     p.add_argument("--episodes", type=int, default=10, help="held-out episodes on each true plant")
     p.add_argument("--eval-seed", type=int, default=100, help="held-out seed offset of baselines.evaluate")
-    p.add_argument("--select-episodes", type=int, default=4, help="episodes per candidate in the selection")
+    p.add_argument("--select-episodes", type=int, default=8, help="episodes per candidate in the selection")
     p.add_argument("--select-seed", type=int, default=500_000, help="seed offset of the selection episodes")
     p.add_argument("--no-refine", action="store_true", help="identify with the rigid-model fit only (quick checks)")
     p.add_argument("--threads", type=int, default=1, help="torch and physics threads of each training")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
-    if args.steps < 1 or args.episodes < 1 or not 0 < args.spread < 1:
-        p.error("--steps and --episodes must be positive, --spread in (0, 1)")
+    if args.steps < 1 or args.episodes < 1 or not args.learning_rate > 0 or not 0 < args.spread < 1:
+        p.error("--steps, --episodes and --learning-rate must be positive, --spread in (0, 1)")
     return args
 
 
@@ -91,6 +98,7 @@ def fine_tune(args: argparse.Namespace, scenario: Path, out: Path) -> Path:
         return out
     cfg = load_yaml(Path(args.config))
     steps0 = int(load_policy_arrays(Path(args.policy) / "policy.npz")[0]["num_timesteps"])
+    cfg["hyperparams"] = {**cfg.get("hyperparams", {}), "learning_rate": args.learning_rate}
     cfg.update(scenario=str(scenario.resolve()), init_from=str(Path(args.policy).resolve()),
                n_timesteps=steps0 + args.steps, eval_freq=10 * args.steps,
                checkpoint_freq=max(1, args.steps // 5))
@@ -180,18 +188,23 @@ def main(argv: list[str] | None = None) -> int:
             e = errors(results, name)
             row[name] = {"mm": 1e3 * float(e.mean()), "change_%": 100 * float(e.mean() / base.mean() - 1),
                          "worst_ratio": float((e / base).max()), "gain_mm": 1e3 * float(base.mean() - e.mean())}
-        row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"]
+        # the share is defined only where tuning on the truth gains something over the baseline
+        row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"] if row["true"]["gain_mm"] > 0 else None
         tuning = row["true"]["gain_mm"] - row["start"]["gain_mm"]
         added = row["identified"]["gain_mm"] - row["start"]["gain_mm"]
         row["kept_of_tuning"] = added / tuning if tuning > 0 else None
         draws.append(row)
         write_json(out / "summary.json", {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]),
                                           "draws": draws})
-        print(f"draw {k}: gain kept {100 * row['kept']:.0f} % ({row['wall_s']:.0f} s)", flush=True)
-    kept = [r["kept"] for r in draws]
+        shown = "undefined (the truth's run gains nothing)" if row["kept"] is None else f"{100 * row['kept']:.0f} %"
+        print(f"draw {k}: gain kept {shown} ({row['wall_s']:.0f} s)", flush=True)
+    kept = [r["kept"] for r in draws if r["kept"] is not None]
     of_tuning = [r["kept_of_tuning"] for r in draws if r["kept_of_tuning"] is not None]
     summary = {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]), "draws": draws,
-               "kept_mean": float(np.mean(kept)), "kept_worst": float(np.min(kept)),
+               "kept_mean": float(np.mean(kept)) if kept else None, "kept_worst": float(np.min(kept)) if kept else None,
+               "undefined_draws": [r["draw"] for r in draws if r["kept"] is None],
+               "worse_than_baseline": {n: [r["draw"] for r in draws if r[n]["gain_mm"] < 0]
+                                       for n in ("start", "identified", "true")},
                "kept_of_tuning_mean": float(np.mean(of_tuning)) if of_tuning else None}
     write_json(out / "summary.json", summary)
     (out / "summary.md").write_text(markdown(summary, args))
@@ -217,13 +230,19 @@ def markdown(s: dict[str, Any], args: argparse.Namespace) -> str:
     for r in s["draws"]:
         cells = [f"{r[n]['mm']:.2f} ({r[n]['change_%']:+.1f} %, worst {r[n]['worst_ratio']:.2f})"
                  for n in ("start", "identified", "true")]
-        tuning = "–" if r["kept_of_tuning"] is None else f"{100 * r['kept_of_tuning']:.0f} %"
-        lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells)
-                     + f" | {100 * r['kept']:.0f} % | {tuning} |")
+        kept, tuning = ("–" if r[k] is None else f"{100 * r[k]:.0f} %" for k in ("kept", "kept_of_tuning"))
+        lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells) + f" | {kept} | {tuning} |")
     lines += ["", "Kept after the selection (identified; truth): " + "; ".join(
         f"draw {r['draw']}: {r['selected']['identified']}, {r['selected']['true']}" for r in s["draws"]) + "."]
-    lines += ["", f"Gain kept (identified / truth): mean {100 * s['kept_mean']:.0f} %, "
-              f"worst {100 * s['kept_worst']:.0f} %. \"Of the tuning's\": the share of what fine-tuning on the truth "
+    share = ("no draw where tuning on the truth gains" if s["kept_mean"] is None else
+             f"mean {100 * s['kept_mean']:.0f} %, worst {100 * s['kept_worst']:.0f} %")
+    undefined = s["undefined_draws"]
+    worse = "; ".join(f"{n}: draw {', '.join(map(str, d))}" for n, d in s["worse_than_baseline"].items() if d)
+    lines += ["", f"Gain kept (identified / truth): {share}"
+              + (f" (over the draws but {', '.join(map(str, undefined))}, where the policy tuned on the truth is no "
+                 "better than the baseline and the share is undefined)" if undefined else "") + ". "
+              + (f"Worse than the baseline on the true plant: {worse}. " if worse else "")
+              + "\"Of the tuning's\": the share of what fine-tuning on the truth "
               "added over the starting policy that fine-tuning on the identified robot added too.", "",
               "Truth against identified, per draw:", ""]
     for r in s["draws"]:

@@ -171,12 +171,14 @@ def test_close_loop_tunes_around_identified_and_true_and_compares_on_the_true_pl
     checkpoints on its own model, the ratio is the gains' ratio from the evaluation's episodes, and a
     second run of the same command redoes nothing."""
     import json
+    import zipfile
 
     from baselines import close_loop
+    from omni_gym.config import load_yaml
 
     root = Path(__file__).resolve().parents[1]
     argv = ["--draws", "3", "--seconds", "6", "--steps", "4096", "--episodes", "1", "--select-episodes", "1",
-            "--no-refine",
+            "--no-refine", "--learning-rate", "3e-5",
             "--policy", str(root / "omni_gym/pretrained/base_residual_ppo_errors"),
             "--config", str(root / "configs/base_residual_ppo_errors_all.yaml"), "--out", str(tmp_path / "cl")]
     assert close_loop.main(argv) == 0
@@ -189,13 +191,23 @@ def test_close_loop_tunes_around_identified_and_true_and_compares_on_the_true_pl
                            ("tuned_true", d / "true_randomized.yaml")):
         info = json.loads((d / name / "train_info.json").read_text())
         assert 2_000_000 + 4096 <= info["env_steps"] < 2_000_000 + 2 * 4096
-        assert yaml.safe_load((d / f"{name}.yaml").read_text())["scenario"] == str(scenario.resolve())
+        cfg = load_yaml(d / f"{name}.yaml")  # the package's loader: 3e-05 is a number
+        assert cfg["scenario"] == str(scenario.resolve()) and cfg["hyperparams"]["learning_rate"] == 3e-5
+        with zipfile.ZipFile(next((d / name / "checkpoints").glob("rl_model_*_steps.zip"))) as z:
+            assert json.loads(z.read("data"))["learning_rate"] == 3e-5  # the rate PPO trained at
     summary = json.loads((tmp_path / "cl" / "summary.json").read_text())
     episodes = json.loads((d / "eval" / "results.json").read_text())["episodes"]
     err = {e["policy"]: e["rms_position_error"] for e in episodes}
     assert set(err) == {"baseline", "start", "identified", "true"}
-    kept = (err["baseline"] - err["identified"]) / (err["baseline"] - err["true"])
-    assert summary["draws"][0]["kept"] == pytest.approx(kept) and summary["kept_worst"] == pytest.approx(kept)
+    gain_true = err["baseline"] - err["true"]
+    if gain_true > 0:
+        kept = (err["baseline"] - err["identified"]) / gain_true
+        assert summary["draws"][0]["kept"] == pytest.approx(kept) and summary["kept_worst"] == pytest.approx(kept)
+    else:  # the truth's run gains nothing: no share, the draw listed apart
+        assert summary["draws"][0]["kept"] is None and summary["kept_worst"] is None
+        assert summary["undefined_draws"] == [3]
+    for name in ("start", "identified", "true"):
+        assert (3 in summary["worse_than_baseline"][name]) == (err[name] > err["baseline"])
     for name in ("identified", "true"):  # the kept policy is the best of the start and the checkpoints
         picked, scores = summary["draws"][0]["selected"][name], summary["draws"][0]["selection_mm"][name]
         assert "start" in scores and len(scores) >= 2 and scores[picked] == min(scores.values())
