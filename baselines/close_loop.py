@@ -118,12 +118,9 @@ def select(args: argparse.Namespace, run: Path, scenario: Path) -> tuple[str, st
     out = run / "selection"
     ckpts = sorted((run / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda c: int(c.stem.split("_")[2]))
     candidates = {"start": str(Path(args.policy)), **{f"s{c.stem.split('_')[2]}": str(c) for c in ckpts}}
-    results_file = out / "results.json"
-    if not (results_file.is_file() and json.loads(results_file.read_text()).get("complete")):
-        evaluate.main(["--env", args.env, "--policies", *(f"{k}:{v}" for k, v in candidates.items()),
-                       "--scenarios", str(scenario), "--episodes", str(args.select_episodes), "--seed",
-                       str(args.select_seed), "--out", str(out), "--workers", "1", "--no-plots"])
-    results = json.loads(results_file.read_text())
+    results = evaluate.evaluated(out, ["--env", args.env, "--policies", *(f"{k}:{v}" for k, v in candidates.items()),
+                                       "--scenarios", str(scenario), "--episodes", str(args.select_episodes),
+                                       "--seed", str(args.select_seed), "--workers", "1", "--no-plots"])
     mm = {k: 1e3 * float(errors(results, k).mean()) for k in candidates}
     best = min(mm, key=mm.get)
     return candidates[best], best, mm
@@ -171,13 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         kept_id, name_id, select_id = select(args, tuned_id, d / "id" / "identified_randomized.yaml")
         kept_true, name_true, select_true = select(args, tuned_true, true_rand)
         # 5. all of them on the true plant, held-out seeds
-        results_file = d / "eval" / "results.json"
-        if not (results_file.is_file() and json.loads(results_file.read_text()).get("complete")):
-            evaluate.main(["--env", args.env, "--policies", "baseline", f"start:{args.policy}",
-                           f"identified:{kept_id}", f"true:{kept_true}", "--scenarios", str(truth_file),
-                           "--episodes", str(args.episodes), "--seed", str(args.eval_seed), "--out",
-                           str(d / "eval"), "--workers", "1", "--no-plots"])
-        results = json.loads(results_file.read_text())
+        results = evaluate.evaluated(d / "eval", [
+            "--env", args.env, "--policies", "baseline", f"start:{args.policy}", f"identified:{kept_id}",
+            f"true:{kept_true}", "--scenarios", str(truth_file), "--episodes", str(args.episodes), "--seed",
+            str(args.eval_seed), "--workers", "1", "--no-plots"])
         base = errors(results, "baseline")
         row: dict[str, Any] = {"draw": k, "true_values": yaml_of(truth_file),
                                "identified_values": yaml_of(d / "id" / "identified.yaml"),
@@ -186,8 +180,10 @@ def main(argv: list[str] | None = None) -> int:
                                "selection_mm": {"identified": select_id, "true": select_true}}
         for name in ("start", "identified", "true"):
             e = errors(results, name)
-            row[name] = {"mm": 1e3 * float(e.mean()), "change_%": 100 * float(e.mean() / base.mean() - 1),
-                         "worst_ratio": float((e / base).max()), "gain_mm": 1e3 * float(base.mean() - e.mean())}
+            vs = evaluate.versus_baseline([r for r in results["episodes"] if r["policy"] == name],
+                                          [r for r in results["episodes"] if r["policy"] == "baseline"])
+            row[name] = {"mm": 1e3 * float(e.mean()), "change_%": 100 * vs["change"], "worst_ratio": vs["worst_ratio"],
+                         "gain_mm": 1e3 * float(base.mean() - e.mean())}
         # the share is defined only where tuning on the truth gains something over the baseline
         row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"] if row["true"]["gain_mm"] > 0 else None
         tuning = row["true"]["gain_mm"] - row["start"]["gain_mm"]

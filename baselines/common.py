@@ -227,6 +227,16 @@ def shipped_policies(readme: Path = FOLDER / "README.md") -> dict[str, Path]:
     return shipped(readme)
 
 
+def finished_evaluation(folder: str | Path) -> dict[str, Any] | None:
+    """The ``results.json`` of a ``baselines.evaluate --out folder`` run that completed, else None (not run,
+    or interrupted: evaluate writes its episodes as they finish, with ``complete`` false until the last)."""
+    f = Path(folder) / "results.json"
+    if not f.is_file():
+        return None
+    results = json.loads(f.read_text())
+    return results if results.get("complete") else None
+
+
 def write_json(path: Path, data: Any) -> None:
     """``data`` as JSON, written whole or not at all (:func:`omni_gym.policy_files.atomic_write`)."""
     text = json.dumps(data, indent=2, default=_jsonable)

@@ -47,7 +47,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from baselines.common import EVAL_SEED_BASE, acting_wrapper_kwargs, load_run, make_env, run_files, write_json
+from baselines.common import (
+    EVAL_SEED_BASE,
+    acting_wrapper_kwargs,
+    finished_evaluation,
+    load_run,
+    make_env,
+    run_files,
+    write_json,
+)
 from omni_gym.config import ConfigError, load_scenario
 from omni_gym.control import make_baseline
 from omni_gym.rollout import run_episode as _rollout
@@ -516,6 +524,17 @@ def plot(records: list[dict[str, Any]], policies: list[str], scenarios: list[str
     fig.tight_layout()
     fig.savefig(out / "bars.png", dpi=110)
     plt.close(fig)
+
+
+def evaluated(out: str | Path, argv: list[str]) -> dict[str, Any]:
+    """The results of ``baselines.evaluate ARGV --out OUT``, run only if ``out`` holds no finished
+    evaluation (for scripts that resume); RuntimeError if the evaluation fails."""
+    results = finished_evaluation(out)
+    if results is None:
+        if code := main([*argv, "--out", str(out)]):
+            raise RuntimeError(f"baselines.evaluate {' '.join(argv)} --out {out} failed (exit {code})")
+        results = finished_evaluation(out)
+    return results
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from baselines.common import write_json
+from baselines.common import finished_evaluation, write_json
 from baselines.config import TrainConfig
 from omni_gym.config import ConfigError, load_scenario, load_yaml, parse_yaml_value
 
@@ -198,13 +198,12 @@ def run_trial(spec: dict[str, Any]) -> dict[str, Any]:
                      "--threads", str(spec["threads"]), "--physics-threads", str(spec["threads"]), *again],
                     log, spec["threads"], spec["workdir"])
         previous = run
-    results = folder / "eval" / "results.json"
-    if not (results.is_file() and json.loads(results.read_text()).get("complete")):
+    if finished_evaluation(folder / "eval") is None:
         _python(["-m", "baselines.evaluate", "--env", spec["env_id"], "--policies", "baseline", f"trained:{previous}",
                  "--scenarios", *spec["scenarios"], "--episodes", str(spec["eval_episodes"]), "--seed",
                  str(spec["eval_seed"]), "--out", str(folder / "eval"), "--workers", "1", "--no-plots"],
                 log, spec["threads"], spec["workdir"])
-    return trial_metrics(json.loads(results.read_text()), spec["scenarios"])
+    return trial_metrics(finished_evaluation(folder / "eval"), spec["scenarios"])
 
 
 def trial_metrics(results: dict[str, Any], scenarios: list[str]) -> dict[str, float]:

@@ -309,6 +309,22 @@ def test_evaluate_results(evaluated):
     assert data["env_kwargs"]["episode_duration"] == 1.0
 
 
+
+def test_evaluated_reuses_a_finished_evaluation_and_redoes_an_interrupted_one(evaluated, tmp_path):
+    """evaluate.evaluated, the resumable scripts' entry: a finished results.json is returned as it is, without
+    running anything; one with complete false (an interrupted run) is run again; a failing run raises."""
+    argv = ["--env", BASE_ID, "--policies", "baseline", "--scenarios", "nominal", "--episodes", "1",
+            "--workers", "1", "--no-plots"]
+    out = tmp_path / "copy"
+    shutil.copytree(evaluated, out)
+    assert evaluate.evaluated(out, argv) == json.loads((evaluated / "results.json").read_text())  # 8 records
+    data = json.loads((out / "results.json").read_text())
+    (out / "results.json").write_text(json.dumps({**data, "complete": False}))
+    again = evaluate.evaluated(out, argv)
+    assert again["complete"] and [(e["policy"], e["scenario"]) for e in again["episodes"]] == [("baseline", "nominal")]
+    with pytest.raises(RuntimeError, match="no/such-v0"):
+        evaluate.evaluated(tmp_path / "bad", ["--env", "no/such-v0", "--policies", "baseline", "--episodes", "1"])
+
 def test_evaluate_table_and_plots(evaluated):
     md = (evaluated / "results.md").read_text()
     rows = [line for line in md.splitlines() if line.startswith("| ") and not line.startswith("| scenario")]

@@ -31,7 +31,6 @@ Finished steps are not redone when the command runs again.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import shutil
 import sys
@@ -42,8 +41,9 @@ import numpy as np
 import yaml
 
 from baselines import evaluate
-from baselines.common import EVAL_SEED_BASE, run_files, write_json
+from baselines.common import EVAL_SEED_BASE, finished_evaluation, run_files, write_json
 from baselines.sweep import interval
+from omni_gym.config import load_yaml
 
 SCENARIOS = ["nominal", "payload", "friction", "delay_noise", "all"]
 
@@ -64,11 +64,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def complete(folder: Path) -> bool:
-    f = folder / "results.json"
-    return f.is_file() and bool(json.loads(f.read_text()).get("complete"))
-
-
 def changes(results: dict[str, Any], policy: str, scenarios: list[str]) -> dict[str, dict[str, float]]:
     """Per scenario: the change of the mean RMS error against the baseline and the worst episode's ratio."""
     out = {}
@@ -83,10 +78,10 @@ def changes(results: dict[str, Any], policy: str, scenarios: list[str]) -> dict[
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     out = Path(args.out)
-    authority = yaml.safe_load((Path(args.authority_from) / "config.yaml").read_text())["wrapper_kwargs"]["authority"]
+    authority = load_yaml(Path(args.authority_from) / "config.yaml")["wrapper_kwargs"]["authority"]
     rows = []
     for trial in sorted((Path(args.sweep) / "trials").iterdir()):
-        if not complete(trial / "eval"):  # the sweep evaluates a trial once all its stages are trained
+        if finished_evaluation(trial / "eval") is None:  # the sweep evaluates a trial once all its stages are trained
             print(f"{trial.name}: not finished by the sweep yet, skipped")
             continue
         last = sorted(trial.glob("stage*/train_info.json"), key=lambda f: int(f.parent.name[5:]))[-1].parent
@@ -96,12 +91,10 @@ def main(argv: list[str] | None = None) -> int:
         ckpts = {int(m.group(1)): c for c in (last / "checkpoints").glob("rl_model_*_steps.zip")
                  if (m := re.fullmatch(r"rl_model_(\d+)_steps\.zip", c.name)) and int(m.group(1)) >= args.from_steps}
         candidates = {f"s{k}": str(c) for k, c in sorted(ckpts.items())} | {"final": str(last)}
-        if not complete(d / "selection"):
-            evaluate.main(["--env", cfg_env(last), "--policies", "baseline",
-                           *(f"{k}:{v}" for k, v in candidates.items()), "--scenarios", *args.select_scenarios,
-                           "--episodes", str(args.select_episodes), "--seed", str(args.select_seed), "--out",
-                           str(d / "selection"), "--workers", str(args.workers), "--no-plots"])
-        sel = json.loads((d / "selection" / "results.json").read_text())
+        sel = evaluate.evaluated(d / "selection", [
+            "--env", cfg_env(last), "--policies", "baseline", *(f"{k}:{v}" for k, v in candidates.items()),
+            "--scenarios", *args.select_scenarios, "--episodes", str(args.select_episodes), "--seed",
+            str(args.select_seed), "--workers", str(args.workers), "--no-plots"])
         # 2. the written rule
         scored = {}
         for name in candidates:
@@ -116,20 +109,18 @@ def main(argv: list[str] | None = None) -> int:
             files = run_files(candidates[picked])  # a checkpoint's own files, or the run folder's
             shutil.copy(files.policy, safe / "policy.npz")
             shutil.copy(files.normalizer, safe / "normalizer.npz")
-            cfg = yaml.safe_load((last / "config.yaml").read_text())
+            cfg = load_yaml(last / "config.yaml")
             cfg["wrapper_kwargs"]["authority"] = authority
             (safe / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
         # 4. held out; the baseline's episodes are the sweep's own where it ran the same seeds
-        swept = json.loads((trial / "eval" / "results.json").read_text())["episodes"]
+        swept = finished_evaluation(trial / "eval")["episodes"]
         swept_base = [e for e in swept if e["policy"] == "baseline"]
         need = {(sc, EVAL_SEED_BASE + args.seed + i) for sc in SCENARIOS for i in range(args.episodes)}
         reuse = need <= {(e["scenario"], e["seed"]) for e in swept_base}
-        if not complete(d / "eval"):
-            evaluate.main(["--env", cfg_env(safe), "--policies", *([] if reuse else ["baseline"]),
-                           f"picked_safe:{safe}", "--scenarios", *SCENARIOS, "--episodes", str(args.episodes),
-                           "--seed", str(args.seed), "--out", str(d / "eval"), "--workers", str(args.workers),
-                           "--no-plots"])
-        held_results = json.loads((d / "eval" / "results.json").read_text())
+        held_results = evaluate.evaluated(d / "eval", [
+            "--env", cfg_env(safe), "--policies", *([] if reuse else ["baseline"]), f"picked_safe:{safe}",
+            "--scenarios", *SCENARIOS, "--episodes", str(args.episodes), "--seed", str(args.seed),
+            "--workers", str(args.workers), "--no-plots"])
         if not any(e["policy"] == "baseline" for e in held_results["episodes"]):
             held_results["episodes"] += [e for e in swept_base if (e["scenario"], e["seed"]) in need]
         held = changes(held_results, "picked_safe", SCENARIOS)
@@ -152,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def cfg_env(run: Path) -> str:
-    return yaml.safe_load((run / "config.yaml").read_text())["env_id"]
+    return load_yaml(run / "config.yaml")["env_id"]
 
 
 def markdown(s: dict[str, Any]) -> str:
