@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.env == VEHICLE:  # what the base's motion pins down where payload and strength trade off
         ef = effective_inertia(args.env, fit.values)
         et = effective_inertia(args.env, truth) if truth is not None else None
-        for key in ("mass_x", "yaw_inertia"):
+        for key in [k for k in ("mass_x", "yaw_inertia", "floor_grip") if k in ef and (et is None or k in et)]:
             combos.append({"name": f"effective_{key}", "value": ef[key], **({} if et is None else
                            {"truth": et[key], "relative_error": ef[key] / et[key] - 1})})
     true_delays = [meta.get("total_delay_periods") for _, meta in loaded]
@@ -201,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
               "delay_periods": fit.delay, "true_delay_periods": true_delays, "action_delay": action_delays,
               "confounded": fit.confounded, "combinations": combos, "rigid_model_rms": {"start": fit.rms_start.tolist(),
                                                                 "fit": fit.rms_fit.tolist()},
-              "iterations": fit.iterations, "refined": not args.no_refine, "command": "python -m baselines.identify "
+              "iterations": fit.iterations, "refined": not args.no_refine, "slip_tests": fit.floor,
+              "command": "python -m baselines.identify "
               + " ".join(argv or sys.argv[1:])}
     write_json(out / "fit.json", report)
     (out / "report.md").write_text(report_markdown(report))
@@ -234,10 +235,18 @@ def report_markdown(r: dict[str, Any]) -> str:
         lines.append(line)
     if r["combinations"]:
         lines += ["", "The base's inertia over the wheels' mean motor strength (kg, kg·m²; a heavier payload and "
-                  "weaker motors slow the base alike, this is what its motion measures):", ""]
+                  "weaker motors slow the base alike, this is what its motion measures; the floor's grip, the "
+                  "friction times the robot's weight over the mean strength, is what a slip test measures):", ""]
         for c in r["combinations"]:
             lines.append(f"- {c['name']}: {c['value']:.4g}" + (f" (truth {c['truth']:.4g}, "
                          f"{100 * c['relative_error']:+.1f} %)" if "truth" in c else ""))
+    slip = r.get("slip_tests")
+    if slip:
+        est = ", ".join("–" if v is None else f"{v:.3f}" for v in slip["per_test"])
+        onset = ", ".join("–" if v is None else f"{v:.2f}" for v in slip["onset_s"])
+        lines += ["", f"The floor friction is from the log's slip tests (torque along the wheels' null space until "
+                  f"they slip): {slip['slipped']} of {slip['tests']} slipped, after {onset} s; each one's estimate "
+                  f"{est}; the interval is their spread."]
     lines += ["", "Pairs the logs cannot tell apart (|correlation| > 0.9): "
               + (", ".join(f"{a} & {b} ({c:+.2f})" for a, b, c in r["confounded"]) or "none"),
               "", "A parameter whose move by a tenth of its search range raises the residual's sum of squares by "

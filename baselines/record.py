@@ -13,6 +13,11 @@ and weaker motors). The amplitude is ``--excitation`` of each torque limit (defa
 controller rejects much of a torque disturbance: on the vehicle the base turns about twice as much as
 without it (``tests/test_driver.py``); a reference that turns would excite more.
 
+On the vehicle the session also runs slip tests (``--slip-every``, :data:`SLIP_TEST`): torques along the
+wheels' null space, which J_b maps to no wrench, raised until the floor gives. Tracking alone never
+makes the wheels slip, and the floor friction is what the onset of slip measures
+(:class:`omni_gym.identify.SlipTest`). Off by default on the whole body, where they are not validated.
+
 Writes the log (:func:`omni_gym.driver.save_log`, format ``omni_gym.robot_log`` v1) with the drawn
 mismatch in its ``meta`` (the truth an identification is checked against) and prints a summary. The
 loop's delay is ``--latency`` plus the scenario's ``action_delay`` (``meta["total_delay_periods"]``).
@@ -31,6 +36,7 @@ import numpy as np
 from omni_gym.config import ConfigError, load_scenario
 from omni_gym.control import make_baseline
 from omni_gym.driver import DriverSpec, SimulatedRobot, save_log
+from omni_gym.identify import NULL_SPACE, SLIP_ANGLE
 
 FREQUENCIES = np.geomspace(0.2, 3.0, 8)
 """Hz of the excitation's sines."""
@@ -42,6 +48,13 @@ slip, and a log of slip is not the rigid-body dynamics an identification fits; w
 (the force it needs and the force the motors gave correlate at 0.996 in x and y)."""
 
 
+SLIP_TEST = (10.0, 3.0, 1.0)
+"""The vehicle's slip tests: one every 10 s (from 1 s on), the torque along the wheels' null space
+(:data:`omni_gym.identify.NULL_SPACE`) raised from zero to the wheels' limit over 3 s, in alternating sign, and
+dropped as soon as the encoders show the wheels have slipped by twice :data:`omni_gym.identify.SLIP_ANGLE` along
+it, as a driver would on the real robot; the first test starts 1 s into the session."""
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--env", default="omni_gym/YoubotWholeBodyTracking-v0", help="env id")
@@ -50,6 +63,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="scenario draw, start pose and excitation phases")
     p.add_argument("--latency", type=int, default=1, help="control periods from command to effect")
     p.add_argument("--excitation", type=float, default=0.25, help="multisine amplitude, share of the torque limit")
+    p.add_argument("--slip-every", type=float, default=None,
+                   help="seconds between slip tests (0: none; default 10 on the vehicle, 0 on the whole body: see "
+                        "SLIP_TEST)")
     p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
                    help="a gain of the paper's controller during the session (repeatable; vehicle default: kp=50 "
                         "kd=30, see the module docstring)")
@@ -107,6 +123,10 @@ def main(argv: list[str] | None = None) -> int:
     wrench_max = env.wrench_scale  # what the wheels give along each axis alone
 
     readings, commands = [robot.reset(seed=args.seed)], [np.zeros(4 + n_arm)]
+    every = args.slip_every if args.slip_every is not None else (SLIP_TEST[0] if n_arm == 0 else 0.0)
+    slipped: set[float] = set()
+    began: dict[float, np.ndarray] = {}  # the wheels' angles at each test's start
+    tick = robot.driver.tick_angles(n_arm)[:4]
     steps = int(round(args.seconds / robot.control_period))
     for k in range(steps):
         t = k * robot.control_period
@@ -115,6 +135,17 @@ def main(argv: list[str] | None = None) -> int:
         tau = baseline(robot.observation) * limits
         tau[:4] += jb_pinv @ wrench
         tau[4:] += args.excitation * wave[3:] * limits[4:]
+        u = t - SLIP_TEST[2]
+        if every > 0 and u >= 0:
+            test, u = divmod(u, every)
+            if u < SLIP_TEST[1] and test not in slipped:
+                angle = readings[-1].wheel_ticks * tick
+                if test not in began:
+                    began[test] = angle
+                if abs((angle - began[test]) @ NULL_SPACE) >= 2 * SLIP_ANGLE:
+                    slipped.add(test)  # the floor gave: the test is over
+                else:
+                    tau[:4] += (-1) ** int(test) * u / SLIP_TEST[1] * 2 * limits[:4] * NULL_SPACE
         robot.send(tau[:4], tau[4:])
         readings.append(robot.read())
         commands.append(tau)
@@ -123,7 +154,9 @@ def main(argv: list[str] | None = None) -> int:
             "mocap_noise": robot.mocap_noise, "reference": reference, "gains": args.gains,
             "total_delay_periods": args.latency + int(robot.scenario.get("action_delay", 0)),
             "driver": asdict(robot.driver), "excitation": {"share_of_limit": args.excitation,
-                                                           "frequencies_hz": FREQUENCIES.tolist()},
+                                                           "frequencies_hz": FREQUENCIES.tolist(),
+                                                           "slip_tests": {"every_s": every, "ramp_s": SLIP_TEST[1],
+                                                                          "first_s": SLIP_TEST[2]}},
             "wheel_model": "rollers", "command": "python -m baselines.record " + " ".join(argv or sys.argv[1:])}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

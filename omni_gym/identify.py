@@ -24,6 +24,12 @@ was measured, in three steps (:func:`identify`):
    the measured wheel angles, base pose and arm angles, each over its error at the start. The rollers'
    own state (roller spins, the base rocking on its contacts) is not in a log, and its effect grows with
    the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %.
+4. **The floor friction from slip tests** (:class:`SlipTest`, :func:`floor_from_slip`), where the log has
+   them (:func:`slip_tests`: torques along the wheels' null space, :data:`NULL_SPACE`, raised until the
+   wheels slip): each test re-simulated on the rollers plant under a grid of frictions, the friction whose
+   onset of slip matches the measured one. The floor is then held in step 3, and the tests are left out of
+   steps 2 and 3 (neither model has the rollers' state through a slip). Without slip tests the floor
+   friction is one of step 3's parameters, and tracking alone never makes the wheels slip.
 
 The solver is ``mujoco.sysid.optimize`` (MuJoCo's box-constrained Gauss-Newton; its finite-difference
 Jacobian evaluated in one batched call), the intervals ``mujoco.sysid.calculate_intervals``. Parameters
@@ -31,7 +37,8 @@ are fitted in units of their search range, so one finite-difference step suits a
 
 What the data can tell apart is read from the fit, not assumed: the correlation of two estimates near ±1
 (the pairs are reported), and the rise of the residual when a parameter moves by a tenth of its range
-(``FitResult.sensitivity``; the floor friction, which matters only where the wheels slip, shows none). On a
+(``FitResult.sensitivity``; without slip tests the floor friction, which matters only where the wheels slip,
+shows none). On a
 flat floor a heavier payload and weaker motors slow the base alike; :func:`effective_inertia` gives what
 the motion measures whatever the split: the base's inertia over the wheels' mean strength.
 """
@@ -109,7 +116,9 @@ def effective_inertia(env_id: str, values: dict[str, float]) -> dict[str, float]
     """What a log of the vehicle pins down even where payload and motor strength trade off: the base's
     inertia in x, y and yaw (kg, kg, kg·m²: the rigid model's mass matrix, the wheels' spin inertia and
     the payload included) over the wheels' mean motor strength, i.e. in units of commanded torque. A
-    heavier payload and weaker motors slow the base alike; these ratios are what its motion measures."""
+    heavier payload and weaker motors slow the base alike; these ratios are what its motion measures. With
+    a floor friction, also ``floor_grip``: the friction times the robot's weight (N) over the mean strength,
+    what a slip test measures (the commanded torque at which the wheels slip grows with it)."""
     from omni_gym.plant import YoubotPlant
 
     plant = YoubotPlant(wheel_model="ideal", arm="fixed" if env_id == VEHICLE else "joints")
@@ -124,7 +133,10 @@ def effective_inertia(env_id: str, values: dict[str, float]) -> dict[str, float]
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
     s = float(np.mean([values[f"motor_strength_{w}"] for w in WHEELS]))
-    return {"mass_x": full[0, 0] / s, "mass_y": full[1, 1] / s, "yaw_inertia": full[2, 2] / s}
+    out = {"mass_x": full[0, 0] / s, "mass_y": full[1, 1] / s, "yaw_inertia": full[2, 2] / s}
+    if "floor_friction" in values:
+        out["floor_grip"] = float(values["floor_friction"]) * float(m.body_mass.sum()) * 9.81 / s
+    return out
 
 
 # ---------------------------------------------------------------------------------------------- the log
@@ -202,7 +214,8 @@ class Resimulator:
     """
 
     def __init__(self, log: LogSignals, env_id: str, delay: int, *, wheel_model: str = "rollers", window: float = 1.0,
-                 skip: float = 0.5, max_windows: int | None = None, columns: int = 1, nthread: int = 1) -> None:
+                 skip: float = 0.5, max_windows: int | None = None, columns: int = 1, nthread: int = 1,
+                 starts: list[int] | None = None, exclude: list[tuple[int, int]] = ()) -> None:
         if env_id not in (VEHICLE, WHOLE_BODY):
             raise ValueError(f"unknown env {env_id!r}; logs come from {VEHICLE} or {WHOLE_BODY}")
         if log.pose is None:
@@ -210,7 +223,14 @@ class Resimulator:
         self.log, self.env_id, self.delay = log, env_id, int(delay)
         self.W = w = int(round(window / log.period))
         first = max(_HALF_SPAN, self.delay + 1, int(round(skip / log.period)))
-        starts = np.arange(first, len(log) - w - _HALF_SPAN, w)
+        if starts is None:
+            starts = np.arange(first, len(log) - w - _HALF_SPAN, w)
+            for a, b in exclude:  # windows that overlap an excluded span
+                starts = starts[(starts + w < a) | (starts > b)]
+        else:
+            starts = np.asarray(starts, dtype=int)
+            if starts.size and (starts.min() < first or starts.max() >= len(log) - w - _HALF_SPAN):
+                raise ValueError(f"windows must start from period {first} and end {_HALF_SPAN} before the log's end")
         if max_windows is not None and starts.size > max_windows:
             starts = starts[np.linspace(0, starts.size - 1, max_windows).round().astype(int)]
         if starts.size == 0:
@@ -333,7 +353,7 @@ class InverseDynamics:
     """
 
     def __init__(self, log: LogSignals, env_id: str, delay: int, *, cutoff: float = 2.0, skip: float = 0.5,
-                 decimate: int = 2) -> None:
+                 decimate: int = 2, exclude: list[tuple[int, int]] = ()) -> None:
         _sysid()  # scipy comes with it
         from scipy.signal import butter, sosfiltfilt
 
@@ -361,6 +381,8 @@ class InverseDynamics:
         n = int(round(2.0 / (cutoff * dt)))  # the filter's edge effects die out within two cutoff periods
         first = max(n, self.delay + 1, int(round(skip / dt)))
         rows = np.arange(first, len(log) - n, decimate)
+        for a, b in exclude:  # and the filter's reach either side of an excluded span
+            rows = rows[(rows < a - n) | (rows > b + n)]
         if rows.size < 10:
             raise ValueError(f"the log ({len(log) * dt:.1f} s) is too short for the fit")
         self.rows = rows
@@ -434,6 +456,141 @@ class InverseDynamics:
         return (self.needed(values) - self.applied(values)) / self.scale
 
 
+# ---------------------------------------------------------------------------------------------- slip tests
+NULL_SPACE = np.array([-0.5, -0.5, 0.5, 0.5])
+"""The unit vector of wheel torques (FL, FR, RL, RR) that J_b maps to no wrench (J_b · NULL_SPACE = 0, eq. 32):
+the front wheels back, the rear ones forward. On rigid mecanum wheels it strains the contacts and moves
+nothing; raised until the floor gives, it spins the wheels against each other. It is also the one pattern
+of wheel speeds no motion of the base makes (ω = J_bᵀ ν, eq. 33, is orthogonal to it), so the speeds'
+component along it measures slip. ``baselines.record`` raises torques along it in slip tests; the
+controllers' own commands (J_b⁺ F, eq. 34) have no component along it."""
+
+SLIP_ANGLE = 0.3
+"""rad the wheels have turned along :data:`NULL_SPACE` since a slip test began when it counts as slipped.
+The floor does not give at once: the rollers creep (0.1–0.5 rad/s) for a while before the wheels spin
+up. An angle averages over that creep; a speed threshold (3 rad/s) caught it at random points: each
+test's friction scattered by 4–6 % (2–5 % with the angle) and the mean was up to 10 % off on a log of
+a known floor (within 1.8 % with the angle, on seven logs)."""
+
+SLIP_SETTLE = 0.5
+"""s after a slip test during which the wheels spin down: left out of the other fits with the test."""
+
+
+def slip_tests(log: LogSignals, min_length: float = 0.2) -> list[tuple[int, int]]:
+    """The slip tests of a log: (first, last) command indices of each run of commands with a component along
+    :data:`NULL_SPACE` (above 0.05 N·m) at least ``min_length`` s long. Found from the commands alone, as
+    they would be in a log of the real robot."""
+    on = np.abs(log.command[:, :4] @ NULL_SPACE) > 0.05
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)
+            if b - a >= min_length / log.period]
+
+
+def slip_onset(wheel_angle: np.ndarray) -> float:
+    """Periods from the first row of ``wheel_angle`` (rows, 4) to where the wheels have turned by
+    :data:`SLIP_ANGLE` along :data:`NULL_SPACE` (linear between periods), or NaN if they do not."""
+    slipped = np.abs((wheel_angle - wheel_angle[0]) @ NULL_SPACE)
+    above = np.flatnonzero(slipped >= SLIP_ANGLE)
+    if above.size == 0:
+        return math.nan
+    k = int(above[0])
+    return k - 1 + (SLIP_ANGLE - slipped[k - 1]) / (slipped[k] - slipped[k - 1])
+
+
+class SlipTest:
+    """The floor friction from a log's slip tests: at what torque along :data:`NULL_SPACE` the wheels began to
+    slip, against when they do on the rollers plant.
+
+    Each test is re-simulated (:class:`Resimulator`, one window from its first command to 0.3 s past its
+    last) under a grid of floor frictions, the other parameters at ``values``; the simulated onset of slip
+    grows with the friction, and the friction at which it matches the measured onset is that test's
+    estimate (linear between grid points, on a coarse grid over the search range, then a fine one around
+    it). The estimate is the tests' mean, its interval their spread (Student's t, 95 %). A test that did
+    not slip bounds the friction from below and is counted apart. The onset depends on the normal forces,
+    so on the payload and its position: :func:`identify` runs it with the rigid model's values and again
+    with the refined ones.
+    """
+
+    def __init__(self, log: LogSignals, env_id: str, delay: int, *, nthread: int = 1, grid: int = 27) -> None:
+        tests = slip_tests(log)
+        length = max((b - a for a, b in tests), default=0) + int(round(0.3 / log.period))
+        self.tests = [(a, b) for a, b in tests if a - 1 + length < len(log) - _HALF_SPAN]  # whole windows only
+        if not self.tests:
+            raise ValueError("the log has no slip tests (commands along the wheels' null space) that end "
+                             "0.3 s before it does")
+        self.lo, self.hi = parameter_space(env_id, "rollers", log.n_arm)["floor_friction"][1:]
+        self.grid = grid
+        starts = [a - 1 for a, _ in self.tests]  # the window's first command is the test's first
+        self.sim = Resimulator(log, env_id, delay, window=length * log.period, starts=starts, columns=grid,
+                               nthread=nthread, skip=0.0)
+        self.period = log.period
+        self.measured = np.array([slip_onset(self.sim.measured[i, :, :4])
+                                  for i in range(len(self.tests))])
+
+    def onsets(self, values: dict[str, float], frictions: np.ndarray) -> np.ndarray:
+        """(len(frictions), tests): simulated onset of slip (periods from each test's first command; NaN where
+        it did not slip)."""
+        out = self.sim.simulate([{**values, "floor_friction": float(mu)} for mu in frictions])
+        return np.array([[slip_onset(out[c, i, :, :4]) for i in range(len(self.tests))]
+                         for c in range(len(frictions))])
+
+    def estimates(self, values: dict[str, float]) -> np.ndarray:
+        """(tests,): each test's floor friction with the other parameters at ``values`` (NaN where the log did
+        not slip, or the grid's ends do not bracket the measured onset)."""
+        coarse = self._estimates(values, np.linspace(self.lo, self.hi, self.grid))
+        if np.all(np.isnan(coarse)):
+            return coarse
+        centre, step = float(np.nanmedian(coarse)), (self.hi - self.lo) / (self.grid - 1)
+        fine = self._estimates(values, np.linspace(max(self.lo, centre - 2 * step), min(self.hi, centre + 2 * step),
+                                                   self.grid))
+        return np.where(np.isnan(fine), coarse, fine)
+
+    def _estimates(self, values: dict[str, float], frictions: np.ndarray) -> np.ndarray:
+        onsets = self.onsets(values, frictions)
+        onsets = np.where(np.isnan(onsets), np.inf, onsets)
+        out = np.full(len(self.tests), np.nan)
+        for i, m in enumerate(self.measured):
+            o = np.maximum.accumulate(onsets[:, i])  # more friction, later slip
+            if math.isnan(m) or not o[0] <= m <= o[-1]:
+                continue
+            j = min(max(int(np.searchsorted(o, m)), 1), len(o) - 1)
+            if not np.isfinite(o[j]) or o[j] == o[j - 1]:
+                out[i] = frictions[j - 1]
+            else:
+                out[i] = frictions[j - 1] + (m - o[j - 1]) / (o[j] - o[j - 1]) * (frictions[j] - frictions[j - 1])
+        return out
+
+
+def floor_from_slip(tests: list[SlipTest], values: dict[str, float]) -> dict[str, Any]:
+    """The floor friction from the slip tests of one robot's logs, the other parameters at ``values``: the
+    mean of the tests' estimates, its 95 % half-width (Student's t over the tests), each test's estimate and
+    measured onset (s, None where it did not slip), and the residual's rise (the simulated onsets against the
+    measured, in periods, squared, plus a period's quantisation) with the friction moved by a tenth of its
+    search range either way, as :attr:`FitResult.sensitivity` gives it for the other parameters."""
+    per_test = np.concatenate([t.estimates(values) for t in tests])
+    measured = np.concatenate([t.measured for t in tests])
+    out: dict[str, Any] = {"tests": int(per_test.size), "slipped": int(np.sum(~np.isnan(measured))),
+                           "onset_s": [None if math.isnan(m) else float(m * tests[0].period) for m in measured],
+                           "per_test": [None if math.isnan(v) else float(v) for v in per_test],
+                           "value": None, "interval": None, "sensitivity": 0.0}
+    good = per_test[~np.isnan(per_test)]
+    if good.size == 0:
+        return out
+    from scipy.stats import t as student
+
+    mu = float(good.mean())
+    half = (float(student.ppf(0.975, good.size - 1) * good.std(ddof=1) / math.sqrt(good.size)) if good.size > 1
+            else math.inf)
+    step = 0.1 * (tests[0].hi - tests[0].lo)
+    frictions = np.clip([mu, mu - step, mu + step], tests[0].lo, tests[0].hi)
+    slipped = ~np.isnan(measured)
+    onsets = np.concatenate([t.onsets(values, frictions) for t in tests], axis=1)[:, slipped]
+    onsets = np.where(np.isnan(onsets), 10.0 * max(t.sim.W for t in tests), onsets)  # no slip: far off
+    cost = np.sum((onsets - measured[slipped]) ** 2, axis=1) + slipped.sum() / 12.0
+    rise = [cost[k] / cost[0] - 1.0 for k in (1, 2) if frictions[k] != mu]
+    return {**out, "value": mu, "interval": half, "sensitivity": float(min(rise)) if rise else 0.0}
+
+
 @dataclass
 class FitResult:
     """What :func:`identify` found."""
@@ -450,6 +607,7 @@ class FitResult:
     confounded: list[tuple[str, str, float]]
     sensitivity: dict[str, float]  # the least rise of the residual's sum of squares with the parameter moved
     # by a tenth of its range either way (the others at the fit), over its value at the fit
+    floor: dict[str, Any] | None = None  # the floor friction from the slip tests (floor_from_slip), if any
 
 
 def _fit(space: dict[str, tuple[float, float, float]], fixed: dict[str, float], start: dict[str, float],
@@ -494,27 +652,39 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     """Fit the parameters of :func:`parameter_space` (those in ``fixed`` held at the value given) to one or
     more logs of one robot: each log's delay from its currents, then the filtered inverse dynamics of the
     rigid model from the start values, then (``refine``) the re-simulated windows (``max_windows`` per
-    log) on the rollers plant from there. Returns the fit, the rigid models and the re-simulators (none
-    without ``refine``)."""
+    log) on the rollers plant from there. Where the logs have slip tests (:func:`slip_tests`), the floor
+    friction comes from them (:func:`floor_from_slip`, with the rigid fit's values, then again with the
+    refined ones) and is held there in the refinement; the tests, and :data:`SLIP_SETTLE` after each, are
+    left out of the other fits (the rigid model does not slip, and the windows start from states without
+    the rollers' own). Without slip tests the floor friction is one of the refinement's parameters. Returns
+    the fit, the rigid models and the re-simulators (none without ``refine``)."""
     if not logs:
         raise ValueError("no logs to fit")
     delays = [estimate_delay(log) for log in logs]
-    rigid = [InverseDynamics(log, env_id, d, cutoff=cutoff) for log, (d, _) in zip(logs, delays, strict=True)]
+    spans = [[(a, b + int(round(SLIP_SETTLE / log.period))) for a, b in slip_tests(log)] for log in logs]
+    rigid = [InverseDynamics(log, env_id, d, cutoff=cutoff, exclude=sp)
+             for log, (d, _), sp in zip(logs, delays, spans, strict=True)]
     space = parameter_space(env_id, "rollers", logs[0].n_arm)
     fixed = dict(fixed or {})
     unknown = sorted(set(fixed) - set(space))
     if unknown:
         raise ValueError(f"unknown parameters {unknown}; valid: {', '.join(space)}")
+    slip = ([SlipTest(log, env_id, d, nthread=nthread) for log, (d, _), sp in zip(logs, delays, spans, strict=True)
+             if sp] if "floor_friction" not in fixed else [])
     first = _fit(rigid[0].space, {k: v for k, v in fixed.items() if k in rigid[0].space}, rigid[0].start_values(),
                  lambda vs: np.stack([np.concatenate([m.residual(v).ravel() for m in rigid]) for v in vs]),
                  max_iters, 1e-4)
     if not refine:
         space = rigid[0].space
-    out, sims = first, []
+    out, sims, floor = first, [], None
+    if slip:
+        floor = floor_from_slip(slip, {**{k: v[0] for k, v in space.items()}, **first["values"]})
+        if floor["value"] is not None:
+            fixed = {**fixed, "floor_friction": floor["value"]}
     if refine:
         names = [n for n in space if n not in fixed]
         sims = [Resimulator(log, env_id, d, window=window, max_windows=max_windows, columns=len(names),
-                            nthread=nthread) for log, (d, _) in zip(logs, delays, strict=True)]
+                            nthread=nthread, exclude=sp) for log, (d, _), sp in zip(logs, delays, spans, strict=True)]
         start = {**{k: v[0] for k, v in space.items()}, **first["values"]}
         # each signal over its error at the start: what the windows miss of it (the rollers' unmeasured
         # state, the encoders' steps) is far above the sensors' noise and differs between signals
@@ -542,10 +712,17 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     moved = np.array([e[n] != out["values"][n] for e, n in zip(ends, np.repeat(out["names"], 2), strict=True)])
     costs = np.where(moved, costs, np.inf)  # at a bound, only the move away from it counts
     sensitivity = {n: float(min(costs[2 * i], costs[2 * i + 1]) / cost - 1.0) for i, n in enumerate(out["names"])}
+    values, interval, names = dict(out["values"]), dict(out["interval"]), list(out["names"])
+    if floor is not None and floor["value"] is not None and refine:  # again, at the refined payload and strengths
+        floor = floor_from_slip(slip, values)
+    if floor is not None and floor["value"] is not None:
+        values["floor_friction"], interval["floor_friction"] = floor["value"], floor["interval"]
+        sensitivity["floor_friction"] = floor["sensitivity"]
+        names.append("floor_friction")
     nv = rigid[0].model.nv
-    fit = FitResult(values=out["values"], interval=out["interval"], correlation=out["correlation"],
-                    names=out["names"], delay=[d for d, _ in delays], delay_errors=[e for _, e in delays],
+    fit = FitResult(values=values, interval=interval, correlation=out["correlation"],
+                    names=names, delay=[d for d, _ in delays], delay_errors=[e for _, e in delays],
                     rms_start=np.sqrt((first["r0"].reshape(-1, nv) ** 2).mean(axis=0)),
                     rms_fit=np.sqrt((first["r1"].reshape(-1, nv) ** 2).mean(axis=0)), iterations=out["iterations"],
-                    confounded=out["confounded"], sensitivity=sensitivity)
+                    confounded=out["confounded"], sensitivity=sensitivity, floor=floor)
     return fit, rigid, sims

@@ -158,7 +158,7 @@ def test_record_writes_a_log_whose_excitation_turns_the_base(tmp_path):
     for share in (0.0, 0.25):
         out = tmp_path / f"log_{share}.npz"
         assert record.main(["--env", BASE, "--scenario", "nominal", "--seconds", "6", "--seed", "1", "--reference",
-                            "paper", "--excitation", str(share), "--out", str(out)]) == 0
+                            "paper", "--excitation", str(share), "--slip-every", "0", "--out", str(out)]) == 0
         data, meta = load_log(out)
         assert data["time"].shape == (601,) and meta["scenario_name"] == "nominal"
         assert meta["total_delay_periods"] == 1 + meta["scenario"]["action_delay"]
@@ -170,6 +170,7 @@ def test_record_writes_a_log_whose_excitation_turns_the_base(tmp_path):
     assert data["arm_current"].shape == (101, 5) and meta["scenario"]["payload_mass"] > 0
     assert meta["mocap_noise"] == 0.002 and meta["driver"]["wheel_ticks_per_rev"] == 400  # the scenario's sensing
     assert meta["gains"] == {} and meta["reference"] == "paths"
+    assert meta["excitation"]["slip_tests"]["every_s"] == 0.0  # slip tests on the vehicle only, by default
     with pytest.raises(SystemExit):
         record.parse_args(["--out", "x.npz", "--seconds", "0"])
     with pytest.raises(SystemExit):

@@ -13,7 +13,16 @@ import yaml
 
 from omni_gym.control import make_baseline
 from omni_gym.driver import SimulatedRobot, load_log
-from omni_gym.identify import InverseDynamics, LogSignals, estimate_delay, identify
+from omni_gym.identify import (
+    NULL_SPACE,
+    InverseDynamics,
+    LogSignals,
+    SlipTest,
+    estimate_delay,
+    floor_from_slip,
+    identify,
+    slip_tests,
+)
 
 BASE, WB = "omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0"
 
@@ -81,7 +90,7 @@ def test_the_rigid_model_explains_the_simulated_robot(tmp_path):
     in x, y, yaw and their ratio 1.000, 0.966, 0.945 (measured; the rollers deliver a little less than the
     ideal operator, most in yaw). The same with the nominal robot's values is far off."""
     log, meta, _ = _record(tmp_path, "rigid", "payload_mass: 10.0\npayload_offset: [0.1, 0.05, 0.0]\n"
-                           "wheel_friction: 0.1\n", seconds=20.0)
+                           "wheel_friction: 0.1\n", seconds=20.0, extra=("--slip-every", "0"))
     model = InverseDynamics(log, BASE, estimate_delay(log)[0])
     truth = {**model.start_values(), "payload_mass": 10.0, "payload_offset_x": 0.1, "payload_offset_y": 0.05,
              "wheel_friction": 0.1, "wheel_viscous_friction": 0.0, **{f"motor_strength_{w}": 1.0 for w in
@@ -215,3 +224,31 @@ def test_close_loop_tunes_around_identified_and_true_and_compares_on_the_true_pl
     assert close_loop.main(argv) == 0
     assert (d / "tuned_true" / "train_info.json").stat().st_mtime_ns == stamp
     assert "gain kept" in (tmp_path / "cl" / "summary.md").read_text()
+
+
+def test_slip_tests_measure_the_floor_friction(tmp_path):
+    """Physics against physics: torques along the wheels' null space (no wrench under J_b) raised until the
+    wheels slip. On a grippier floor they slip later (0.84 s against 1.18 s, measured); re-simulating the
+    tests on the rollers plant with the robot's true values gives back each floor within 3 % (0.6: +0.7 %,
+    0.9: +0.03 %, measured), and identify() takes the floor from them (the rigid model has none) within 5 %
+    (+0.5 % with the rigid fit's payload and strengths) and calls it identifiable."""
+    from baselines.identify import IDENTIFIABLE, truth_of
+
+    jb = gym.make(BASE).unwrapped.plant.mapping.J_b
+    np.testing.assert_allclose(jb @ NULL_SPACE, 0.0, atol=1e-12)
+    onsets = {}
+    for mu in (0.6, 0.9):
+        log, meta, _ = _record(tmp_path, f"floor{mu}", f"floor_friction: {mu}\npayload_mass: 5.0\n"
+                               "encoder_counts: 400\nobs_noise_std: 0.002\n", seconds=23.0)
+        tests = slip_tests(log)
+        assert len(tests) == 3 and 100 < tests[0][0] < 105, tests  # from 1 s on, one every 10 s
+        test = SlipTest(log, BASE, estimate_delay(log)[0])
+        floor = floor_from_slip([test], truth_of(meta, BASE, 0))
+        assert floor["slipped"] == 3 and abs(floor["value"] / mu - 1) < 0.03, floor
+        assert floor["sensitivity"] > 10 * IDENTIFIABLE
+        onsets[mu] = np.mean(floor["onset_s"])
+        if mu == 0.6:
+            fit, _, _ = identify([log], BASE, refine=False)
+            assert "floor_friction" in fit.names and fit.floor["tests"] == 3
+            assert abs(fit.values["floor_friction"] / mu - 1) < 0.05, fit.values
+    assert onsets[0.9] > 1.2 * onsets[0.6], onsets
