@@ -16,7 +16,8 @@ without it (``tests/test_driver.py``); a reference that turns would excite more.
 On the vehicle the session also runs slip tests (``--slip-every``, :data:`SLIP_TEST`): torques along the
 wheels' null space, which J_b maps to no wrench, raised until the floor gives. Tracking alone never
 makes the wheels slip, and the floor friction is what the onset of slip measures
-(:class:`omni_gym.identify.SlipTest`). Off by default on the whole body, where they are not validated.
+(:class:`omni_gym.identify.SlipTest`). Off by default on the whole body: there the arm's swings and the
+base's tracking already load the contacts, and one log's tests gave frictions from 0.31 to 1.24 for 0.78.
 
 Writes the log (:func:`omni_gym.driver.save_log`, format ``omni_gym.robot_log`` v1) with the drawn
 mismatch in its ``meta`` (the truth an identification is checked against) and prints a summary. The
