@@ -135,7 +135,7 @@ def effective_inertia(env_id: str, values: dict[str, float]) -> dict[str, float]
     s = float(np.mean([values[f"motor_strength_{w}"] for w in WHEELS]))
     out = {"mass_x": full[0, 0] / s, "mass_y": full[1, 1] / s, "yaw_inertia": full[2, 2] / s}
     if "floor_friction" in values:
-        out["floor_grip"] = float(values["floor_friction"]) * float(m.body_mass.sum()) * 9.81 / s
+        out["floor_grip"] = float(values["floor_friction"]) * float(m.body_mass.sum()) * -float(m.opt.gravity[2]) / s
     return out
 
 
@@ -493,7 +493,7 @@ def slip_onset(wheel_angle: np.ndarray) -> float:
     above = np.flatnonzero(slipped >= SLIP_ANGLE)
     if above.size == 0:
         return math.nan
-    k = int(above[0])
+    k = int(above[0])  # ≥ 1: row 0 has slipped by nothing
     return k - 1 + (SLIP_ANGLE - slipped[k - 1]) / (slipped[k] - slipped[k - 1])
 
 
