@@ -5,7 +5,8 @@
 1. A short rollout of each environment under the baseline, printed step by step, and one picture
    (``rollout.png``: a rendered frame of each env beside its path against the reference).
 2. For each environment, its shipped policy (the ``shipped:`` lines of ``omni_gym/pretrained/README.md``)
-   against the baseline with ``baselines.evaluate`` over the default scenarios:
+   against the baseline with ``baselines.evaluate`` over the default scenarios, on the paper's reference
+   (``--reference``):
    ``<out>/<env>/results.md`` (table, with the RMS error per phase), ``results.json``, plots.
 3. A short robustness sweep of each (``baselines.robustness``, ``--preset --points 2``: every factor at
    nominal and at its preset end, one episode each): ``<out>/<env>/robustness/``.
@@ -40,6 +41,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--robustness-episodes", type=int, default=1,
                    help="episodes per point of the short robustness sweep (0: skip it)")
+    p.add_argument("--reference", default="paper", metavar="NAME|MODULE:ATTR",
+                   help="the reference of the evaluations and sweeps, as in baselines.evaluate (default: the "
+                        "paper's, whatever the shipped policies trained on)")
     return p.parse_args(argv)
 
 
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
               f"on {' '.join(args.scenarios)}, {args.episodes} episodes each")
         rc = evaluate.main(["--env", env_id, "--policies", *policies, "--scenarios", *args.scenarios,
                             "--episodes", str(args.episodes), "--out", str(sub), "--workers", str(args.workers),
-                            "--skip", str(SKIP[env_id])])
+                            "--skip", str(SKIP[env_id]), "--reference", args.reference])
         if rc != 0:
             return rc
         summary += [f"## {env_id}\n", (sub / "results.md").read_text(), ""]
@@ -122,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\nrobustness of {env_id}: every factor at nominal and at its preset end")
             rc = robustness.main(["--env", env_id, "--policies", *policies, "--preset", "--points", "2",
                                   "--episodes", str(args.robustness_episodes), "--out", str(sub / "robustness"),
-                                  "--workers", str(args.workers), "--skip", str(SKIP[env_id]), "--no-plots"])
+                                  "--workers", str(args.workers), "--skip", str(SKIP[env_id]), "--no-plots",
+                                  "--reference", args.reference])
             if rc != 0:
                 return rc
             summary += [f"### {env_id}: robustness (nominal and preset end of each factor)\n",

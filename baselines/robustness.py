@@ -13,6 +13,9 @@ counts, 2 mm / 2 mrad noise) unless the factor is part of the sensing itself (``
 ``payload`` does (chassis top, off-centre, for the vehicle; the tool tip for the whole body), and
 ``payload_offset`` moves the heaviest load of that scenario along the body's x axis.
 
+``--reference`` sets the reference every policy follows, as in ``baselines.evaluate`` (without it, each
+learned policy follows its own config's and the baseline the first learned policy's).
+
 ``--preset`` runs every factor over :func:`preset_values`, from nominal to well past the training
 ranges; ``--mix N`` adds N points that draw every factor at once, each uniformly between its nominal
 value and its preset end (factor ``mix``; each record holds its draw). Seeds are
@@ -43,7 +46,7 @@ import numpy as np
 
 from baselines.common import EVAL_SEED_BASE, run_files, write_json
 from baselines.config import load_train_config
-from baselines.evaluate import load_learned, mean_ci, run_episode, versus_baseline
+from baselines.evaluate import check_env, load_learned, mean_ci, resolve_reference, run_episode, versus_baseline
 from omni_gym.config import ConfigError, load_scenario
 from omni_gym.envs.mismatch import Mismatch
 
@@ -174,6 +177,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="first evaluation seed offset")
     p.add_argument("--out", default="runs/robustness", help="output folder")
     p.add_argument("--env-kwargs", default="{}", help="JSON env kwargs when no learned policy sets them")
+    p.add_argument("--reference", default=None, metavar="NAME|MODULE:ATTR",
+                   help="the reference every policy follows, as in baselines.evaluate (default: each policy's own; "
+                        "give it when the policies were trained on different ones)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
     p.add_argument("--skip", type=float, default=None,
                    help="seconds left out of the RMS metrics (default: 2 for the vehicle, 10 for the whole body)")
@@ -249,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
                 gym.make(args.env, **env_kwargs, **sweep[0][2]).close()
             except (TypeError, ValueError) as err:
                 raise ValueError(f"--env-kwargs: {err}") from None
+        if args.reference is not None:
+            check_env(args.env, {**env_kwargs, "reference": resolve_reference(args.reference)}, "nominal")
     except (ConfigError, ValueError, json.JSONDecodeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -256,7 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [{"policy": name, "path": path, "scenario": f"{factor}={value:g}", "mismatch": mismatch,
              "factor": factor, "value": value, "seed": EVAL_SEED_BASE + args.seed + i, "env_id": args.env,
-             "env_kwargs": env_kwargs, "skip": skip, "expert": None, "trust": args.trust}
+             "env_kwargs": env_kwargs, "skip": skip, "expert": None, "trust": args.trust,
+             "reference": args.reference}
             for factor, value, mismatch in sweep for name, path in policies for i in range(args.episodes)]
     print(f"{len(jobs)} episodes ({len(policies)} policies × {len(sweep)} points × {args.episodes} seeds) "
           f"on {args.workers} worker(s)")
@@ -277,7 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     learned = [p for _, p in policies if p is not None]
     if learned:
         ranges = training_ranges(learned[0], args.env)
-    write_json(out / "results.json", {"env": args.env, "env_kwargs": env_kwargs, "skip": skip,
+    write_json(out / "results.json", {"env": args.env, "env_kwargs": env_kwargs, "reference": args.reference,
+                                      "skip": skip,
                                       "training_ranges": ranges, "episodes": records, "wall_time_s": round(wall, 1)})
     table = results_table(records, names)
     (out / "results.md").write_text(table)

@@ -20,7 +20,9 @@ task); the random families draw smooth paths and setpoints the robot can follow:
 - whole body: ``setpoints`` (end-effector poses held a few seconds each) and ``paths`` (minimum-jerk
   segments between such poses, orientation included). Every pose is the forward kinematics of a base
   pose and arm joints inside the joint limits (the nominal model), so it is reachable;
-- both: ``mixed``, each episode one of the env's families (:class:`Mixture`), for training on all of them.
+- both: ``mixed``, each episode one of the env's families (:class:`Mixture`), for training on all of them;
+  the vehicle's ``smooth`` is ``lissajous`` or ``waypoints`` (no setpoint jumps, whose errors of half a metre
+  would dominate a tracking return).
 
 The limits of the vehicle families (``max_speed`` 0.8 m/s, ``max_accel`` 1 m/s², ``max_yaw_rate`` 1 rad/s)
 are well inside what J_b⁺ and the motor envelope give: the paper's lemniscate peaks at 1.41 m/s, and the
@@ -284,7 +286,8 @@ class Mixture:
 # ------------------------------------------------------------------------------ by name, and rows
 _FAMILIES: dict[str, dict[str, Any]] = {
     "omni_gym/YoubotBaseTracking-v0": {"lissajous": Lissajous, "waypoints": Waypoints, "setpoints": PoseSetpoints,
-                                       "mixed": lambda: Mixture([Lissajous(), Waypoints(), PoseSetpoints()])},
+                                       "mixed": lambda: Mixture([Lissajous(), Waypoints(), PoseSetpoints()]),
+                                       "smooth": lambda: Mixture([Lissajous(), Waypoints()])},
     "omni_gym/YoubotWholeBodyTracking-v0": {"setpoints": WholeBodySetpoints, "paths": Paths,
                                             "mixed": lambda: Mixture([WholeBodySetpoints(), Paths()])},
 }

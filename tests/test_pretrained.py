@@ -28,13 +28,15 @@ def test_the_shipped_policy_loads_by_env_id_and_acts_as_the_scripts_load_it(env_
     env.close()
 
 
-def test_the_shipped_vehicle_policy_tracks_better_than_the_baseline():
-    """Physics, not formulas: 8 s of the lemniscate under delay and noise, the shipped residual against
-    the same wrapper with α = 0 (the paper's controller)."""
+@pytest.mark.parametrize("reference", ["paper", "lissajous"])
+def test_the_shipped_vehicle_policy_tracks_better_than_the_baseline(reference):
+    """Physics, not formulas: 8 s of the paper's lemniscate, and of a Lissajous curve drawn from a seed
+    training never used, under delay and noise: the shipped residual against the same wrapper with α = 0
+    (the paper's controller)."""
     shipped = omni_gym.pretrained.load("omni_gym/YoubotBaseTracking-v0")
     errors = {}
     for name, alpha in (("baseline", 0.0), ("shipped", None)):
-        env = shipped.make_env(scenario="delay_noise", episode_duration=8.0)
+        env = shipped.make_env(scenario="delay_noise", episode_duration=8.0, reference=reference)
         if alpha is not None:
             env.alpha = alpha
         obs, _ = env.reset(seed=1_000_100)

@@ -7,8 +7,10 @@ user reference fails at reset, by name. About 40 s.
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 import types
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -38,7 +40,8 @@ class Circle:
 
 
 def test_families_are_listed_and_unknown_ones_refused():
-    assert omni_gym.reference_families(BASE_ID) == ["paper", "lissajous", "waypoints", "setpoints", "mixed"]
+    assert omni_gym.reference_families(BASE_ID) == ["paper", "lissajous", "waypoints", "setpoints", "mixed",
+                                                     "smooth"]
     assert omni_gym.reference_families(WB_ID) == ["paper", "setpoints", "paths", "mixed"]
     with pytest.raises(ValueError, match=r"unknown reference 'circle' .*built-in: paper, lissajous"):
         gym.make(BASE_ID, reference="circle")
@@ -144,6 +147,31 @@ def test_a_user_reference_is_followed_and_each_row_draws_its_own():
     venv.close()
 
 
+def _documented_examples():
+    path = Path(__file__).resolve().parents[1] / "docs" / "examples" / "user_references.py"
+    spec = importlib.util.spec_from_file_location("user_references_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("name", ["VehicleCircle", "VehicleSlalom"])
+def test_the_documented_vehicle_references_are_derivatives_and_followed(name):
+    """docs/examples/user_references.py (the held-out user references of docs/references.md): the velocity and
+    acceleration are the pose's derivatives, and the paper's controller follows the reference on the rollers."""
+    reference = getattr(_documented_examples(), name)()
+    if hasattr(reference, "reset"):
+        reference.reset(np.random.default_rng(1))
+    t = np.linspace(0.0, 20.0, 4001)
+    r = reference.at(t)
+    np.testing.assert_allclose(r[0, :3], 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.gradient(r[:, :3], t, axis=0)[1:-1], r[1:-1, 3:6], atol=2e-3)
+    np.testing.assert_allclose(np.gradient(r[:, 3:6], t, axis=0)[1:-1], r[1:-1, 6:9], atol=2e-2)
+    env = gym.make(BASE_ID, wheel_model="rollers", reference=reference, episode_duration=10.0)
+    ep = run_episode(env, omni_gym.make_baseline(env), seed=0, record=("position_error",))
+    assert np.sqrt(np.mean(ep["position_error"][200:] ** 2)) < 2e-3
+
+
 class _Bad:
     def __init__(self, value):
         self.value = value
@@ -185,13 +213,15 @@ def test_evaluate_on_a_family_and_on_a_user_reference(tmp_path, monkeypatch):
     assert rc == 2
 
 
-def test_mixed_draws_every_family():
-    env = gym.make(BASE_ID, wheel_model="ideal", reference="mixed")
+@pytest.mark.parametrize(("name", "families"), [("mixed", {"Lissajous", "Waypoints", "PoseSetpoints"}),
+                                               ("smooth", {"Lissajous", "Waypoints"})])
+def test_mixtures_draw_each_of_their_families(name, families):
+    env = gym.make(BASE_ID, wheel_model="ideal", reference=name)
     drawn = set()
     for seed in range(30):
         env.reset(seed=seed)
         drawn.add(type(env.unwrapped.reference_rows.rows[0].current).__name__)
-    assert drawn == {"Lissajous", "Waypoints", "PoseSetpoints"}
+    assert drawn == families
 
 
 def test_vehicle_base_frame_errors():

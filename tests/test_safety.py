@@ -195,19 +195,21 @@ def test_mismatch_at_keeps_the_sensing_unless_it_is_the_factor():
 
 
 def test_the_authority_keeps_the_vehicle_residual_on_a_slippery_floor():
-    """Physics, not formulas: on a floor of friction 0.3 (the training floor went down to 0.5) the
-    residual as trained loses the path (45× the baseline's RMS error on this seed), and the shipped one,
-    whose authority closes as the wheels slip, is within the issue's 1.1× of the paper's controller
-    (0.91× measured) with the residual acting about half the time."""
+    """Physics, not formulas: on the paper's path on a floor of friction 0.3 (the training floor went down
+    to 0.5) the residual as trained loses the path (79× the baseline's RMS error on this seed), and the
+    shipped one, whose slip trip hands the episode to the paper's controller once the wheels spin, is
+    within the issue's 1.1× of it (1.00× measured: the trip comes in the start transient)."""
+    raw_path = PRETRAINED / "base_residual_ppo_smooth"
+    assert load_run(shipped_policies()[BASE]).config.env_kwargs == load_run(raw_path).config.env_kwargs
     job = {"scenario": "fr0.3", "mismatch": robustness.mismatch_at(BASE, "floor_friction", 0.3),
-           "seed": 1_000_300, "env_id": BASE, "skip": 2.0, "expert": None,
-           "env_kwargs": load_run(PRETRAINED / "base_residual_ppo_errors").config.env_kwargs}
+           "seed": 1_000_300, "env_id": BASE, "skip": 2.0, "expert": None, "reference": "paper",
+           "env_kwargs": load_run(raw_path).config.env_kwargs}
     base = run_episode({**job, "policy": "baseline", "path": None})["rms_position_error"]
-    raw = run_episode({**job, "policy": "raw", "path": PRETRAINED / "base_residual_ppo_errors"})
+    raw = run_episode({**job, "policy": "raw", "path": raw_path})
     safe = run_episode({**job, "policy": "safe", "path": shipped_policies()[BASE]})
     assert raw["rms_position_error"] > 3 * base
     assert safe["rms_position_error"] < 1.1 * base
-    assert safe["mean_authority"] < 1.0
+    assert safe["mean_authority"] < 0.5
 
 
 def test_the_shipped_whole_body_policy_holds_the_setpoint_under_sensor_noise():
@@ -254,9 +256,10 @@ def test_robustness_cli(tmp_path, capsys):
     out = tmp_path / "r"
     rc = robustness.main(["--env", BASE, "--policies", "baseline", f"safe:{shipped_policies()[BASE]}",
                           "--factor", "motor_strength", "--values", "1.0", "0.5", "--mix", "1", "--episodes", "1",
-                          "--workers", "1", "--out", str(out)])
+                          "--workers", "1", "--reference", "paper", "--out", str(out)])
     assert rc == 0
     data = json.loads((out / "results.json").read_text())
+    assert data["reference"] == "paper"
     recs = data["episodes"]
     assert len(recs) == 2 * 3
     assert {(r["factor"], r["value"]) for r in recs} == {("motor_strength", 1.0), ("motor_strength", 0.5),
@@ -270,6 +273,9 @@ def test_robustness_cli(tmp_path, capsys):
     assert "unknown factor 'ice'" in capsys.readouterr().err
     assert robustness.main(["--env", BASE, "--out", str(out)]) == 2
     assert "nothing to run" in capsys.readouterr().err
+    assert robustness.main(["--env", BASE, "--factor", "motor_strength", "--values", "1", "--reference",
+                            "nowhere:Nothing", "--out", str(out)]) == 2
+    assert "--reference nowhere:Nothing: cannot import it" in capsys.readouterr().err
 
 
 def test_versus_baseline_pairs_episodes_by_seed():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -23,6 +24,8 @@ def test_demo_evaluates_every_shipped_policy(tmp_path):
     summary = (out / "summary.md").read_text()
     for env_id in omni_gym.ENV_IDS:
         assert env_id in summary
+        # on the paper's reference, whatever the shipped policy trained on
+        assert json.loads((out / env_id.split("/")[1] / "results.json").read_text())["reference"] == "paper"
     rows = [line for line in summary.splitlines() if line.startswith("| nominal | residual | 1 |")]  # 1 episode
     assert len(rows) == len(omni_gym.ENV_IDS), summary
     phase_rows = [line for line in summary.splitlines() if line.startswith("| nominal | residual |")]

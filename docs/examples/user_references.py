@@ -1,10 +1,11 @@
-"""Two user references for omni_gym's tracking envs (``reference=`` or ``baselines.evaluate --reference``).
+"""Three user references for omni_gym's tracking envs (``reference=`` or ``baselines.evaluate --reference``).
 
     PYTHONPATH=docs/examples python -m baselines.evaluate --env omni_gym/YoubotBaseTracking-v0 \\
         --policies baseline --reference user_references:VehicleCircle
 
-Neither is like the built-in families: the vehicle drives a circle while turning its heading with the
-tangent, and the end effector draws a vertical circle in front of the robot with the tool level.
+None is like the built-in families: the vehicle drives a circle while turning its heading with the
+tangent, or slaloms forward without stopping, far past the families' 2 m, its heading swinging; the end
+effector draws a vertical circle in front of the robot with the tool level.
 """
 
 import numpy as np
@@ -22,6 +23,26 @@ class VehicleCircle:
         return np.stack([r * np.sin(a), r * (1 - np.cos(a)), a,                    # pose x, y, ψ
                          r * w * np.cos(a), r * w * np.sin(a), zero + w,           # velocity
                          -r * w**2 * np.sin(a), r * w**2 * np.cos(a), zero], axis=1)  # acceleration
+
+
+class VehicleSlalom:
+    """Forward at ``speed`` m/s while weaving ``width`` m to each side and swinging the heading ±``swing``
+    rad, ``period`` s a weave; each episode draws the weave's phase."""
+
+    def __init__(self, speed: float = 0.5, width: float = 0.4, swing: float = 0.5, period: float = 6.0) -> None:
+        self.v, self.a, self.b, self.w, self.phase = speed, width, swing, 2 * np.pi / period, 0.0
+
+    def reset(self, rng):
+        self.phase = rng.uniform(0, 2 * np.pi)
+
+    def at(self, t):
+        t = np.asarray(t)
+        s, c, w = np.sin(self.w * t + self.phase), np.cos(self.w * t + self.phase), self.w
+        s0, c0 = np.sin(self.phase), np.cos(self.phase)
+        zero = np.zeros_like(t)
+        return np.stack([self.v * t, self.a * (s - s0), self.b * (c - c0),                 # pose, from the origin
+                         self.v + zero, self.a * w * c, -self.b * w * s,                   # velocity
+                         zero, -self.a * w**2 * s, -self.b * w**2 * c], axis=1)            # acceleration
 
 
 class EndEffectorCircle:
