@@ -227,6 +227,35 @@ def shipped_policies(readme: Path = FOLDER / "README.md") -> dict[str, Path]:
     return shipped(readme)
 
 
+def policy_folder(path: str | Path, out: str | Path, authority: dict[str, Any] | None = None) -> Path:
+    """A policy folder at ``out`` from a trained policy's ``path`` (a run folder or a checkpoint,
+    :func:`run_files`): its safe files (``policy.npz``, ``normalizer.npz`` where there is one), its run's
+    ``resolved_scenario.yaml`` and ``config.yaml``, with ``wrapper_kwargs.authority`` set to ``authority``
+    (:class:`omni_gym.safety.ResidualAuthority`'s options; None keeps the run's). How a checkpoint is put
+    behind a residual authority (the ``_safe`` folders of ``omni_gym/pretrained``)."""
+    import shutil
+
+    import yaml
+
+    from omni_gym.config import load_yaml
+
+    f, out = run_files(path), Path(out)
+    if not f.policy.is_file():
+        raise ConfigError(f"{path}: no {f.policy.name} (the safe format; baselines.export_policy converts pickles)")
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copy(f.policy, out / "policy.npz")
+    if f.normalizer.is_file():
+        shutil.copy(f.normalizer, out / "normalizer.npz")
+    scenario = f.folder / "resolved_scenario.yaml"
+    if scenario.is_file():
+        shutil.copy(scenario, out / scenario.name)
+    cfg = load_yaml(f.folder / "config.yaml")
+    if authority is not None:
+        cfg["wrapper_kwargs"]["authority"] = dict(authority)
+    (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return out
+
+
 def finished_evaluation(folder: str | Path) -> dict[str, Any] | None:
     """The ``results.json`` of a ``baselines.evaluate --out folder`` run that completed, else None (not run,
     or interrupted: evaluate writes its episodes as they finish, with ``complete`` false until the last)."""
@@ -254,5 +283,5 @@ def _jsonable(x: Any) -> Any:
 
 
 __all__ = ["EVAL_SEED_BASE", "PRETRAINED", "TRAIN_SEED_LIMIT", "RunFiles", "TrainedRun", "UntrustedPolicy",
-           "acting_wrapper_kwargs", "load_run", "run_files",
+           "acting_wrapper_kwargs", "load_run", "policy_folder", "run_files",
            "make_env", "omni_gym", "shipped_policies", "write_json"]

@@ -8,7 +8,7 @@ import pytest
 
 import omni_gym
 import omni_gym.pretrained
-from baselines.common import load_run
+from baselines.common import PRETRAINED, load_run, policy_folder
 from omni_gym.config import ConfigError
 
 
@@ -49,6 +49,21 @@ def test_the_shipped_vehicle_policy_tracks_better_than_the_baseline(reference):
         errors[name] = float(np.sqrt(np.mean(np.square(err[200:]))))  # after the 2 s start transient
         env.close()
     assert errors["shipped"] < 0.8 * errors["baseline"], errors
+
+
+def test_the_safe_vehicle_folder_is_the_trained_one_behind_its_authority(tmp_path):
+    """``policy_folder`` rebuilds the shipped vehicle folder from the network as trained and the shipped
+    authority: the same weights, byte for byte, the same config, the same actions."""
+    shipped = PRETRAINED / "base_residual_ppo_smooth_safe"
+    authority = omni_gym.pretrained.load("base_residual_ppo_smooth_safe").wrapper_kwargs["authority"]
+    assert authority["slip_trip"] == 1.0
+    out = policy_folder(PRETRAINED / "base_residual_ppo_smooth", tmp_path / "safe", authority)
+    for name in ("policy.npz", "normalizer.npz", "resolved_scenario.yaml"):
+        assert (out / name).read_bytes() == (shipped / name).read_bytes(), name
+    assert load_run(out).config == load_run(shipped).config
+    assert load_run(PRETRAINED / "base_residual_ppo_smooth").config.wrapper_kwargs.get("authority") is None
+    with pytest.raises(ConfigError, match="no policy.npz"):
+        policy_folder(tmp_path / "nowhere", tmp_path / "x")
 
 
 def test_unknown_names_are_refused():

@@ -32,16 +32,14 @@ from __future__ import annotations
 
 import argparse
 import re
-import shutil
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from baselines import evaluate
-from baselines.common import EVAL_SEED_BASE, finished_evaluation, run_files, write_json
+from baselines.common import EVAL_SEED_BASE, finished_evaluation, policy_folder, write_json
 from baselines.sweep import interval
 from omni_gym.config import load_yaml
 
@@ -105,13 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         # 3. the picked policy behind the authority
         safe = d / "picked_safe"
         if not (safe / "config.yaml").is_file():
-            safe.mkdir(parents=True, exist_ok=True)
-            files = run_files(candidates[picked])  # a checkpoint's own files, or the run folder's
-            shutil.copy(files.policy, safe / "policy.npz")
-            shutil.copy(files.normalizer, safe / "normalizer.npz")
-            cfg = load_yaml(last / "config.yaml")
-            cfg["wrapper_kwargs"]["authority"] = authority
-            (safe / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+            policy_folder(candidates[picked], safe, authority)
         # 4. held out; the baseline's episodes are the sweep's own where it ran the same seeds
         swept = finished_evaluation(trial / "eval")["episodes"]
         swept_base = [e for e in swept if e["policy"] == "baseline"]
