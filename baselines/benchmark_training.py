@@ -9,6 +9,10 @@ gradient steps each did.
 
     python -m baselines.benchmark_training            # ~5 min on 2 cores
     python -m baselines.benchmark_training --quick    # smoke run
+    python -m baselines.benchmark_training --sac-steps 0 --wheel-model ideal   # PPO on the paper's plant
+
+``--wheel-model`` runs the configs on that plant instead of their own (rollers): a copy of each config with
+``env_kwargs.wheel_model`` changed.
 """
 
 from __future__ import annotations
@@ -20,7 +24,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+import yaml
+
 from baselines import train
+from omni_gym.config import load_yaml
+from omni_gym.robot.mjcf import WHEEL_MODELS
 
 RUNS = [  # (config, vec env kind, n_envs)
     ("configs/base_residual_ppo.yaml", "dummy", 1),
@@ -40,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sac-steps", type=int, default=4000, help="env steps per SAC run (0: no SAC rows)")
     p.add_argument("--quick", action="store_true", help="SAC rows only, 64 steps each (a smoke test; a PPO "
                                                          "rollout alone is n_steps·n_envs ≥ 1024 steps)")
+    p.add_argument("--wheel-model", choices=WHEEL_MODELS, default=None,
+                   help="run every config on this plant (default: each config's own, rollers)")
     args = p.parse_args(argv)
     if args.ppo_steps < 0 or args.sac_steps < 0:
         p.error(f"--ppo-steps and --sac-steps must be ≥ 0 (0 leaves the rows out); got {args.ppo_steps}, "
@@ -53,14 +63,19 @@ def main(argv: list[str] | None = None) -> int:
     for config, kind, n in runs:
         algo_steps = args.ppo_steps if "ppo" in config else args.sac_steps
         with tempfile.TemporaryDirectory() as tmp:
+            if args.wheel_model is not None:  # the config on another plant
+                cfg = load_yaml(config)
+                cfg["env_kwargs"] = {**cfg.get("env_kwargs", {}), "wheel_model": args.wheel_model}
+                config = str(Path(tmp) / Path(config).name)
+                Path(config).write_text(yaml.safe_dump(cfg), encoding="utf-8")
             argv_run = ["--config", config, "--vec-env", kind, "--n-envs", str(n), "--n-timesteps", str(algo_steps),
-                        "--out", tmp, "--no-progress"]
+                        "--out", str(Path(tmp) / "run"), "--no-progress"]
             with contextlib.redirect_stdout(sys.stderr):  # keep stdout for the table
                 rc = train.main(argv_run)
             if rc != 0:
                 print(f"error: {config} {kind} {n}: train exited {rc}", file=sys.stderr)
                 return rc
-            info = json.loads((Path(tmp) / "train_info.json").read_text())
+            info = json.loads((Path(tmp) / "run" / "train_info.json").read_text())
         steps, wall = info["env_steps"], info["wall_time_s"]
         grad = "" if "ppo" in config else f"{steps // (2 * n)}"
         print(f"| {Path(config).stem} | {kind} | {n} | {steps} | {wall:.1f} | {wall * 100_000 / steps:,.0f} "

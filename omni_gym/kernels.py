@@ -2,8 +2,17 @@
 
 Each kernel is the only implementation of what it computes; the env core (:mod:`omni_gym.envs.core`),
 the plant and the tasks call them. They loop over rows with scalar arithmetic, so that a step costs a
-few kernel calls instead of a hundred small NumPy operations (at N = 1 those dominated the step). Compiled
-on first use and cached on disk (numba's ``cache=True``): the first process pays the compile once.
+few kernel calls instead of a hundred small NumPy operations (at N = 1 those dominated the step).
+
+A step is four calls: :func:`action_path` (the controls), :func:`step_outcome` (after the physics),
+the task's observation (:func:`robot_states` then :func:`base_observe` or :func:`ee_states` and
+:func:`whole_body_observe`) and :func:`step_terms` (rewards and info). These write into the caller's
+preallocated (N, ·) buffers, row by row for the rows they are given, and return at most a flag: a
+kernel that returns a new array costs about a microsecond more per array (NumPy boxing), several times
+the arithmetic of a row. The batched helpers (:func:`planar_states`, :func:`quat_errors`, ...) that the
+plant, the tasks and the controllers call return arrays, and share their per-row code with the step's
+kernels. Compiled on first use and cached on disk (numba's ``cache=True``): the first process pays the
+compile once.
 """
 
 from __future__ import annotations
@@ -13,9 +22,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["action_path", "base_observation", "base_references", "body_twists", "ee_states", "motor_envelope",
-           "planar_states", "pose_errors", "quat_errors", "reward_terms", "step_outcome", "to_heading_frame",
-           "whole_body_observation", "whole_body_references", "within"]
+__all__ = ["action_path", "all_finite", "base_observe", "base_references", "body_twists", "ee_states", "motor_envelope",
+           "planar_states", "pose_errors", "quat_errors", "robot_states", "step_outcome", "step_terms",
+           "to_heading_frame", "whole_body_observe", "whole_body_references"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -26,6 +35,27 @@ def _remainder(x: float, y: float) -> float:
     return x - y * np.round(x / y)
 
 
+# ----------------------------------------------------------------------------- the base's state
+@njit(cache=True)
+def _planar_state(qpos: np.ndarray, qvel: np.ndarray, i: int, a: int, b: int, ideal: bool, out: np.ndarray,
+                  r: int) -> None:
+    """Row r of ``out`` = (x, y, ψ, ẋ, ẏ, ψ̇) of simulation i (see :func:`planar_states`)."""
+    if ideal:
+        yaw = qpos[i, a + 2]
+        if abs(yaw) > math.pi:
+            yaw = _remainder(yaw, _TWO_PI)
+        out[r, 0], out[r, 1], out[r, 2] = qpos[i, a], qpos[i, a + 1], yaw
+        out[r, 3], out[r, 4], out[r, 5] = qvel[i, b], qvel[i, b + 1], qvel[i, b + 2]
+    else:
+        qw, qx, qy, qz = qpos[i, a + 3], qpos[i, a + 4], qpos[i, a + 5], qpos[i, a + 6]
+        wx, wy, wz = qvel[i, b + 3], qvel[i, b + 4], qvel[i, b + 5]
+        out[r, 0], out[r, 1] = qpos[i, a], qpos[i, a + 1]
+        out[r, 2] = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        out[r, 3], out[r, 4] = qvel[i, b], qvel[i, b + 1]
+        # free joint: angular velocity in the body frame; world z component = third row of R
+        out[r, 5] = 2 * (qx * qz - qw * qy) * wx + 2 * (qy * qz + qw * qx) * wy + (1 - 2 * (qx * qx + qy * qy)) * wz
+
+
 @njit(cache=True)
 def planar_states(qpos: np.ndarray, qvel: np.ndarray, a: int, b: int, ideal: bool) -> np.ndarray:
     """(x, y, ψ, ẋ, ẏ, ψ̇) of the base (N, 6), world frame, ψ in [−π, π], from qpos (N, nq), qvel (N, nv):
@@ -33,37 +63,57 @@ def planar_states(qpos: np.ndarray, qvel: np.ndarray, a: int, b: int, ideal: boo
     n = qpos.shape[0]
     out = np.empty((n, 6))
     for i in range(n):
-        if ideal:
-            yaw = qpos[i, a + 2]
-            if abs(yaw) > math.pi:
-                yaw = _remainder(yaw, _TWO_PI)
-            out[i, 0], out[i, 1], out[i, 2] = qpos[i, a], qpos[i, a + 1], yaw
-            out[i, 3], out[i, 4], out[i, 5] = qvel[i, b], qvel[i, b + 1], qvel[i, b + 2]
-        else:
-            qw, qx, qy, qz = qpos[i, a + 3], qpos[i, a + 4], qpos[i, a + 5], qpos[i, a + 6]
-            wx, wy, wz = qvel[i, b + 3], qvel[i, b + 4], qvel[i, b + 5]
-            out[i, 0], out[i, 1] = qpos[i, a], qpos[i, a + 1]
-            out[i, 2] = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-            out[i, 3], out[i, 4] = qvel[i, b], qvel[i, b + 1]
-            # free joint: angular velocity in the body frame; world z component = third row of R
-            out[i, 5] = 2 * (qx * qz - qw * qy) * wx + 2 * (qy * qz + qw * qx) * wy + (1 - 2 * (qx * qx + qy * qy)) * wz
+        _planar_state(qpos, qvel, i, a, b, ideal, out, i)
     return out
+
+
+@njit(cache=True)
+def _body_twist(planar: np.ndarray, i: int, out: np.ndarray) -> None:
+    """Row i of ``out`` = (vx, vy, ωz) in the heading frame of row i of ``planar``."""
+    c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
+    vx, vy = planar[i, 3], planar[i, 4]
+    out[i, 0] = c * vx + s * vy
+    out[i, 1] = c * vy - s * vx
+    out[i, 2] = planar[i, 5]
 
 
 @njit(cache=True)
 def body_twists(planar: np.ndarray) -> np.ndarray:
     """(vx, vy, ωz) in the base's heading frame (N, 3) of planar states (N, 6)."""
-    n = planar.shape[0]
-    out = np.empty((n, 3))
-    for i in range(n):
-        c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
-        vx, vy = planar[i, 3], planar[i, 4]
-        out[i, 0] = c * vx + s * vy
-        out[i, 1] = c * vy - s * vx
-        out[i, 2] = planar[i, 5]
+    out = np.empty((planar.shape[0], 3))
+    for i in range(planar.shape[0]):
+        _body_twist(planar, i, out)
     return out
 
 
+@njit(cache=True)
+def _wheel_speeds(qvel: np.ndarray, twist: np.ndarray, i: int, ideal: bool, jb: np.ndarray, wheel_dof: np.ndarray,
+                  out: np.ndarray) -> None:
+    """Row i of ``out`` = the wheel speeds of row i: J_bᵀ ν of its body twist on the ideal plant (eq. 32),
+    the hinge rates with rollers."""
+    for k in range(4):
+        if ideal:
+            out[i, k] = twist[i, 0] * jb[0, k] + twist[i, 1] * jb[1, k] + twist[i, 2] * jb[2, k]
+        else:
+            out[i, k] = qvel[i, wheel_dof[k]]
+
+
+@njit(cache=True)
+def robot_states(rows: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, a: int, b: int, ideal: bool, jb: np.ndarray,
+                 wheel_dof: np.ndarray, arm_qpos: np.ndarray, arm_dof: np.ndarray, planar: np.ndarray,
+                 twist: np.ndarray, wheels: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray) -> None:
+    """The true state of rows ``rows`` into their rows of the buffers: planar state (N, 6), body twist
+    (N, 3), wheel speeds (N, 4), arm joint angles and rates (N, n_arm)."""
+    for i in rows:
+        _planar_state(qpos, qvel, i, a, b, ideal, planar, i)
+        _body_twist(planar, i, twist)
+        _wheel_speeds(qvel, twist, i, ideal, jb, wheel_dof, wheels)
+        for k in range(arm_qpos.shape[0]):
+            joints[i, k] = qpos[i, arm_qpos[k]]
+            joint_rates[i, k] = qvel[i, arm_dof[k]]
+
+
+# ----------------------------------------------------------------------------- the action path
 @njit(cache=True)
 def _envelope(speed: float, limit: float, inv_no_load: float) -> tuple[float, float]:
     """(low, high) torque of one motor at ``speed``: ±τ_max, and τ_max·(1 − |ω|/ω₀) in the driving direction."""
@@ -83,36 +133,35 @@ def motor_envelope(speeds: np.ndarray, limit: float, inv_no_load: float) -> tupl
 
 
 @njit(cache=True)
-def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np.ndarray, speeds: np.ndarray,
-                limit: float, inv_no_load: float, strength: np.ndarray, arm_strength: np.ndarray,
-                arm_limits: np.ndarray, ideal: bool, damping: np.ndarray, coulomb: np.ndarray, smoothing: float,
-                jb: np.ndarray, ctrl: np.ndarray, wheel_act: np.ndarray, wrench_act: np.ndarray,
-                arm_act: np.ndarray, rows: np.ndarray):
-    """Normalised actions (N, n) → the controls of rows ``rows`` (the module docstring of the env core):
+def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np.ndarray, jb: np.ndarray,
+                ideal: bool, qvel: np.ndarray, wheel_dof: np.ndarray, twist: np.ndarray, limit: float,
+                inv_no_load: float, strength: np.ndarray, arm_strength: np.ndarray, arm_limits: np.ndarray,
+                damping: np.ndarray, coulomb: np.ndarray, smoothing: float, ctrl: np.ndarray, wheel_act: np.ndarray,
+                wrench_act: np.ndarray, arm_act: np.ndarray, tau_out: np.ndarray, arm_out: np.ndarray,
+                clipped: np.ndarray, torque_scale: np.ndarray, a_out: np.ndarray) -> None:
+    """Normalised actions (N, n) → the controls of every row (the module docstring of the env core):
     clip to [−1, 1], scale, J_b⁺ (eq. 34) in wrench mode with the uniform scaling into the motor envelope,
     motor strength, the envelope per wheel; on the ideal plant the wrench J_b (τ − D ω − C tanh(ω/0.01)).
 
-    Returns (wheel torques (N, 4), arm torques (N, n_arm), clipped (N,), torque scale (N,), the clipped
-    action (N, n)); rows not in ``rows`` are left zero (and their controls untouched).
+    The wheel speeds are the hinge rates ``qvel`` with rollers, J_bᵀ of the body ``twist`` (N, 3) last
+    observed on the ideal plant. Writes the wheel torques (N, 4), arm torques (N, n_arm), whether the
+    action was clipped (N,), the torque scale (N,) and the clipped action (N, n) into the ``*_out`` buffers.
     """
     n, n_act = action.shape
     n_arm = arm_limits.shape[0]
     first_arm = 3 if wrench else 4
-    tau_out = np.zeros((n, 4))
-    arm_out = np.zeros((n, n_arm))
-    clipped = np.zeros(n, dtype=np.bool_)
-    torque_scale = np.ones(n)
-    a_out = np.zeros((n, n_act))
     tau = np.empty(4)
-    for i in rows:
+    speeds = np.empty((n, 4))
+    lo = np.empty(4)
+    hi = np.empty(4)
+    for i in range(n):
+        _wheel_speeds(qvel, twist, i, ideal, jb, wheel_dof, speeds)
         cut = False
         for k in range(n_act):
             v = action[i, k]
             c = min(max(v, -1.0), 1.0)
             cut |= c != v
             a_out[i, k] = c
-        lo = np.empty(4)
-        hi = np.empty(4)
         for k in range(4):
             lo[k], hi[k] = _envelope(speeds[i, k], limit, inv_no_load)
         s = 1.0
@@ -157,7 +206,100 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
             arm_out[i, j] = v
             lim = arm_limits[j]
             ctrl[i, arm_act[j]] = min(max(v * arm_strength[i, j], -lim), lim)
-    return tau_out, arm_out, clipped, torque_scale, a_out
+
+
+# ----------------------------------------------------------------------------- after the physics
+@njit(cache=True)
+def step_outcome(rows: np.ndarray, dt: float, steps: np.ndarray, elapsed: np.ndarray, bad_before: np.ndarray,
+                 bad_after: np.ndarray, t_before: np.ndarray, t: np.ndarray, tolerance: float, duration: float,
+                 max_steps: int, healthy: np.ndarray, truncated: np.ndarray) -> bool:
+    """After the physics stepped rows ``rows`` by ``dt``: their step counts and episode times advanced,
+    then per row (every row, into ``healthy`` and ``truncated`` (N,)) healthy (no bad-state warning
+    counted, ``bad_*`` (N, k) the counters, and the time advanced as asked; MuJoCo resets a diverged
+    simulation) and truncated (the episode's time, or ``max_steps`` > 0 steps, is up). Returns whether
+    every row is healthy."""
+    for i in rows:
+        steps[i] += 1
+        elapsed[i] += dt
+    every = True
+    for i in range(t.shape[0]):
+        same = True
+        for k in range(bad_after.shape[1]):
+            same &= bad_after[i, k] == bad_before[i, k]
+        healthy[i] = same and abs(t[i] - (t_before[i] + dt)) < tolerance
+        every &= healthy[i]
+        truncated[i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
+    return every
+
+
+@njit(cache=True)
+def step_terms(rows: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray, action: np.ndarray, time: np.ndarray,
+               w_pos: float, w_ori: float, w_effort: float, start: float, tau: np.ndarray, arm: np.ndarray,
+               jb: np.ndarray, planar: np.ndarray, twist: np.ndarray, obs: np.ndarray, bound: float,
+               half_width: float, r_pos: np.ndarray, r_ori: np.ndarray, r_eff: np.ndarray, r_div: np.ndarray,
+               diverged: np.ndarray, reward: np.ndarray, force: np.ndarray, base_pose: np.ndarray,
+               base_twist: np.ndarray, time_out: np.ndarray, in_bound: np.ndarray, truncated: np.ndarray) -> bool:
+    """The reward terms and the common info of rows ``rows`` just observed, into their rows of the
+    buffers: −w_pos·e_p and −w_ori·e_o (from ``start`` s on), −w_effort·mean(a²), their sum; the
+    generalized force applied (J_b τ and the arm torques); the true base pose and twist; the time.
+    Then the checks: ``in_bound`` (every observation entry within ±``bound``; NaN is not), and
+    ``truncated`` set where the base left the square of ±``half_width`` (the edge of the world).
+    Returns whether every row of ``rows`` is in bound."""
+    n_act = action.shape[1]
+    n_arm = arm.shape[1]
+    k_eff = -w_effort / n_act
+    every = True
+    for i in rows:
+        gate = 1.0 if (start <= 0.0 or time[i] >= start) else 0.0
+        r_pos[i] = (-w_pos * gate) * pos_err[i]
+        r_ori[i] = (-w_ori * gate) * ori_err[i]
+        s = 0.0
+        for k in range(n_act):
+            s += action[i, k] * action[i, k]
+        r_eff[i] = s * k_eff
+        r_div[i] = 0.0
+        diverged[i] = False
+        reward[i] = (r_pos[i] + r_ori[i]) + r_eff[i]
+        for j in range(3):
+            force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
+        for j in range(n_arm):
+            force[i, 3 + j] = arm[i, j]
+        for k in range(3):
+            base_pose[i, k] = planar[i, k]
+            base_twist[i, k] = twist[i, k]
+        time_out[i] = time[i]
+        ok = True
+        for k in range(obs.shape[1]):
+            if not abs(obs[i, k]) <= bound:
+                ok = False
+                break
+        in_bound[i] = ok
+        every &= ok
+        if max(abs(planar[i, 0]), abs(planar[i, 1])) > half_width:
+            truncated[i] = True
+    return every
+
+
+# ----------------------------------------------------------------------------- the vehicle's task (§6)
+@njit(cache=True)
+def _base_reference(t: float, stage: int, x: float, y: float, tracking_end: float, tolerance: float,
+                    out: np.ndarray, r: int) -> int:
+    """Row r of ``out`` = the §6 reference (pose, velocity, acceleration) at time t in ``stage``, after the
+    switches (1 → 2 at ``tracking_end``; 2 → 3 within ``tolerance`` of the origin); returns the stage."""
+    if stage == 1 and t >= tracking_end:
+        stage = 2
+    if stage == 2 and math.hypot(x, y) < tolerance:
+        stage = 3
+    for k in range(9):
+        out[r, k] = 0.0
+    if stage == 1:
+        s2, s = math.sin(t / 2), math.sin(t)
+        out[r, 0], out[r, 1], out[r, 3], out[r, 4] = 2 * s2, s, math.cos(t / 2), math.cos(t)
+        out[r, 6], out[r, 7] = -s2 / 2, -s
+    elif stage == 3:
+        c, s = math.cos(t), math.sin(t)
+        out[r, 0], out[r, 1], out[r, 3], out[r, 4], out[r, 6], out[r, 7] = c, s, -s, c, -c, -s
+    return stage
 
 
 @njit(cache=True)
@@ -169,18 +311,7 @@ def base_references(t: np.ndarray, stage: np.ndarray, position: np.ndarray, trac
     n = t.shape[0]
     out = np.zeros((n, 9))
     for i in range(n):
-        if stage[i] == 1 and t[i] >= tracking_end:
-            stage[i] = 2
-        if stage[i] == 2 and math.hypot(position[i, 0], position[i, 1]) < tolerance:
-            stage[i] = 3
-        ti = t[i]
-        if stage[i] == 1:
-            s2, s = math.sin(ti / 2), math.sin(ti)
-            out[i, 0], out[i, 1], out[i, 3], out[i, 4] = 2 * s2, s, math.cos(ti / 2), math.cos(ti)
-            out[i, 6], out[i, 7] = -s2 / 2, -s
-        elif stage[i] == 3:
-            c, s = math.cos(ti), math.sin(ti)
-            out[i, 0], out[i, 1], out[i, 3], out[i, 4], out[i, 6], out[i, 7] = c, s, -s, c, -c, -s
+        stage[i] = _base_reference(t[i], stage[i], position[i, 0], position[i, 1], tracking_end, tolerance, out, i)
     return out
 
 
@@ -197,22 +328,84 @@ def pose_errors(planar: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _heading(o: np.ndarray, i: int, src: int, dst: int, count: int, c: float, s: float) -> None:
+    """``count`` 3-vectors of row i of ``o`` from column ``src`` on, turned by R_z(ψ)ᵀ (c, s = cos ψ, sin ψ)
+    into the columns from ``dst`` on."""
+    for j in range(count):
+        x, y = o[i, src + 3 * j], o[i, src + 3 * j + 1]
+        o[i, dst + 3 * j] = c * x + s * y
+        o[i, dst + 3 * j + 1] = c * y - s * x
+        o[i, dst + 3 * j + 2] = o[i, src + 3 * j + 2]
+
+
+@njit(cache=True)
+def base_observe(rows: np.ndarray, planar: np.ndarray, wheels: np.ndarray, time: np.ndarray, stage: np.ndarray,
+                 paper: bool, tracking_end: float, tolerance: float, ref: np.ndarray, base_frame: bool,
+                 sensing: bool, true_planar: np.ndarray, obs: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray,
+                 info_ref: np.ndarray, info_stage: np.ndarray) -> None:
+    """The vehicle's observation (:class:`~omni_gym.envs.base_tracking_v0.YoubotBaseTrackingEnv`) of rows
+    ``rows`` into their rows of ``obs``: planar state (6), body twist (3), wheel speeds (4), reference (9),
+    pose error (3, yaw wrapped), velocity error (3), and with ``base_frame`` the two errors in the
+    heading frame (6), from the measured ``planar`` state and ``wheels``.
+
+    ``paper``: the §6 reference at ``time`` into ``ref`` (N, 9), its switch seeing the measured
+    position and updating ``stage``; otherwise ``ref`` holds the rows' own references already. The
+    errors the reward sees (‖e_xy‖, |e_ψ| into ``pos_err``, ``ori_err``) are those of the true state.
+    """
+    for i in rows:
+        if paper:
+            stage[i] = _base_reference(time[i], stage[i], planar[i, 0], planar[i, 1], tracking_end, tolerance, ref, i)
+        c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
+        for k in range(6):
+            obs[i, k] = planar[i, k]
+        vx, vy = planar[i, 3], planar[i, 4]
+        obs[i, 6], obs[i, 7], obs[i, 8] = c * vx + s * vy, c * vy - s * vx, planar[i, 5]
+        for k in range(4):
+            obs[i, 9 + k] = wheels[i, k]
+        for k in range(9):
+            obs[i, 13 + k] = ref[i, k]
+        obs[i, 22] = planar[i, 0] - ref[i, 0]
+        obs[i, 23] = planar[i, 1] - ref[i, 1]
+        obs[i, 24] = _remainder(planar[i, 2] - ref[i, 2], _TWO_PI)
+        for k in range(3):
+            obs[i, 25 + k] = planar[i, 3 + k] - ref[i, 3 + k]
+        if base_frame:  # R_z(ψ)ᵀ of the world-frame errors (ψ error and rate kept)
+            _heading(obs, i, 22, 28, 2, c, s)
+        if sensing:
+            ex, ey = true_planar[i, 0] - ref[i, 0], true_planar[i, 1] - ref[i, 1]
+            eyaw = _remainder(true_planar[i, 2] - ref[i, 2], _TWO_PI)
+        else:
+            ex, ey, eyaw = obs[i, 22], obs[i, 23], obs[i, 24]
+        pos_err[i] = math.hypot(ex, ey)
+        ori_err[i] = abs(eyaw)
+        for k in range(3):
+            info_ref[i, k] = ref[i, k]
+        info_stage[i] = stage[i]
+
+
+# ----------------------------------------------------------------------------- the whole body's task (§5)
+@njit(cache=True)
+def _quat_error(q: np.ndarray, i: int, q_d: np.ndarray, j: int, out: np.ndarray, r: int) -> None:
+    """Row r of ``out`` = log(q[i] ⊗ q_d[j]⁻¹), the shorter way round (see :func:`quat_errors`)."""
+    w1, x1, y1, z1 = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    w2, x2, y2, z2 = q_d[j, 0], q_d[j, 1], q_d[j, 2], q_d[j, 3]
+    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
+    x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
+    y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
+    z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    out[r, 0], out[r, 1], out[r, 2] = k * x, k * y, k * z
+
+
+@njit(cache=True)
 def quat_errors(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     """log(q ⊗ q_d⁻¹) (N, 3) of unit quaternions (N, 4) (w, x, y, z), the shorter way round."""
-    n = q.shape[0]
-    out = np.empty((n, 3))
-    for i in range(n):
-        w1, x1, y1, z1 = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        w2, x2, y2, z2 = q_d[i, 0], q_d[i, 1], q_d[i, 2], q_d[i, 3]
-        w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-        x = -w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2
-        y = -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2
-        z = -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2
-        if w < 0.0:
-            w, x, y, z = -w, -x, -y, -z
-        s = math.sqrt(x * x + y * y + z * z)
-        k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
-        out[i, 0], out[i, 1], out[i, 2] = k * x, k * y, k * z
+    out = np.empty((q.shape[0], 3))
+    for i in range(q.shape[0]):
+        _quat_error(q, i, q_d, i, out, i)
     return out
 
 
@@ -231,49 +424,46 @@ def to_heading_frame(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray,
-              subtree_com: np.ndarray, site: int, body: int, root: int):
+              subtree_com: np.ndarray, site: int, body: int, root: int, pos: np.ndarray, quat: np.ndarray,
+              vel: np.ndarray) -> None:
     """End-effector position (N, 3), quaternion (w ≥ 0) and velocity (N, 6: linear, angular; world frame)
-    of simulations ``rows`` from MuJoCo's site pose and com-based body velocity (v_p = v_O + ω × (p − O))."""
-    n = rows.shape[0]
-    pos, quat, vel = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 6))
-    for r in range(n):
-        i = rows[r]
+    of simulations ``rows`` from MuJoCo's site pose and com-based body velocity (v_p = v_O + ω × (p − O)),
+    into their rows of ``pos``, ``quat``, ``vel``."""
+    for i in rows:
         sign = -1.0 if site_xquat[i, site, 0] < 0 else 1.0
         for k in range(4):
-            quat[r, k] = sign * site_xquat[i, site, k]
+            quat[i, k] = sign * site_xquat[i, site, k]
         wx, wy, wz = cvel[i, body, 0], cvel[i, body, 1], cvel[i, body, 2]
         px, py, pz = site_xpos[i, site, 0], site_xpos[i, site, 1], site_xpos[i, site, 2]
         rx, ry, rz = px - subtree_com[i, root, 0], py - subtree_com[i, root, 1], pz - subtree_com[i, root, 2]
-        pos[r, 0], pos[r, 1], pos[r, 2] = px, py, pz
-        vel[r, 0] = cvel[i, body, 3] + (wy * rz - wz * ry)
-        vel[r, 1] = cvel[i, body, 4] + (wz * rx - wx * rz)
-        vel[r, 2] = cvel[i, body, 5] + (wx * ry - wy * rx)
-        vel[r, 3], vel[r, 4], vel[r, 5] = wx, wy, wz
-    return pos, quat, vel
+        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+        vel[i, 0] = cvel[i, body, 3] + (wy * rz - wz * ry)
+        vel[i, 1] = cvel[i, body, 4] + (wz * rx - wx * rz)
+        vel[i, 2] = cvel[i, body, 5] + (wx * ry - wy * rx)
+        vel[i, 3], vel[i, 4], vel[i, 5] = wx, wy, wz
 
 
 @njit(cache=True)
-def base_observation(planar: np.ndarray, twist: np.ndarray, wheel_rates: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """The vehicle's observation (N, 28) (:class:`~omni_gym.envs.base_tracking_v0.YoubotBaseTrackingEnv`):
-    planar state (6), body twist (3), wheel speeds (4), reference (9), pose error (3, yaw wrapped) and
-    velocity error (3)."""
-    n = planar.shape[0]
-    o = np.empty((n, 28))
-    for i in range(n):
-        for k in range(6):
-            o[i, k] = planar[i, k]
+def _whole_body_reference(t: float, regulation_end: float, setpoint: np.ndarray, setpoint_quat: np.ndarray,
+                          height: float, tracking_quat: np.ndarray, pos: np.ndarray, quat: np.ndarray,
+                          vel: np.ndarray, acc: np.ndarray, r: int) -> int:
+    """Row r of the buffers = the §5 reference at time t (see :func:`whole_body_references`); returns its stage."""
+    for k in range(6):
+        vel[r, k] = 0.0
+        acc[r, k] = 0.0
+    if t <= regulation_end:
         for k in range(3):
-            o[i, 6 + k] = twist[i, k]
+            pos[r, k] = setpoint[k]
         for k in range(4):
-            o[i, 9 + k] = wheel_rates[i, k]
-        for k in range(9):
-            o[i, 13 + k] = ref[i, k]
-        o[i, 22] = planar[i, 0] - ref[i, 0]
-        o[i, 23] = planar[i, 1] - ref[i, 1]
-        o[i, 24] = _remainder(planar[i, 2] - ref[i, 2], _TWO_PI)
-        for k in range(3):
-            o[i, 25 + k] = planar[i, 3 + k] - ref[i, 3 + k]
-    return o
+            quat[r, k] = setpoint_quat[k]
+        return 1
+    s2, s = math.sin(t / 2), math.sin(t)
+    pos[r, 0], pos[r, 1], pos[r, 2] = 4 + 2 * s2, 4 + s, height
+    for k in range(4):
+        quat[r, k] = tracking_quat[k]
+    vel[r, 0], vel[r, 1] = math.cos(t / 2), math.cos(t)
+    acc[r, 0], acc[r, 1] = -s2 / 2, -s
+    return 2
 
 
 @njit(cache=True)
@@ -287,58 +477,59 @@ def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.nda
     vel, acc = np.zeros((n, 6)), np.zeros((n, 6))
     stage = np.ones(n, dtype=np.int64)
     for i in range(n):
-        ti = t[i]
-        if ti <= regulation_end:
-            for k in range(3):
-                pos[i, k] = setpoint[k]
-            for k in range(4):
-                quat[i, k] = setpoint_quat[k]
-        else:
-            s2, s = math.sin(ti / 2), math.sin(ti)
-            pos[i, 0], pos[i, 1], pos[i, 2] = 4 + 2 * s2, 4 + s, height
-            for k in range(4):
-                quat[i, k] = tracking_quat[k]
-            vel[i, 0], vel[i, 1] = math.cos(ti / 2), math.cos(ti)
-            acc[i, 0], acc[i, 1] = -s2 / 2, -s
-            stage[i] = 2
+        stage[i] = _whole_body_reference(t[i], regulation_end, setpoint, setpoint_quat, height, tracking_quat, pos,
+                                         quat, vel, acc, i)
     return pos, quat, vel, acc, stage
 
 
 @njit(cache=True)
-def _heading(o: np.ndarray, i: int, src: int, dst: int, count: int, c: float, s: float) -> None:
-    for j in range(count):
-        x, y = o[i, src + 3 * j], o[i, src + 3 * j + 1]
-        o[i, dst + 3 * j] = c * x + s * y
-        o[i, dst + 3 * j + 1] = c * y - s * x
-        o[i, dst + 3 * j + 2] = o[i, src + 3 * j + 2]
+def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
+                       wheels: np.ndarray, ee_pos: np.ndarray, ee_quat: np.ndarray, ee_vel: np.ndarray,
+                       time: np.ndarray, paper: bool, task: np.ndarray, setpoint_quat: np.ndarray,
+                       tracking_quat: np.ndarray, ref_pos: np.ndarray, ref_quat: np.ndarray, ref_vel: np.ndarray,
+                       ref_acc: np.ndarray, stage: np.ndarray, preview: float, preview_at: int,
+                       ahead_pos: np.ndarray, ahead_quat: np.ndarray, base_frame: bool, sensing: bool,
+                       true_pos: np.ndarray, true_quat: np.ndarray, obs: np.ndarray, pos_err: np.ndarray,
+                       ori_err: np.ndarray, info_ee_pos: np.ndarray, info_ee_quat: np.ndarray,
+                       info_ref: np.ndarray, info_stage: np.ndarray) -> None:
+    """The whole body's observation (:class:`~omni_gym.envs.whole_body_tracking_v0.
+    YoubotWholeBodyTrackingEnv`) of rows ``rows`` into their rows of ``obs``, from the measured base, arm
+    and end-effector state; with ``base_frame`` the errors turned into the heading frame too, and with
+    ``preview_at`` ≥ 0 the pose errors against the reference ``preview`` s ahead.
 
-
-@njit(cache=True)
-def whole_body_observation(n_obs: int, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
-                           twist: np.ndarray, wheel_rates: np.ndarray, ee_pos: np.ndarray, ee_quat: np.ndarray,
-                           ee_vel: np.ndarray, ref_pos: np.ndarray, ref_quat: np.ndarray, ref_vel: np.ndarray,
-                           ref_acc: np.ndarray, e_ori: np.ndarray, base_frame: bool, preview_at: int,
-                           ahead_pos: np.ndarray, ahead_ori: np.ndarray) -> np.ndarray:
-    """The whole body's observation (N, n_obs) (:class:`~omni_gym.envs.whole_body_tracking_v0.
-    YoubotWholeBodyTrackingEnv`): with ``base_frame`` the errors turned into the heading frame too, and
-    with ``preview_at`` ≥ 0 the pose errors against the previewed reference there (``ahead_pos`` the
-    previewed position, ``ahead_ori`` the orientation error against it)."""
-    n = planar.shape[0]
-    o = np.empty((n, n_obs))
-    for i in range(n):
+    ``paper``: the §5 reference (``task`` = regulation end, setpoint x, y, z, tracking height; the two
+    quaternions) at ``time`` (and ``time + preview``) into ``ref_*``, ``stage`` (and ``ahead_*``);
+    otherwise those hold the rows' own references already. The errors the reward sees (‖e_p‖, ‖e_o‖
+    into ``pos_err``, ``ori_err``) and the info's end-effector pose are those of the true state
+    (``true_pos``, ``true_quat``; the measured ones without ``sensing``).
+    """
+    e = np.empty((1, 3))
+    unused = np.empty((obs.shape[0], 6))  # the previewed velocity and acceleration
+    for i in rows:
+        if paper:
+            stage[i] = _whole_body_reference(time[i], task[0], task[1:4], setpoint_quat, task[4], tracking_quat,
+                                             ref_pos, ref_quat, ref_vel, ref_acc, i)
+            if preview_at >= 0:
+                _whole_body_reference(time[i] + preview, task[0], task[1:4], setpoint_quat, task[4], tracking_quat,
+                                      ahead_pos, ahead_quat, unused, unused, i)
+        c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
+        vx, vy = planar[i, 3], planar[i, 4]
+        o = obs
         for k in range(3):
             o[i, k] = planar[i, k]
             o[i, 8 + k] = planar[i, 3 + k]
-            o[i, 16 + k] = twist[i, k]
             o[i, 23 + k] = ee_pos[i, k]
             o[i, 36 + k] = ref_pos[i, k]
             o[i, 55 + k] = ee_pos[i, k] - ref_pos[i, k]
-            o[i, 58 + k] = e_ori[i, k]
+        o[i, 16], o[i, 17], o[i, 18] = c * vx + s * vy, c * vy - s * vx, planar[i, 5]
+        _quat_error(ee_quat, i, ref_quat, i, e, 0)
+        for k in range(3):
+            o[i, 58 + k] = e[0, k]
         for k in range(5):
             o[i, 3 + k] = joints[i, k]
             o[i, 11 + k] = joint_rates[i, k]
         for k in range(4):
-            o[i, 19 + k] = wheel_rates[i, k]
+            o[i, 19 + k] = wheels[i, k]
             o[i, 26 + k] = ee_quat[i, k]
             o[i, 39 + k] = ref_quat[i, k]
         for k in range(6):
@@ -346,69 +537,37 @@ def whole_body_observation(n_obs: int, planar: np.ndarray, joints: np.ndarray, j
             o[i, 43 + k] = ref_vel[i, k]
             o[i, 49 + k] = ref_acc[i, k]
             o[i, 61 + k] = ee_vel[i, k] - ref_vel[i, k]
-        c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
         if base_frame:
             _heading(o, i, 55, 67, 4, c, s)
         if preview_at >= 0:
             k = preview_at
+            _quat_error(ee_quat, i, ahead_quat, i, e, 0)
             for j in range(3):
                 o[i, k + j] = ee_pos[i, j] - ahead_pos[i, j]
-                o[i, k + 3 + j] = ahead_ori[i, j]
+                o[i, k + 3 + j] = e[0, j]
             if base_frame:
                 _heading(o, i, k, k + 6, 2, c, s)
-    return o
+        # the reward's errors, of the true end effector
+        if sensing:
+            x, y, z = true_pos[i, 0] - ref_pos[i, 0], true_pos[i, 1] - ref_pos[i, 1], true_pos[i, 2] - ref_pos[i, 2]
+            _quat_error(true_quat, i, ref_quat, i, e, 0)
+        else:
+            x, y, z = o[i, 55], o[i, 56], o[i, 57]
+            e[0, 0], e[0, 1], e[0, 2] = o[i, 58], o[i, 59], o[i, 60]
+        pos_err[i] = math.sqrt(x * x + y * y + z * z)
+        ori_err[i] = math.sqrt(e[0, 0] * e[0, 0] + e[0, 1] * e[0, 1] + e[0, 2] * e[0, 2])
+        for k in range(3):
+            info_ee_pos[i, k] = true_pos[i, k]
+            info_ref[i, k] = ref_pos[i, k]
+        for k in range(4):
+            info_ee_quat[i, k] = true_quat[i, k]
+        info_stage[i] = stage[i]
 
 
 @njit(cache=True)
-def reward_terms(pos_err: np.ndarray, ori_err: np.ndarray, action: np.ndarray, time: np.ndarray, w_pos: float,
-                 w_ori: float, w_effort: float, start: float, tau: np.ndarray, arm: np.ndarray, jb: np.ndarray):
-    """The reward terms of N rows: −w_pos·e_p and −w_ori·e_o (from ``start`` s on), −w_effort·mean(a²);
-    their sum; and the generalized force applied (N, 3 + n_arm): J_b τ and the arm torques."""
-    n, n_act = action.shape
-    n_arm = arm.shape[1]
-    r_pos, r_ori, r_eff, reward = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    force = np.empty((n, 3 + n_arm))
-    k_eff = -w_effort / n_act
-    for i in range(n):
-        gate = 1.0 if (start <= 0.0 or time[i] >= start) else 0.0
-        r_pos[i] = (-w_pos * gate) * pos_err[i]
-        r_ori[i] = (-w_ori * gate) * ori_err[i]
-        s = 0.0
-        for k in range(n_act):
-            s += action[i, k] * action[i, k]
-        r_eff[i] = s * k_eff
-        reward[i] = (r_pos[i] + r_ori[i]) + r_eff[i]
-        for j in range(3):
-            force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
-        for j in range(n_arm):
-            force[i, 3 + j] = arm[i, j]
-    return r_pos, r_ori, r_eff, reward, force
-
-
-@njit(cache=True)
-def step_outcome(bad_before: np.ndarray, bad_after: np.ndarray, t_end: np.ndarray, t: np.ndarray, tolerance: float,
-                 elapsed: np.ndarray, duration: float, steps: np.ndarray, max_steps: int):
-    """Per row, after the physics step: healthy (no bad-state warning counted and the time advanced as
-    asked; MuJoCo resets a diverged simulation) and truncated (the episode's time, or ``max_steps`` > 0
-    steps, is up)."""
-    n = t.shape[0]
-    healthy, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        healthy[i] = bad_after[i] == bad_before[i] and abs(t[i] - t_end[i]) < tolerance
-        truncated[i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
-    return healthy, truncated
-
-
-@njit(cache=True)
-def within(obs: np.ndarray, bound: float) -> np.ndarray:
-    """Rows (N,) whose entries all lie in [−bound, bound] (NaN does not)."""
-    n = obs.shape[0]
-    out = np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        ok = True
-        for k in range(obs.shape[1]):
-            if not abs(obs[i, k]) <= bound:
-                ok = False
-                break
-        out[i] = ok
-    return out
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of ``a`` is finite (an action's check, cheaper than ``np.isfinite(a).all()``)."""
+    for x in a.flat:
+        if not math.isfinite(x):
+            return False
+    return True

@@ -4,8 +4,8 @@ Everything above this module (the env core, the tasks, the envs, the controllers
 the simulations only through the arrays and methods of a physics object:
 
 - ``qpos``, ``qvel``, ``ctrl``: live (N, nq), (N, nv), (N, nu) arrays (writes go to the simulation);
-- ``time`` (N,) and ``bad_warnings()`` (N,), the count of MuJoCo's bad-state warnings (a step that
-  raised one diverged);
+- ``time`` (N,) and ``warnings`` (N, 3), live counts of MuJoCo's bad-state warnings (bad qpos, qvel,
+  qacc: a step that raised one diverged);
 - ``output(name)``: a live (N, ...) view of a derived field (``site_xpos``, ``site_xquat``, ``cvel``,
   ``subtree_com``), current after ``step(..., kinematics=True)`` or ``forward``;
 - ``expand(name)``: a writable (N, ...) per-simulation model field (payload, friction) and
@@ -44,7 +44,7 @@ class BatchPhysics:
         self.batch = b = mujoco.batch.Batch(model, self.n, nthread=int(nthread), persistent=True)
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._time = b.bind("time")
-        self._bad = b.warning[:, _BAD_SLICE, 1]  # a view: it sees every step's counts
+        self.warnings = b.warning[:, _BAD_SLICE, 1]  # a view: it sees every step's counts
 
     @property
     def nthread(self) -> int:
@@ -53,9 +53,6 @@ class BatchPhysics:
     @property
     def time(self) -> np.ndarray:
         return self._time
-
-    def bad_warnings(self) -> np.ndarray:
-        return self._bad.sum(axis=1)
 
     def output(self, name: str) -> np.ndarray:
         return self.batch.bind(name)
@@ -88,15 +85,16 @@ class DataPhysics:
         self.model, self.n = model, 1
         self.data = d = mujoco.MjData(model) if data is None else data
         self.qpos, self.qvel, self.ctrl = d.qpos[None], d.qvel[None], d.ctrl[None]
-        self._bad = d.warning.number  # a live view of MuJoCo's warning counters
+        self.warnings = d.warning.number[None, _BAD_SLICE]  # a live view of MuJoCo's warning counters
         self.nthread = 1
+        self._time = np.zeros(1)
 
     @property
     def time(self) -> np.ndarray:
-        return np.array([self.data.time])
-
-    def bad_warnings(self) -> np.ndarray:
-        return np.array([self._bad[_BAD_SLICE].sum()])
+        """(1,): the simulation's time, read when asked (MjData's time is a number, not an array to view);
+        one array, rewritten at each read, as BatchPhysics's is a live view."""
+        self._time[0] = self.data.time
+        return self._time
 
     def output(self, name: str) -> np.ndarray:
         return getattr(self.data, name)[None]

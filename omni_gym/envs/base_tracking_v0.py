@@ -11,10 +11,9 @@ from omni_gym import kernels
 from omni_gym._checks import check_vector
 from omni_gym.envs.core import YoubotCore
 from omni_gym.envs.youbot_env import YoubotEnv
-from omni_gym.plant import YoubotPlant
 from omni_gym.references import VEHICLE_WIDTH, ReferenceRows, make_reference
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import BaseTrackingTask, pose_errors, to_heading_frame
+from omni_gym.tasks import BaseTrackingTask
 
 __all__ = ["YoubotBaseTrackingEnv", "BaseTrackingCore", "BASE_OBSERVATION_STRUCTURE"]
 
@@ -175,6 +174,7 @@ class BaseTrackingCore(YoubotCore):
     (:class:`YoubotBaseTrackingEnv`'s docstring) and its reward terms."""
 
     env_id = "omni_gym/YoubotBaseTracking-v0"
+    task_info = (("reference", 3, float), ("stage", None, int))
 
     def __init__(self, n: int = 1, *, tracking_end: float = 25.0, origin_tolerance: float = 0.005,
                  arm_q: tuple[float, ...] | None = None, params: YoubotParams = DEFAULT_PARAMS,
@@ -208,40 +208,18 @@ class BaseTrackingCore(YoubotCore):
             self.stage[ids] = 0
             self.reference_rows.reset(ids, self.rngs)
 
-    def _observe(self, ids: np.ndarray) -> np.ndarray:
-        ph = self.physics
-        qvel = self.rows(ph.qvel, ids)
-        true = self.plant.planar_states(self.rows(ph.qpos, ids), qvel)
-        twist = YoubotPlant.body_twists(true)
-        wheel_rates = self.wheel_speeds(qvel, twist)
-        planar, obs_twist = true, twist
-        if self.sensing:
-            planar, _, _, wheel_rates = self.measure(ids, true, np.zeros((ids.size, 0)), np.zeros((ids.size, 0)),
-                                                     wheel_rates)
-            obs_twist = YoubotPlant.body_twists(planar)
-        if self.reference_rows is None:
-            stage = self.stage[ids]
-            ref = self.task.references(ph.time[ids], stage, planar[:, :2])  # the switch sees the measurement
-            self.stage[ids] = stage
-        else:
-            ref = self.reference_rows.at(ids, ph.time[ids])
-        self.reference[ids] = ref
-        obs = kernels.base_observation(planar, obs_twist, wheel_rates, ref)
-        if self.include_base_frame_errors:  # R_z(ψ)ᵀ of the world-frame errors (ψ error and rate kept)
-            yaw = planar[:, 2]
-            obs = np.concatenate([obs, to_heading_frame(obs[:, 22:25], yaw), to_heading_frame(obs[:, 25:28], yaw)],
-                                 axis=1)
-        # rewards and info report the true state; the observation holds the measured one
-        self._true, self._true_twist = true, twist
-        self._twist_now[ids] = twist
-        self._err = pose_errors(true, ref) if self.sensing else obs[:, 22:25]
-        return obs
-
-    def _step_info(self, ids, applied):
-        e = self._err
-        task_info = {"reference": self.reference[ids, :3].copy(), "stage": self.stage[ids].copy()}
-        return self._common_info(ids, np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2]), self._true, self._true_twist,
-                                 applied, task_info)
+    def _observe(self, ids: np.ndarray) -> None:
+        planar, _, _, wheels = self._sense(ids)
+        time = self.physics.time
+        paper = self.reference_rows is None
+        if not paper:
+            self.reference[ids] = self.reference_rows.at(ids, time[ids])
+        v = self.info.views
+        # the paper's stage switch sees the measurement; rewards and info report the true state
+        kernels.base_observe(ids, planar, wheels, time, self.stage, paper, self.task.tracking_end,
+                             self.task.origin_tolerance, self.reference, self.include_base_frame_errors, self.sensing,
+                             self._planar, self._obs, v["position_error"], v["orientation_error"], v["reference"],
+                             v["stage"])
 
     def marker_position(self, i: int) -> np.ndarray:
         return np.array([self.reference[i, 0], self.reference[i, 1], 0.01])

@@ -25,6 +25,12 @@ base leaves the square of ±WORLD_HALF_WIDTH is truncated (the edge of the world
 
 Each row draws its start pose, scenario and observation noise from its own generator (``rngs[i]``),
 so that row i of a batch seeded s + i sees what a single env seeded s + i sees.
+
+A step is four kernel calls (:mod:`omni_gym.kernels`) around the physics, each writing into (N, ·)
+buffers that the core allocates once: the controls and applied torques, the step's outcome, the task's
+observation and errors, the reward terms and info (:class:`InfoBuffers`: every info key a view of one
+float, one bool and one int array). The envs copy out what they hand on: the single env one row as
+Python scalars and small arrays, the vector env the arrays.
 """
 
 from __future__ import annotations
@@ -92,6 +98,55 @@ def reward_weights(position_weight: Any, orientation_weight: Any, effort_weight:
     return (check_number("position_weight", position_weight), check_number("orientation_weight", orientation_weight),
             check_number("effort_weight", effort_weight),
             check_number("tracking_reward_start", tracking_reward_start, low=0.0, allow_inf=True, unit="s"))
+
+
+class InfoBuffers:
+    """The info of N rows in three preallocated arrays (float, bool, int) and one view of them per key.
+
+    The step's kernels write into the views; :meth:`copy` hands a caller fresh arrays, :meth:`row` one
+    row as Python scalars and arrays. ``spec`` lists (name, width, dtype) in the info's order; width
+    None is a (N,) entry, an int w an (N, w) one.
+    """
+
+    def __init__(self, n: int, spec: list[tuple[str, int | None, type]]) -> None:
+        self.spec = spec
+        widths = {float: 0, bool: 0, int: 0}
+        self._layout = []
+        for name, width, dtype in spec:
+            start = widths[dtype]
+            widths[dtype] += 1 if width is None else width
+            self._layout.append((name, dtype, start, width))
+        self.arrays = {float: np.zeros((n, widths[float])), bool: np.zeros((n, widths[bool]), dtype=bool),
+                       int: np.zeros((n, widths[int]), dtype=np.int64)}
+        self.views = self._views(self.arrays)
+
+    def _views(self, arrays: dict[type, np.ndarray]) -> dict[str, np.ndarray]:
+        return {name: arrays[dtype][:, start] if width is None else arrays[dtype][:, start: start + width]
+                for name, dtype, start, width in self._layout}
+
+    def copy(self) -> dict[str, np.ndarray]:
+        """Every key as (N, ...) arrays that the next step does not touch (views of one copy per dtype)."""
+        return self._views({k: v.copy() for k, v in self.arrays.items()})
+
+    def take(self, ids: np.ndarray) -> dict[str, np.ndarray]:
+        """Rows ``ids`` of every key, copied."""
+        return {k: v[ids] for k, v in self.views.items()}
+
+    def row(self, i: int) -> dict[str, Any]:
+        """Row i: Python scalars for (N,) entries, and for the rest arrays of a copy of the row that
+        nothing else holds (one copy and one ``tolist`` per dtype: a single env's info in a few µs)."""
+        copies = {k: v[i].copy() for k, v in self.arrays.items()}
+        numbers = {k: v.tolist() for k, v in copies.items()}
+        return {name: numbers[dtype][start] if width is None else copies[dtype][start: start + width]
+                for name, dtype, start, width in self._layout}
+
+    def save(self, into: InfoBuffers, ids: np.ndarray | None = None) -> None:
+        """Copy rows ``ids`` (default every row) into the same rows of ``into``."""
+        for k, v in self.arrays.items():
+            if ids is None:
+                np.copyto(into.arrays[k], v)
+            else:
+                into.arrays[k][ids] = v[ids]
 
 
 class YoubotCore(abc.ABC):
@@ -180,9 +235,14 @@ class YoubotCore(abc.ABC):
             gears = [b.wheel_gear_ratio] * 4 + [j.gear for j in self.params.arm.joints[: self.n_arm]]
             self.encoder_resolution = 2 * np.pi / (mm.encoder_counts * np.asarray(gears))
         self._jb, self._jb_t = p.mapping.J_b, np.ascontiguousarray(p.mapping.J_b.T)
+        self._jb_pinv = p.mapping.J_b_pinv
+        self._inv_no_load = 1.0 / self.params.base.wheel_no_load_speed
         none = np.zeros(0, dtype=np.int64)
         self._wheel_act = none if p.wheel_act is None else p.wheel_act.astype(np.int64)
         self._wrench_act = none if p.wrench_act is None else p.wrench_act.astype(np.int64)
+        self._wheel_dof = none if p.wheel_dof is None else p.wheel_dof.astype(np.int64)
+        self._arm_qpos, self._arm_dof = p.arm_qpos.astype(np.int64), p.arm_dof.astype(np.int64)
+        self._arm_act = p.arm_act.astype(np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * n
         """Each row's generator: its start pose, scenario and observation noise."""
         self.scenarios: list[dict[str, Any]] = [{} for _ in range(n)]
@@ -204,7 +264,13 @@ class YoubotCore(abc.ABC):
         self._wheel_coulomb = np.zeros(n)
         self._any_coulomb = False
         self._wheel_damping = np.full(n, b.wheel_damping)
-        self._twist_now = np.zeros((n, 3))  # true body twist at the last observation of each row
+        # the true state at the last observation of each row (:func:`omni_gym.kernels.robot_states`): the
+        # planar state, body twist (the ideal plant's wheel speeds in the next action path), wheel speeds,
+        # arm joints and rates; and with sensing what the sensors reported
+        self._planar, self._twist_now, self._wheels = np.zeros((n, 6)), np.zeros((n, 3)), np.zeros((n, 4))
+        self._joints, self._joint_rates = np.zeros((n, self.n_arm)), np.zeros((n, self.n_arm))
+        self._measured = tuple(np.zeros_like(a) for a in (self._planar, self._joints, self._joint_rates,
+                                                           self._wheels)) if self.sensing else None
 
         # per-episode state, one row per robot
         self.all_rows = np.arange(n)
@@ -219,30 +285,44 @@ class YoubotCore(abc.ABC):
         # MuJoCo puts a diverged simulation's time back to 0: any tolerance far below a control period finds
         # that, and one that scales with it stays above the rounding of frame_skip additions of dt
         self._time_tol = 1e-6 * self.dt + 1e-12
+        self._healthy, self._truncated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        self._in_bound, self._reward = np.zeros(n, dtype=bool), np.zeros(n)
         self.last_obs: np.ndarray | None = None
-        self._last_info: dict[str, np.ndarray] = {}
+        self.info: InfoBuffers | None = None
+        """The info of the last step or reset of each row (the kernels' output buffers)."""
+        self._last_info: InfoBuffers | None = None
 
     # ------------------------------------------------------------------ task hooks
     observation_structure: dict[str, int]
     observation_space: spaces.Box
+    task_info: tuple[tuple[str, int | None, type], ...]
+    """The task's own info keys: (name, width (None: one number), dtype), after base_pose and base_twist."""
 
     def _set_observation(self, structure: dict[str, int]) -> None:
+        """The observation layout, and the buffers of the observation and the info."""
         self.observation_structure = structure
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(sum(structure.values()),), dtype=np.float64)
         self.last_obs = np.zeros((self.n, self.observation_space.shape[0]))
+        self._obs = np.zeros_like(self.last_obs)
+        n_act, n_arm = self.action_space.shape[0], self.n_arm
+        spec = [("base_pose", 3, float), ("base_twist", 3, float), *self.task_info,
+                ("position_error", None, float), ("orientation_error", None, float), ("time", None, float),
+                ("reward_position", None, float), ("reward_orientation", None, float),
+                ("reward_effort", None, float), ("reward_divergence", None, float), ("diverged", None, bool),
+                ("wheel_torques", 4, float), ("arm_torques", n_arm, float), ("action_clipped", None, bool),
+                ("torque_scale", None, float), ("clipped_action", n_act, float),
+                ("generalized_force", 3 + n_arm, float)]
+        self.info, self._last_info = InfoBuffers(self.n, spec), InfoBuffers(self.n, spec)
 
     @abc.abstractmethod
     def _reset_task(self, ids: np.ndarray) -> None:
         """Reset the task state of rows ``ids``."""
 
     @abc.abstractmethod
-    def _observe(self, ids: np.ndarray) -> np.ndarray:
-        """The observations (len(ids), n_obs) of rows ``ids`` at their current state; caches what
-        :meth:`_step_info` reports (the true errors, the reference)."""
-
-    @abc.abstractmethod
-    def _step_info(self, ids: np.ndarray, applied: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Rewards and info of the rows just observed (:meth:`_common_info` with the task's errors)."""
+    def _observe(self, ids: np.ndarray) -> None:
+        """The observations of rows ``ids`` at their current state into their rows of ``_obs``, and the
+        task's info (its own keys, ``position_error`` and ``orientation_error``: the true errors) into
+        :attr:`info`; :meth:`_sense` first."""
 
     @abc.abstractmethod
     def marker_position(self, i: int) -> np.ndarray:
@@ -276,29 +356,15 @@ class YoubotCore(abc.ABC):
         self.steps[ids] = 0
         self._delay_buf[ids] = 0.0
         self._reset_task(ids)
-        with np.errstate(all="ignore"):
-            obs = self._observe(ids)
-        idle = {"wheel_torques": np.zeros((ids.size, 4)), "arm_torques": np.zeros((ids.size, self.n_arm)),
-                "action_clipped": np.zeros(ids.size, dtype=bool), "torque_scale": np.ones(ids.size),
-                "clipped_action": np.zeros((ids.size, *self.action_space.shape))}
-        _, info = self._step_info(ids, idle)
-        self.last_obs[ids] = obs
-        self._remember(info, ids)
-        return self.last_obs.copy(), info
-
-    copy_info = True
-    """Whether the info arrays a step returns reach the user as they are (the vector env): then the rows
-    kept for a divergence are copies. The single env copies its row out, so its core keeps references."""
-
-    def _remember(self, info: dict[str, np.ndarray], ids: np.ndarray) -> None:
-        """Keep rows ``ids`` of ``info``: what a divergence on their next step reports."""
-        if not self.copy_info and ids.size == self.n:
-            self._last_info = info
-            return
-        if not self._last_info or self._last_info is info:
-            self._last_info = {k: np.zeros((self.n, *v.shape[1:]), dtype=v.dtype) for k, v in info.items()}
-        for k, v in info.items():
-            self._last_info[k][ids] = v
+        with np.errstate(all="ignore"):  # (a user reference's at() may warn)
+            self._observe(ids)
+        v = self.info.views  # no torques applied yet
+        v["wheel_torques"][ids], v["arm_torques"][ids], v["clipped_action"][ids] = 0.0, 0.0, 0.0
+        v["action_clipped"][ids], v["torque_scale"][ids] = False, 1.0
+        self._terms(ids)
+        self.last_obs[ids] = self._obs[ids]
+        self.info.save(self._last_info, ids)
+        return self.last_obs.copy(), self.info.take(ids)
 
     def set_scenario(self, ids: np.ndarray, scenarios: list[dict[str, Any]]) -> None:
         """Give rows ``ids`` the mismatch values ``scenarios`` (one dict each, as ``info["scenario"]`` reports
@@ -348,9 +414,9 @@ class YoubotCore(abc.ABC):
         self.physics.qvel[ids] = qvel
         self.physics.forward(ids)
         with np.errstate(all="ignore"):
-            obs = self._observe(ids)
-        self.last_obs[ids] = obs
-        return obs
+            self._observe(ids)
+        self.last_obs[ids] = self._obs[ids]
+        return self._obs[ids]
 
     def _apply_scenario(self, i: int, sc: dict[str, Any]) -> bool:
         """Set row i's drawn mismatch on its simulation; True if its masses changed."""
@@ -388,7 +454,7 @@ class YoubotCore(abc.ABC):
             a = np.asarray(actions, dtype=np.float64)  # the usual input: no conversion checks needed
         else:
             a = as_real_array(actions, "actions", shape)
-        if not np.isfinite(a).all():
+        if not kernels.all_finite(a):
             bad = np.argwhere(~np.isfinite(a)).tolist()
             raise ValueError(f"actions have non-finite entries at (env, index) {bad}")
         return a
@@ -398,7 +464,9 @@ class YoubotCore(abc.ABC):
         """Step rows ``ids`` (default: all) with checked actions ``a`` (N, n_act; other rows' are ignored).
 
         Returns the observations (N, n_obs; rows not stepped as last observed), rewards, terminated and
-        truncated (N,; False where not stepped) and the info of every row (N, ...; zero where not stepped).
+        truncated (N,; False where not stepped) and the info of every row (N, ...; zero where not
+        stepped). The info arrays are :attr:`info`'s views, which the next step overwrites: a caller that
+        keeps them copies them (``info.copy()``, ``info.row(i)``).
         """
         n = self.n
         every = ids is None
@@ -412,55 +480,46 @@ class YoubotCore(abc.ABC):
             delayed = np.where((self.steps[ids] >= self._delay[ids])[:, None], self._delay_buf[ids, back], 0.0)
             a = a.copy()
             a[ids] = delayed
-        if every:
-            self.steps += 1
-            self.elapsed += self.dt
-        else:
-            self.steps[ids] += 1
-            self.elapsed[ids] += self.dt
 
-        applied = self._apply_actions(a)
+        self._apply_actions(a)
         ph = self.physics
-        t_end = ph.time + self.dt
-        bad0 = ph.bad_warnings()
+        t0, bad0 = ph.time.copy(), ph.warnings.copy()
         if ids.size:
             ph.step(None if every else ids, self.frame_skip, self.kinematics)
-        healthy, truncated = kernels.step_outcome(bad0, ph.bad_warnings(), t_end, ph.time, self._time_tol,
-                                                  self.elapsed, self.episode_duration, self.steps,
-                                                  self.max_episode_steps or 0)
+        healthy, truncated = self._healthy, self._truncated
+        all_healthy = kernels.step_outcome(ids, self.dt, self.steps, self.elapsed, bad0, ph.warnings, t0, ph.time,
+                                           self._time_tol, self.episode_duration, self.max_episode_steps or 0,
+                                           healthy, truncated)
         # a row whose physics step failed is not observed (no noise drawn, no task state advanced); one
         # observed beyond the observation bound diverged too
-        everyone = every and bool(healthy.all())
+        everyone = every and all_healthy
         seen = ids if everyone else ids[healthy[ids]]
-        with np.errstate(all="ignore"):
-            obs = self._observe(seen)
-        in_bound = kernels.within(obs, OBS_BOUND)
-        terminated = np.zeros(n, dtype=bool)
-        rewards_seen, info_seen = self._step_info(seen, applied if everyone else
-                                                  {k: v[seen] for k, v in applied.items()})
-        far = np.abs(info_seen["base_pose"][:, :2]).max(axis=1) > WORLD_HALF_WIDTH  # the edge of the world
-        if far.any():
-            truncated[seen[far]] = True
-        if everyone and in_bound.all():  # the usual step: every row stepped and observed
-            self.last_obs[:] = obs
-            self._remember(info_seen, seen)
-            return obs, rewards_seen, terminated, truncated, info_seen
+        self._observe(seen)
+        all_in_bound = self._terms(seen)
+        info = self.info.views
+        if everyone and all_in_bound:  # the usual step: every row stepped and observed
+            self.last_obs, self._obs = self._obs, self.last_obs
+            self.info.save(self._last_info)
+            return self.last_obs.copy(), self._reward.copy(), np.zeros(n, dtype=bool), truncated.copy(), info
+        in_bound = self._in_bound[seen]
         reward = np.zeros(n)
-        reward[seen] = rewards_seen
+        reward[seen] = self._reward[seen]
         good = seen[in_bound]
         diverged = np.union1d(ids[~healthy[ids]], seen[~in_bound])
-        self.last_obs[good] = obs[in_bound]
-        obs_all = self.last_obs.copy()
-        info = {k: np.zeros((n, *v.shape[1:]), dtype=v.dtype) for k, v in info_seen.items()}
-        for k, v in info_seen.items():
-            info[k][seen] = v
+        self.last_obs[good] = self._obs[good]
+        applied = {k: info[k][diverged].copy() for k in ("wheel_torques", "arm_torques", "action_clipped",
+                                                          "torque_scale", "clipped_action")}
+        unseen = np.setdiff1d(self.all_rows, seen)
+        for arr in self.info.arrays.values():
+            arr[unseen] = 0
+        terminated = np.zeros(n, dtype=bool)
         if diverged.size:  # the last finite observation and info; the episode ends here
-            for k, arr in info.items():
-                arr[diverged] = self._last_info[k][diverged]
-            for k in ("wheel_torques", "arm_torques", "action_clipped", "torque_scale", "clipped_action"):
-                info[k][diverged] = applied[k][diverged]
+            for k, arr in self.info.arrays.items():
+                arr[diverged] = self._last_info.arrays[k][diverged]
+            for k, v in applied.items():
+                info[k][diverged] = v
             info["generalized_force"][diverged] = np.concatenate(
-                [applied["wheel_torques"][diverged] @ self._jb_t, applied["arm_torques"][diverged]], axis=1)
+                [applied["wheel_torques"] @ self._jb_t, applied["arm_torques"]], axis=1)
             for k in self.reward_keys:
                 info[k][diverged] = 0.0
             info["diverged"][diverged] = True
@@ -468,34 +527,41 @@ class YoubotCore(abc.ABC):
             info["time"][diverged] = self.elapsed[diverged]
             reward[diverged] = -self.divergence_penalty
             terminated[diverged] = True
-        truncated &= ~terminated
+        truncated = truncated & ~terminated
         if not every:
             truncated[np.setdiff1d(self.all_rows, ids)] = False
-        self._remember({k: v[good] for k, v in info.items()}, good)
-        return obs_all, reward, terminated, truncated, info
+        self.info.save(self._last_info, good)
+        return self.last_obs.copy(), reward, terminated, truncated, info
 
-    def wheel_speeds(self, qvel: np.ndarray, twist: np.ndarray) -> np.ndarray:
-        """Wheel speeds (N, 4): J_bᵀ ν of the body twists on the ideal plant, the hinge rates with rollers."""
-        if self.plant.ideal:
-            return twist @ self._jb
-        return qvel[:, self.plant.wheel_dof]
-
-    def _apply_actions(self, action: np.ndarray) -> dict[str, np.ndarray]:
-        """The action path of the module docstring, for every row (:func:`omni_gym.kernels.action_path`);
-        writes the controls."""
-        p = self.plant
+    def _apply_actions(self, action: np.ndarray) -> None:
+        """The action path of the module docstring, for every row (:func:`omni_gym.kernels.action_path`):
+        writes the controls, and the applied torques and clipping into :attr:`info`."""
+        p, v = self.plant, self.info.views
         # the ideal plant's wheel speeds come from the body twist of the current state, which is the one
         # observed last (every row is observed after each step or reset that it goes through)
-        speeds = self.wheel_speeds(self.physics.qvel, self._twist_now)
-        tau, arm, clipped, scale, a = kernels.action_path(
-            action, self.action_scale, self.action_mode == "wrench", p.mapping.J_b_pinv, speeds,
-            p.wheel_torque_limit, p._inv_no_load, self._wheel_strength, self._arm_strength, p.arm_torque_limits,
-            p.ideal, self._wheel_damping, self._wheel_coulomb, COULOMB_SMOOTHING, p.mapping.J_b, self.physics.ctrl,
-            self._wheel_act, self._wrench_act, p.arm_act, self.all_rows)
-        return {"wheel_torques": tau, "arm_torques": arm, "action_clipped": clipped, "torque_scale": scale,
-                "clipped_action": a}
+        kernels.action_path(
+            action, self.action_scale, self.action_mode == "wrench", self._jb_pinv, self._jb, p.ideal,
+            self.physics.qvel, self._wheel_dof, self._twist_now, p.wheel_torque_limit, self._inv_no_load,
+            self._wheel_strength, self._arm_strength, p.arm_torque_limits, self._wheel_damping, self._wheel_coulomb,
+            COULOMB_SMOOTHING, self.physics.ctrl, self._wheel_act, self._wrench_act, self._arm_act,
+            v["wheel_torques"], v["arm_torques"], v["action_clipped"], v["torque_scale"], v["clipped_action"])
 
     # ------------------------------------------------------------------ sensing
+    def _sense(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The true state of rows ``ids`` into the state buffers (:func:`omni_gym.kernels.robot_states`);
+        returns the (N, ·) buffers to observe from: planar state, arm joints and rates, wheel speeds, as
+        the sensors report them (:meth:`measure`; the true ones without sensing)."""
+        p, ph = self.plant, self.physics
+        kernels.robot_states(ids, ph.qpos, ph.qvel, p.base_qpos, p.base_dof, p.ideal, self._jb, self._wheel_dof,
+                             self._arm_qpos, self._arm_dof, self._planar, self._twist_now, self._wheels,
+                             self._joints, self._joint_rates)
+        if not self.sensing:
+            return self._planar, self._joints, self._joint_rates, self._wheels
+        for buf, v in zip(self._measured, self.measure(ids, self._planar[ids], self._joints[ids],
+                                                        self._joint_rates[ids], self._wheels[ids]), strict=True):
+            buf[ids] = v
+        return self._measured
+
     def measure(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
                 wheel_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What the robots' sensors report: with ``encoder_counts`` the wheel and joint angles quantised
@@ -530,24 +596,15 @@ class YoubotCore(abc.ABC):
             wheel_rates = wheel_rates + draws[:, 6 + 2 * k:]
         return planar, joints, joint_rates, wheel_rates
 
-    def rows(self, arr: np.ndarray, ids: np.ndarray) -> np.ndarray:
-        """``arr[ids]``, or ``arr`` itself (no copy) when ``ids`` is every row; read it, do not write."""
-        return arr if ids is self.all_rows else arr[ids]
-
     # ------------------------------------------------------------------ info
-    def _common_info(self, ids: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray, planar: np.ndarray,
-                     twist: np.ndarray, applied: dict[str, np.ndarray], task_info: dict[str, np.ndarray]
-                     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """The reward terms and the info every task reports: the true base pose and twist, the errors,
-        the time, divergence flags, the applied action and generalized force."""
-        time = self.physics.time[ids]  # a copy (fancy index)
-        r_pos, r_ori, r_eff, reward, force = kernels.reward_terms(
-            pos_err, ori_err, applied["clipped_action"], time, self.position_weight, self.orientation_weight,
-            self.effort_weight, self.tracking_reward_start, applied["wheel_torques"], applied["arm_torques"], self._jb)
-        info = {"base_pose": planar[:, :3].copy(), "base_twist": twist, **task_info,
-                "position_error": pos_err, "orientation_error": ori_err, "time": time,
-                "reward_position": r_pos, "reward_orientation": r_ori, "reward_effort": r_eff,
-                "reward_divergence": np.zeros(ids.size), "diverged": np.zeros(ids.size, dtype=bool)}
-        info.update(applied)
-        info["generalized_force"] = force
-        return reward, info
+    def _terms(self, ids: np.ndarray) -> bool:
+        """The reward terms, the common info and the bound and edge checks of rows ``ids`` just observed
+        (:func:`omni_gym.kernels.step_terms`); whether every one is in bound."""
+        v = self.info.views
+        return kernels.step_terms(
+            ids, v["position_error"], v["orientation_error"], v["clipped_action"], self.physics.time,
+            self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start,
+            v["wheel_torques"], v["arm_torques"], self._jb, self._planar, self._twist_now, self._obs, OBS_BOUND,
+            WORLD_HALF_WIDTH, v["reward_position"], v["reward_orientation"], v["reward_effort"],
+            v["reward_divergence"], v["diverged"], self._reward, v["generalized_force"], v["base_pose"],
+            v["base_twist"], v["time"], self._in_bound, self._truncated)

@@ -148,8 +148,8 @@ class YoubotVectorEnv(VectorEnv):
         if restart is not None and not restart.any():
             restart = None
         ids = None if restart is None else np.flatnonzero(~restart)
-        obs, reward, terminated, truncated, info = self.core.step(a, ids)
-        infos = self._masked(info, self.core.all_rows if ids is None else ids)
+        obs, reward, terminated, truncated, _ = self.core.step(a, ids)
+        infos = self._masked(self.core.info.copy(), self.core.all_rows if ids is None else ids)
         if restart is not None:  # next-step autoreset: these sub-envs start over instead of stepping
             self._merge_reset(np.flatnonzero(restart), obs, infos)
         done = terminated | truncated

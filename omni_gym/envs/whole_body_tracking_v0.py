@@ -14,17 +14,14 @@ from omni_gym._checks import check_number
 from omni_gym.envs.core import YoubotCore
 from omni_gym.envs.youbot_env import YoubotEnv
 from omni_gym.physics import make_physics
-from omni_gym.plant import YoubotPlant
 from omni_gym.references import WHOLE_BODY_WIDTH, ReferenceRows, make_reference
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import WholeBodyTask, quat_errors
+from omni_gym.tasks import WholeBodyTask
 
 __all__ = [
     "YoubotWholeBodyTrackingEnv", "WholeBodyCore", "WHOLE_BODY_OBSERVATION_STRUCTURE", "BASE_FRAME_ERROR_STRUCTURE",
     "PREVIEW_ERROR_STRUCTURE", "PREVIEW_BASE_FRAME_ERROR_STRUCTURE", "whole_body_observation_structure",
 ]
-
-_NONE = np.zeros((0, 3))
 
 #: The longest ``reference_preview`` (s).
 MAX_REFERENCE_PREVIEW = 10.0
@@ -254,6 +251,7 @@ class WholeBodyCore(YoubotCore):
     observation (:class:`YoubotWholeBodyTrackingEnv`'s docstring) and its reward terms."""
 
     env_id = "omni_gym/YoubotWholeBodyTracking-v0"
+    task_info = (("ee_position", 3, float), ("ee_quat", 4, float), ("reference", 3, float), ("stage", None, int))
 
     kinematics = True  # site poses and body velocities of the new state after each step
 
@@ -285,8 +283,18 @@ class WholeBodyCore(YoubotCore):
         self._site = self.plant.ee_site
         self._site_body = int(m.site_bodyid[self._site])
         self._site_root = int(m.body_rootid[self._site_body])
-        self.reference_position = np.zeros((self.n, 3))
+        n = self.n
+        self._ee_true = (np.zeros((n, 3)), np.zeros((n, 4)), np.zeros((n, 6)))
+        """The end effector's position, quaternion and velocity at each row's last observation."""
+        self._ee_measured = (np.zeros((n, 3)), np.zeros((n, 4)), np.zeros((n, 6)))
+        self.reference_position = np.zeros((n, 3))
         """Each row's end-effector reference at the last observation (world frame, m)."""
+        # and all of it: position, quaternion, velocity, acceleration
+        self._ref = (self.reference_position, np.zeros((n, 4)), np.zeros((n, 6)), np.zeros((n, 6)))
+        self._ahead = (np.zeros((n, 3)), np.zeros((n, 4)))  # and previewed (position, quaternion)
+        self._stage = np.full(n, 1 if self.reference_rows is None else 0, dtype=np.int64)  # 0: a reference of its own
+        t = self.task
+        self._task_numbers = np.array([t.regulation_end, *t.setpoint, t.tracking_height])
         self._n_obs = self.observation_space.shape[0]
         if self.sensing:
             # forward kinematics of the measured state, on a copy of the model without contacts
@@ -301,14 +309,11 @@ class WholeBodyCore(YoubotCore):
         if self.reference_rows is not None:
             self.reference_rows.reset(ids, self.rngs)
 
-    def _ee_state(self, ids: np.ndarray, site_xpos, site_xquat, cvel, subtree_com):
-        """End-effector position, quaternion (w ≥ 0) and velocity (linear, angular; world frame)."""
-        return kernels.ee_states(ids, site_xpos, site_xquat, cvel, subtree_com, self._site, self._site_body,
-                                 self._site_root)
-
-    def _measured_ee(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray):
-        """What the robot can know: the end effector by forward kinematics of the measured state."""
+    def _measured_ee(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray) -> None:
+        """What the robot can know: the end effector by forward kinematics of the measured state of rows
+        ``ids`` (their rows of the (N, ·) buffers), into the measured end-effector buffers."""
         p, ph = self.plant, self.physics
+        planar = planar[ids]
         qpos, qvel = ph.qpos[ids].copy(), ph.qvel[ids].copy()
         a, b = p.base_qpos, p.base_dof
         if p.ideal:
@@ -321,64 +326,37 @@ class WholeBodyCore(YoubotCore):
             qvel[:, b: b + 2] = planar[:, 3:5]  # (z velocity stays the true one)
             qvel[:, b + 3: b + 5] = 0.0
             qvel[:, b + 5] = planar[:, 5]
-        qpos[:, p.arm_qpos] = joints
-        qvel[:, p.arm_dof] = joint_rates
+        qpos[:, p.arm_qpos] = joints[ids]
+        qvel[:, p.arm_dof] = joint_rates[ids]
         self._scratch.qpos[ids], self._scratch.qvel[ids] = qpos, qvel
         self._scratch.forward(ids, kinematics_only=True)
-        return self._ee_state(ids, *self._scratch_fields)
+        kernels.ee_states(ids, *self._scratch_fields, self._site, self._site_body, self._site_root, *self._ee_measured)
 
-    def _observe(self, ids: np.ndarray) -> np.ndarray:
-        p, ph = self.plant, self.physics
-        qpos, qvel = self.rows(ph.qpos, ids), self.rows(ph.qvel, ids)
-        true_planar = p.planar_states(qpos, qvel)
-        true_twist = YoubotPlant.body_twists(true_planar)
-        joints, joint_rates = qpos[:, p.arm_qpos], qvel[:, p.arm_dof]
-        wheel_rates = self.wheel_speeds(qvel, true_twist)
-        planar, twist = true_planar, true_twist
+    def _observe(self, ids: np.ndarray) -> None:
+        planar, joints, joint_rates, wheels = self._sense(ids)
+        true_ee = self._ee_true
+        kernels.ee_states(ids, self._site_xpos, self._site_xquat, self._cvel, self._subtree_com, self._site,
+                          self._site_body, self._site_root, *true_ee)
+        ee = true_ee
         if self.sensing:
-            planar, joints, joint_rates, wheel_rates = self.measure(ids, true_planar, joints, joint_rates, wheel_rates)
-            twist = YoubotPlant.body_twists(planar)
-        true_ee = self._ee_state(ids, self._site_xpos, self._site_xquat, self._cvel, self._subtree_com)
-        ee_pos, ee_quat, ee_vel = self._measured_ee(ids, planar, joints, joint_rates) if self.sensing else true_ee
-        time = ph.time[ids]
-        ref_pos, ref_quat, ref_vel, ref_acc, stage = self._references(ids, time)
-        e_ori = quat_errors(ee_quat, ref_quat)
-        ahead_pos = ahead_ori = _NONE
-        if self.preview_at is not None:  # the pose errors against the reference h s ahead
-            ahead_pos, ahead_quat = self._references(ids, time + self.reference_preview)[:2]
-            ahead_ori = quat_errors(ee_quat, ahead_quat)
-        o = kernels.whole_body_observation(self._n_obs, planar, joints, joint_rates, twist, wheel_rates, ee_pos,
-                                           ee_quat, ee_vel, ref_pos, ref_quat, ref_vel, ref_acc, e_ori,
-                                           self.include_base_frame_errors,
-                                           -1 if self.preview_at is None else self.preview_at, ahead_pos, ahead_ori)
-        # rewards and info report the true state; the observation holds the measured one
-        self.reference_position[ids] = ref_pos
-        self._stage_now = stage
-        self._true_planar, self._true_twist = true_planar, true_twist
-        self._twist_now[ids] = true_twist
-        if self.sensing:
-            self._ee = (true_ee[0], true_ee[1])
-            self._e_pos, self._e_ori = true_ee[0] - ref_pos, quat_errors(true_ee[1], ref_quat)
-        else:
-            self._ee = (ee_pos, ee_quat)
-            self._e_pos, self._e_ori = ee_pos - ref_pos, e_ori
-        return o
-
-    def _references(self, ids: np.ndarray, time: np.ndarray):
-        """Position, quaternion, velocity, acceleration and stage of rows ``ids``' references at ``time``
-        (the paper's, or the rows' own with stage 0)."""
-        if self.reference_rows is None:
-            return self.task.references(time)
-        r = self.reference_rows.at(ids, time)
-        return (np.ascontiguousarray(r[:, :3]), np.ascontiguousarray(r[:, 3:7]), np.ascontiguousarray(r[:, 7:13]),
-                np.ascontiguousarray(r[:, 13:19]), np.zeros(len(ids), dtype=np.int64))
-
-    def _step_info(self, ids, applied):
-        pos_err = np.sqrt((self._e_pos * self._e_pos).sum(axis=1))
-        ori_err = np.sqrt((self._e_ori * self._e_ori).sum(axis=1))
-        task_info = {"ee_position": self._ee[0].copy(), "ee_quat": self._ee[1].copy(),
-                     "reference": self.reference_position[ids].copy(), "stage": self._stage_now.copy()}
-        return self._common_info(ids, pos_err, ori_err, self._true_planar, self._true_twist, applied, task_info)
+            self._measured_ee(ids, planar, joints, joint_rates)
+            ee = self._ee_measured
+        time = self.physics.time
+        paper = self.reference_rows is None
+        ref = self._ref
+        if not paper:  # the rows' own references (and h s ahead), stage 0
+            r = self.reference_rows.at(ids, time[ids])
+            ref[0][ids], ref[1][ids], ref[2][ids], ref[3][ids] = r[:, :3], r[:, 3:7], r[:, 7:13], r[:, 13:19]
+            if self.preview_at is not None:
+                r = self.reference_rows.at(ids, time[ids] + self.reference_preview)
+                self._ahead[0][ids], self._ahead[1][ids] = r[:, :3], r[:, 3:7]
+        v = self.info.views
+        kernels.whole_body_observe(
+            ids, planar, joints, joint_rates, wheels, *ee, time, paper, self._task_numbers, self.task.setpoint_quat,
+            self.task.tracking_quat, *ref, self._stage, self.reference_preview,
+            -1 if self.preview_at is None else self.preview_at, *self._ahead, self.include_base_frame_errors,
+            self.sensing, true_ee[0], true_ee[1], self._obs, v["position_error"], v["orientation_error"],
+            v["ee_position"], v["ee_quat"], v["reference"], v["stage"])
 
     def marker_position(self, i: int) -> np.ndarray:
         return self.reference_position[i].copy()

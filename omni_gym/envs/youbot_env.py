@@ -29,11 +29,13 @@ from omni_gym.envs.core import (  # noqa: F401  (re-exported: where users found 
     core_attribute,
     reward_weights,
 )
+from omni_gym.kernels import all_finite
 
 __all__ = ["ACTION_MODES", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE", "YoubotEnv", "reward_weights"]
 
 DEFAULT_CAMERA_CONFIG = {"distance": 4.0, "elevation": -30.0, "azimuth": 135.0, "lookat": np.zeros(3)}
 _ROW = np.arange(1)
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def add_render_geoms(renderer: Any, render_mode: str, geoms: Sequence[dict[str, Any]]) -> None:
@@ -66,11 +68,6 @@ def check_render_args(width: Any, height: Any, camera_name: Any, model: mujoco.M
                              "the free camera)")
 
 
-def _row(info: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Row 0 of a core's info (N = 1): Python scalars for (1,) arrays, copies of the rows for the rest."""
-    return {k: v.item() if v.ndim == 1 else v[0].copy() for k, v in info.items()}
-
-
 class YoubotEnv(gym.Env):
     """A youBot env: its ``core_class`` at N = 1 (see the module docstring).
 
@@ -86,7 +83,6 @@ class YoubotEnv(gym.Env):
                  camera_name: str | None = "track", **kwargs: Any) -> None:
         check_render_mode(render_mode, self.metadata["render_modes"])
         self.core = core = self.core_class(1, backend="data", **kwargs)
-        core.copy_info = False  # each step's info row is copied out (_row)
         check_render_args(width, height, camera_name, core.model)
         self.plant, self.model, self.data = core.plant, core.model, core.physics.data
         self.dt, self.frame_skip = core.dt, core.frame_skip
@@ -113,10 +109,10 @@ class YoubotEnv(gym.Env):
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}; this environment takes none")
         self.core.rngs[0] = self.np_random
-        obs, info = self.core.reset(_ROW)
+        obs, _ = self.core.reset(_ROW)
         self.scenario = self.core.scenarios[0]
         self._started, self._terminated = True, False
-        return obs[0], {**_row(info), "scenario": dict(self.scenario)}
+        return obs[0], {**self.core.info.row(0), "scenario": dict(self.scenario)}
 
     def step(self, action: Any):
         """Apply one normalised action for ``frame_skip`` physics steps (the core's action path)."""
@@ -125,15 +121,18 @@ class YoubotEnv(gym.Env):
         if self._terminated:  # the simulation diverged: MuJoCo has reset it, the episode is over
             raise gym.error.ResetNeeded("the episode terminated (the simulation diverged): call reset() before "
                                         "stepping again")
-        a = as_real_array(action, "action", self.action_space.shape)
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            raise ValueError(f"action has non-finite entries at indices {bad}: {a[bad].tolist()}")
-        obs, reward, terminated, truncated, info = self.core.step(a[None])
+        if isinstance(action, np.ndarray) and action.shape == self.action_space.shape and action.dtype in _FLOATS:
+            a = action.astype(np.float64)[None]  # the usual input: no conversion checks needed
+        else:
+            a = as_real_array(action, "action", self.action_space.shape)[None]
+        if not all_finite(a):
+            bad = np.flatnonzero(~np.isfinite(a[0])).tolist()
+            raise ValueError(f"action has non-finite entries at indices {bad}: {a[0, bad].tolist()}")
+        obs, reward, terminated, truncated, _ = self.core.step(a)
         self._terminated = bool(terminated[0])
         if self.render_mode == "human":
             self.render()
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _row(info)
+        return obs[0], float(reward[0]), self._terminated, bool(truncated[0]), self.core.info.row(0)
 
     # ------------------------------------------------------------------ rendering
     render_geoms: Sequence[dict[str, Any]] = ()
