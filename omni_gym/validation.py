@@ -297,10 +297,10 @@ def drive(core: Any, tau: np.ndarray, arm_torques: np.ndarray | None = None) -> 
     a[0, :4] = np.asarray(tau) / p.wheel_torque_limit
     if arm_torques is not None:
         a[0, 4:] = np.asarray(arm_torques) / p.arm_torque_limits
-    _, _, terminated, _, info = core.step(a)
+    terminated = core.step(a)[2]
     if terminated[0]:
         raise RuntimeError(f"{core.wheel_model} plant diverged at t = {core.elapsed[0]:.3f} s")
-    return {k: v[0] for k, v in info.items()}
+    return core.info.row(0)  # copied out: the next step overwrites the core's buffers
 
 
 def _push(core: Any, tau: np.ndarray, n_acc: int, n_total: int) -> tuple[np.ndarray, float]:
