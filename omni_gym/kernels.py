@@ -485,9 +485,10 @@ def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.nda
 @njit(cache=True)
 def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
                        wheels: np.ndarray, ee_pos: np.ndarray, ee_quat: np.ndarray, ee_vel: np.ndarray,
-                       time: np.ndarray, paper: bool, task: np.ndarray, setpoint_quat: np.ndarray,
-                       tracking_quat: np.ndarray, ref_pos: np.ndarray, ref_quat: np.ndarray, ref_vel: np.ndarray,
-                       ref_acc: np.ndarray, stage: np.ndarray, preview: float, preview_at: int,
+                       time: np.ndarray, paper: bool, regulation_end: float, setpoint: np.ndarray,
+                       setpoint_quat: np.ndarray, height: float, tracking_quat: np.ndarray, ref_pos: np.ndarray,
+                       ref_quat: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray, stage: np.ndarray,
+                       preview: float, preview_at: int,
                        ahead_pos: np.ndarray, ahead_quat: np.ndarray, base_frame: bool, sensing: bool,
                        true_pos: np.ndarray, true_quat: np.ndarray, obs: np.ndarray, pos_err: np.ndarray,
                        ori_err: np.ndarray, info_ee_pos: np.ndarray, info_ee_quat: np.ndarray,
@@ -497,8 +498,8 @@ def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray,
     and end-effector state; with ``base_frame`` the errors turned into the heading frame too, and with
     ``preview_at`` ≥ 0 the pose errors against the reference ``preview`` s ahead.
 
-    ``paper``: the §5 reference (``task`` = regulation end, setpoint x, y, z, tracking height; the two
-    quaternions) at ``time`` (and ``time + preview``) into ``ref_*``, ``stage`` (and ``ahead_*``);
+    ``paper``: the §5 reference (:func:`whole_body_references`'s arguments) at ``time`` (and
+    ``time + preview``) into ``ref_*``, ``stage`` (and ``ahead_*``);
     otherwise those hold the rows' own references already. The errors the reward sees (‖e_p‖, ‖e_o‖
     into ``pos_err``, ``ori_err``) and the info's end-effector pose are those of the true state
     (``true_pos``, ``true_quat``; the measured ones without ``sensing``).
@@ -507,11 +508,11 @@ def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray,
     unused = np.empty((obs.shape[0], 6))  # the previewed velocity and acceleration
     for i in rows:
         if paper:
-            stage[i] = _whole_body_reference(time[i], task[0], task[1:4], setpoint_quat, task[4], tracking_quat,
+            stage[i] = _whole_body_reference(time[i], regulation_end, setpoint, setpoint_quat, height, tracking_quat,
                                              ref_pos, ref_quat, ref_vel, ref_acc, i)
             if preview_at >= 0:
-                _whole_body_reference(time[i] + preview, task[0], task[1:4], setpoint_quat, task[4], tracking_quat,
-                                      ahead_pos, ahead_quat, unused, unused, i)
+                _whole_body_reference(time[i] + preview, regulation_end, setpoint, setpoint_quat, height,
+                                      tracking_quat, ahead_pos, ahead_quat, unused, unused, i)
         c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
         vx, vy = planar[i, 3], planar[i, 4]
         o = obs

@@ -194,6 +194,24 @@ def test_a_bad_user_reference_fails_at_reset_by_name(env_id, value, match):
         env.reset(seed=0)
 
 
+class _Warns(Circle):
+    """The circle, with a floating-point warning (log 0) in every call, as NumPy code near a singularity gives."""
+
+    def at(self, t):
+        np.log(np.zeros(1))
+        return super().at(t)
+
+
+def test_a_user_references_floating_point_warnings_are_silenced_as_at_reset():
+    """The observation's NumPy runs with its warnings off, at reset and at every step: a warning inside
+    ``at`` neither floods the log nor, under ``np.errstate(all="raise")``, stops the episode."""
+    env = gym.make(BASE_ID, wheel_model="ideal", reference=_Warns())
+    with np.errstate(all="raise"):
+        env.reset(seed=0)
+        for _ in range(3):
+            assert not env.step(np.zeros(3, dtype=np.float32))[2]
+
+
 def test_evaluate_on_a_family_and_on_a_user_reference(tmp_path, monkeypatch):
     module = types.ModuleType("my_references")
     module.Circle = Circle

@@ -125,8 +125,8 @@ class InfoBuffers:
                 for name, dtype, start, width in self._layout}
 
     def copy(self) -> dict[str, np.ndarray]:
-        """Every key as (N, ...) arrays that the next step does not touch (views of one copy per dtype)."""
-        return self._views({k: v.copy() for k, v in self.arrays.items()})
+        """Every key as its own contiguous (N, ...) array, which the next step does not touch."""
+        return {k: v.copy() for k, v in self.views.items()}
 
     def take(self, ids: np.ndarray) -> dict[str, np.ndarray]:
         """Rows ``ids`` of every key, copied."""
@@ -166,6 +166,9 @@ class YoubotCore(abc.ABC):
     """Whether the task reads site poses and body velocities of the new state after each step."""
     env_id: str
     """The registered id of the task's envs (a scenario's per-env overrides are looked up by it)."""
+    reference_rows: Any = None
+    """The task's per-row references other than the paper's (:class:`omni_gym.references.ReferenceRows`),
+    called from Python at each observation; None: the paper's, compiled into the task's kernel."""
 
     def __init__(self, n: int = 1, *, backend: str = "batch", nthread: int = 1, max_episode_steps: int | None = None,
                  arm: str, wheel_model: str = "rollers", action_mode: str = "wrench", frame_skip: int = 5,
@@ -289,7 +292,8 @@ class YoubotCore(abc.ABC):
         self._in_bound, self._reward = np.zeros(n, dtype=bool), np.zeros(n)
         self.last_obs: np.ndarray | None = None
         self.info: InfoBuffers | None = None
-        """The info of the last step or reset of each row (the kernels' output buffers)."""
+        """The info of the last step or reset (the kernels' output buffers; zero in rows the last step did
+        not step, as the step returns it)."""
         self._last_info: InfoBuffers | None = None
 
     # ------------------------------------------------------------------ task hooks
@@ -313,6 +317,7 @@ class YoubotCore(abc.ABC):
                 ("torque_scale", None, float), ("clipped_action", n_act, float),
                 ("generalized_force", 3 + n_arm, float)]
         self.info, self._last_info = InfoBuffers(self.n, spec), InfoBuffers(self.n, spec)
+        self._numpy_observe = self.sensing or self.reference_rows is not None
 
     @abc.abstractmethod
     def _reset_task(self, ids: np.ndarray) -> None:
@@ -494,7 +499,11 @@ class YoubotCore(abc.ABC):
         # observed beyond the observation bound diverged too
         everyone = every and all_healthy
         seen = ids if everyone else ids[healthy[ids]]
-        self._observe(seen)
+        if self._numpy_observe:  # (a user reference's at(), the sensing model: NumPy on a diverged state)
+            with np.errstate(all="ignore"):
+                self._observe(seen)
+        else:  # every line of it compiled: no floating-point warnings to silence
+            self._observe(seen)
         all_in_bound = self._terms(seen)
         info = self.info.views
         if everyone and all_in_bound:  # the usual step: every row stepped and observed

@@ -293,8 +293,6 @@ class WholeBodyCore(YoubotCore):
         self._ref = (self.reference_position, np.zeros((n, 4)), np.zeros((n, 6)), np.zeros((n, 6)))
         self._ahead = (np.zeros((n, 3)), np.zeros((n, 4)))  # and previewed (position, quaternion)
         self._stage = np.full(n, 1 if self.reference_rows is None else 0, dtype=np.int64)  # 0: a reference of its own
-        t = self.task
-        self._task_numbers = np.array([t.regulation_end, *t.setpoint, t.tracking_height])
         self._n_obs = self.observation_space.shape[0]
         if self.sensing:
             # forward kinematics of the measured state, on a copy of the model without contacts
@@ -350,10 +348,10 @@ class WholeBodyCore(YoubotCore):
             if self.preview_at is not None:
                 r = self.reference_rows.at(ids, time[ids] + self.reference_preview)
                 self._ahead[0][ids], self._ahead[1][ids] = r[:, :3], r[:, 3:7]
-        v = self.info.views
+        v, t = self.info.views, self.task
         kernels.whole_body_observe(
-            ids, planar, joints, joint_rates, wheels, *ee, time, paper, self._task_numbers, self.task.setpoint_quat,
-            self.task.tracking_quat, *ref, self._stage, self.reference_preview,
+            ids, planar, joints, joint_rates, wheels, *ee, time, paper, t.regulation_end, t.setpoint, t.setpoint_quat,
+            t.tracking_height, t.tracking_quat, *ref, self._stage, self.reference_preview,
             -1 if self.preview_at is None else self.preview_at, *self._ahead, self.include_base_frame_errors,
             self.sensing, true_ee[0], true_ee[1], self._obs, v["position_error"], v["orientation_error"],
             v["ee_position"], v["ee_quat"], v["reference"], v["stage"])
