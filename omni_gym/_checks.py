@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["as_real_array", "is_number", "check_number", "check_vector"]
+from omni_gym.kernels import all_finite
+
+__all__ = ["as_real_array", "checked_actions", "is_number", "check_number", "check_vector"]
 
 
 def is_number(value: Any) -> bool:
@@ -106,4 +108,23 @@ def as_real_array(value: Any, noun: str, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"{expected}: {err}") from None
     if a.shape != tuple(shape):
         raise ValueError(f"{noun} has shape {a.shape}; expected {tuple(shape)}")
+    return a
+
+
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def checked_actions(value: Any, noun: str, shape: tuple[int, ...]) -> np.ndarray:
+    """An action (1-D ``shape``) or a batch of them (2-D) as a float64 copy, or ``ValueError`` naming the
+    bad entries: :func:`as_real_array`, then every entry finite. A float array of the right shape, the
+    usual input of a step, skips the conversion checks."""
+    if isinstance(value, np.ndarray) and value.shape == tuple(shape) and value.dtype in _FLOATS:
+        a = value.astype(np.float64)
+    else:
+        a = as_real_array(value, noun, shape)
+    if not all_finite(a):
+        if a.ndim == 1:
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"{noun} has non-finite entries at indices {bad}: {a[bad].tolist()}")
+        raise ValueError(f"{noun} have non-finite entries at (env, index) {np.argwhere(~np.isfinite(a)).tolist()}")
     return a

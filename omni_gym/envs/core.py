@@ -44,7 +44,7 @@ import numpy as np
 from gymnasium import spaces
 
 from omni_gym import kernels
-from omni_gym._checks import as_real_array, check_number
+from omni_gym._checks import check_number, checked_actions
 from omni_gym.envs.mismatch import Mismatch
 from omni_gym.physics import make_physics
 from omni_gym.plant import YoubotPlant, payload_inertia
@@ -109,7 +109,6 @@ class InfoBuffers:
     """
 
     def __init__(self, n: int, spec: list[tuple[str, int | None, type]]) -> None:
-        self.spec = spec
         widths = {float: 0, bool: 0, int: 0}
         self._layout = []
         for name, width, dtype in spec:
@@ -118,11 +117,8 @@ class InfoBuffers:
             self._layout.append((name, dtype, start, width))
         self.arrays = {float: np.zeros((n, widths[float])), bool: np.zeros((n, widths[bool]), dtype=bool),
                        int: np.zeros((n, widths[int]), dtype=np.int64)}
-        self.views = self._views(self.arrays)
-
-    def _views(self, arrays: dict[type, np.ndarray]) -> dict[str, np.ndarray]:
-        return {name: arrays[dtype][:, start] if width is None else arrays[dtype][:, start: start + width]
-                for name, dtype, start, width in self._layout}
+        self.views = {name: self.arrays[dtype][:, start] if width is None else
+                      self.arrays[dtype][:, start: start + width] for name, dtype, start, width in self._layout}
 
     def copy(self) -> dict[str, np.ndarray]:
         """Every key as its own contiguous (N, ...) array, which the next step does not touch."""
@@ -454,15 +450,7 @@ class YoubotCore(abc.ABC):
     # ------------------------------------------------------------------ step
     def check_actions(self, actions: Any) -> np.ndarray:
         """The actions (N, n_act) as float64, with an error naming any bad entry."""
-        shape = (self.n, *self.action_space.shape)
-        if isinstance(actions, np.ndarray) and actions.dtype in (np.float64, np.float32) and actions.shape == shape:
-            a = np.asarray(actions, dtype=np.float64)  # the usual input: no conversion checks needed
-        else:
-            a = as_real_array(actions, "actions", shape)
-        if not kernels.all_finite(a):
-            bad = np.argwhere(~np.isfinite(a)).tolist()
-            raise ValueError(f"actions have non-finite entries at (env, index) {bad}")
-        return a
+        return checked_actions(actions, "actions", (self.n, *self.action_space.shape))
 
     def step(self, a: np.ndarray, ids: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:

@@ -19,7 +19,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from omni_gym._checks import as_real_array
+from omni_gym._checks import checked_actions
 from omni_gym.envs.core import (  # noqa: F401  (re-exported: where users found them)
     ACTION_MODES,
     MAX_RESET_NOISE_SCALE,
@@ -29,13 +29,11 @@ from omni_gym.envs.core import (  # noqa: F401  (re-exported: where users found 
     core_attribute,
     reward_weights,
 )
-from omni_gym.kernels import all_finite
 
 __all__ = ["ACTION_MODES", "MAX_RESET_NOISE_SCALE", "OBS_BOUND", "PHYSICS_DT_RANGE", "YoubotEnv", "reward_weights"]
 
 DEFAULT_CAMERA_CONFIG = {"distance": 4.0, "elevation": -30.0, "azimuth": 135.0, "lookat": np.zeros(3)}
 _ROW = np.arange(1)
-_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def add_render_geoms(renderer: Any, render_mode: str, geoms: Sequence[dict[str, Any]]) -> None:
@@ -121,14 +119,8 @@ class YoubotEnv(gym.Env):
         if self._terminated:  # the simulation diverged: MuJoCo has reset it, the episode is over
             raise gym.error.ResetNeeded("the episode terminated (the simulation diverged): call reset() before "
                                         "stepping again")
-        if isinstance(action, np.ndarray) and action.shape == self.action_space.shape and action.dtype in _FLOATS:
-            a = action.astype(np.float64)[None]  # the usual input: no conversion checks needed
-        else:
-            a = as_real_array(action, "action", self.action_space.shape)[None]
-        if not all_finite(a):
-            bad = np.flatnonzero(~np.isfinite(a[0])).tolist()
-            raise ValueError(f"action has non-finite entries at indices {bad}: {a[0, bad].tolist()}")
-        obs, reward, terminated, truncated, _ = self.core.step(a)
+        obs, reward, terminated, truncated, _ = self.core.step(checked_actions(action, "action",
+                                                                               self.action_space.shape)[None])
         self._terminated = bool(terminated[0])
         if self.render_mode == "human":
             self.render()
