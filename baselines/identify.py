@@ -52,6 +52,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--max-windows", type=int, default=48, help="re-simulated windows per log")
     p.add_argument("--cutoff", type=float, default=2.0, help="low-pass cutoff of the rigid-model fit (Hz)")
     p.add_argument("--threads", type=int, default=1, help="physics threads of the re-simulation")
+    p.add_argument("--starts", type=int, default=None,
+                   help="points the refinement starts from, the lowest minimum kept (default: 1 on the vehicle, 4 "
+                        "on the whole body; omni_gym.identify.REFINEMENT_STARTS)")
     p.add_argument("--spread", type=float, default=0.1,
                    help="identified_randomized.yaml: ± this share around each identified value (default 0.1)")
     p.add_argument("--prior", default="all", help="scenario (name or YAML) the randomized file takes the sensing, "
@@ -69,8 +72,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error(f"--fix takes NAME=VALUE with a number, got {item!r}")
     if not 0 < args.spread < 1:
         p.error(f"--spread must be in (0, 1), got {args.spread}")
-    if not (args.window > 0 and args.max_windows >= 1 and args.cutoff > 0 and args.threads >= 1):
-        p.error("--window, --cutoff must be positive; --max-windows, --threads at least 1")
+    if not (args.window > 0 and args.max_windows >= 1 and args.cutoff > 0 and args.threads >= 1
+            and (args.starts is None or args.starts >= 1)):
+        p.error("--window, --cutoff must be positive; --max-windows, --threads, --starts at least 1")
     return args
 
 
@@ -158,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         prior = load_scenario(args.prior, args.env)
         started = time.time()
         fit, rigid, sims = identify(logs, args.env, fixed=args.fixed, cutoff=args.cutoff, refine=not args.no_refine,
-                                    window=args.window, max_windows=args.max_windows, nthread=args.threads)
+                                    window=args.window, max_windows=args.max_windows, nthread=args.threads,
+                                    starts=args.starts)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -201,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
               "delay_periods": fit.delay, "true_delay_periods": true_delays, "action_delay": action_delays,
               "confounded": fit.confounded, "combinations": combos, "rigid_model_rms": {"start": fit.rms_start.tolist(),
                                                                 "fit": fit.rms_fit.tolist()},
-              "iterations": fit.iterations, "refined": not args.no_refine, "slip_tests": fit.floor,
+              "iterations": fit.iterations, "refined": not args.no_refine, "refinement_minima": fit.start_costs,
+              "slip_tests": fit.floor,
               "command": "python -m baselines.identify "
               + " ".join(argv or sys.argv[1:])}
     write_json(out / "fit.json", report)
@@ -219,7 +225,10 @@ def report_markdown(r: dict[str, Any]) -> str:
     head = "| parameter | identified | ± 95 % | residual rise at ±10 % of its range |" + (
         " truth | error | error / range |" if sim else "")
     lines = [f"# Identified: {r['env_id']}", "", f"From {', '.join(r['logs'])} in {r['seconds']} s "
-             f"({'rigid model, then re-simulated windows' if r['refined'] else 'rigid model only'}).", "",
+             f"({'rigid model, then re-simulated windows' if r['refined'] else 'rigid model only'})."
+             + (f" The refinement started from {len(r['refinement_minima'])} points and reached residuals of "
+                + ", ".join(f"{c:,.0f}" for c in r["refinement_minima"]) + "; the lowest is kept."
+                if len(r.get("refinement_minima", [])) > 1 else ""), "",
              f"Delay (control periods, from the currents): {r['delay_periods']}"
              + (f"; truth {r['true_delay_periods']}" if any(d is not None for d in r['true_delay_periods']) else ""),
              "", head, "|---|---:|---:|---:|" + ("---:|---:|---:|" if sim else "")]

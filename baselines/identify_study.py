@@ -38,6 +38,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--seconds", type=float, nargs="+", default=[60.0])
     p.add_argument("--noise", type=float, nargs="+", default=[1.0], help="noise levels (1: the scenario's)")
+    p.add_argument("--slip-every", type=float, default=None,
+                   help="seconds between the sessions' slip tests (baselines.record's; 0: none)")
+    p.add_argument("--starts", type=int, default=None, help="the refinement's starting points (identify's --starts)")
     p.add_argument("--out", required=True)
     p.add_argument("--summarize", action="store_true", help="only rewrite OUT/study.md from OUT/study.json")
     return p.parse_args(argv)
@@ -64,10 +67,11 @@ def main(argv: list[str] | None = None) -> int:
                 noise = base.get("obs_noise_std", 0.0) * level
                 record.main(["--env", args.env, "--scenario", args.scenario, "--seconds", str(seconds),
                              "--seed", str(seed), "--excitation", "0.1", "--ticks-per-rev", str(ticks),
-                             "--mocap-noise", str(noise), "--out", str(log_path)])
+                             "--mocap-noise", str(noise), "--out", str(log_path),
+                             *([] if args.slip_every is None else ["--slip-every", str(args.slip_every)])])
                 data, meta = load_log(log_path)
                 started = time.time()
-                fit, _, _ = identify([LogSignals.from_log(data, meta)], args.env)
+                fit, _, _ = identify([LogSignals.from_log(data, meta)], args.env, starts=args.starts)
                 truth = truth_of(meta, args.env, data["arm_ticks"].shape[1])
                 results.append({"seconds": seconds, "noise": level, "seed": seed, "fit_s": time.time() - started,
                                 "delay": fit.delay[0], "true_delay": meta["total_delay_periods"],

@@ -13,11 +13,12 @@ and weaker motors). The amplitude is ``--excitation`` of each torque limit (defa
 controller rejects much of a torque disturbance: on the vehicle the base turns about twice as much as
 without it (``tests/test_driver.py``); a reference that turns would excite more.
 
-On the vehicle the session also runs slip tests (``--slip-every``, :data:`SLIP_TEST`): torques along the
-wheels' null space, which J_b maps to no wrench, raised until the floor gives. Tracking alone never
-makes the wheels slip, and the floor friction is what the onset of slip measures
-(:class:`omni_gym.identify.SlipTest`). Off by default on the whole body: there the arm's swings and the
-base's tracking already load the contacts, and one log's tests gave frictions from 0.31 to 1.24 for 0.78.
+The session also runs slip tests (``--slip-every``, :data:`SLIP_TEST`): torques along the wheels' null
+space, which J_b maps to no wrench, raised until the floor gives. Tracking alone never makes the wheels
+slip, and the floor friction is what the onset of slip measures (:class:`omni_gym.identify.SlipTest`). On
+the whole body a test waits until the base is still and runs without the excitation (``--slip-still``,
+:data:`SLIP_STILL`): there the arm's swings and the base's tracking already load the contacts, and
+tests run while the base drove gave up to 6 % too low a floor with the true values of everything else.
 
 Writes the log (:func:`omni_gym.driver.save_log`, format ``omni_gym.robot_log`` v1) with the drawn
 mismatch in its ``meta`` (the truth an identification is checked against) and prints a summary. The
@@ -50,10 +51,19 @@ slip, and a log of slip is not the rigid-body dynamics an identification fits; w
 
 
 SLIP_TEST = (10.0, 3.0, 1.0)
-"""The vehicle's slip tests: one every 10 s (from 1 s on), the torque along the wheels' null space
+"""The slip tests: one every 10 s (from 1 s on), the torque along the wheels' null space
 (:data:`omni_gym.identify.NULL_SPACE`) raised from zero to the wheels' limit over 3 s, in alternating sign, and
 dropped as soon as the encoders show the wheels have slipped by twice :data:`omni_gym.identify.SLIP_ANGLE` along
 it, as a driver would on the real robot; the first test starts 1 s into the session."""
+
+
+SLIP_STILL = (5.0, 0.2)
+"""The whole body's slip tests wait, once due, until every wheel has turned slower than 5 rad/s (the
+encoders' speed) for 0.2 s, and the excitation pauses while a test runs. Run while the base drove (wheels
+at up to 30 rad/s, 2.2 of the 5.8 N·m limit spent on tracking), some tests slipped after 0.04–0.3 s, and
+their floors, re-simulated with the true values of everything else, were up to 20 % low; the floor of a log
+(``all``, seeds 0–3) came out +0.3, −4.0, −3.5 and −5.8 %. Waiting, on seeds 0–7: −1.7, −2.1, −1.1, −0.6,
++8.8, −0.5, −0.7 and +3.1 %. The vehicle's Lissajous session never stills, and its tests need no wait."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -65,8 +75,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--latency", type=int, default=1, help="control periods from command to effect")
     p.add_argument("--excitation", type=float, default=0.25, help="multisine amplitude, share of the torque limit")
     p.add_argument("--slip-every", type=float, default=None,
-                   help="seconds between slip tests (0: none; default 10 on the vehicle, 0 on the whole body: see "
-                        "SLIP_TEST)")
+                   help="seconds between slip tests (0: none; default 10: see SLIP_TEST)")
+    p.add_argument("--slip-still", type=float, default=None,
+                   help="a slip test waits until every wheel is slower than this (rad/s) and runs without the "
+                        "excitation (0: it does not wait; default 0 on the vehicle, 5 on the whole body: see "
+                        "SLIP_STILL)")
     p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
                    help="a gain of the paper's controller during the session (repeatable; vehicle default: kp=50 "
                         "kd=30, see the module docstring)")
@@ -82,6 +95,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if not (args.seconds > 0 and math.isfinite(args.seconds)):
         p.error("--seconds must be a positive number")
+    if args.slip_every is not None and not (args.slip_every >= 0 and math.isfinite(args.slip_every)):
+        p.error("--slip-every must be a number ≥ 0")
+    if args.slip_still is not None and not (args.slip_still >= 0 and math.isfinite(args.slip_still)):
+        p.error("--slip-still must be a number ≥ 0")
     if not 0 <= args.excitation <= 1:
         p.error("--excitation must be between 0 and 1")
     gains = dict(VEHICLE_GAINS) if args.env.endswith("BaseTracking-v0") else {}
@@ -124,29 +141,30 @@ def main(argv: list[str] | None = None) -> int:
     wrench_max = env.wrench_scale  # what the wheels give along each axis alone
 
     readings, commands = [robot.reset(seed=args.seed)], [np.zeros(4 + n_arm)]
-    every = args.slip_every if args.slip_every is not None else (SLIP_TEST[0] if n_arm == 0 else 0.0)
-    slipped: set[float] = set()
-    began: dict[float, np.ndarray] = {}  # the wheels' angles at each test's start
+    every = args.slip_every if args.slip_every is not None else SLIP_TEST[0]
+    still_speed = args.slip_still if args.slip_still is not None else (0.0 if n_arm == 0 else SLIP_STILL[0])
+    wait = int(round(SLIP_STILL[1] / robot.control_period))
+    due, test, start, began, still = SLIP_TEST[2], 0, None, None, 0
     tick = robot.driver.tick_angles(n_arm)[:4]
     steps = int(round(args.seconds / robot.control_period))
     for k in range(steps):
         t = k * robot.control_period
         wave = np.sin(2 * np.pi * FREQUENCIES * t + phases).mean(axis=1) * np.sqrt(2)  # unit RMS per channel
+        still = still + 1 if np.all(np.abs(readings[-1].wheel_velocity) < still_speed) else 0
+        if every > 0 and start is None and t >= due and (still_speed == 0 or still >= wait):
+            start, began = t, readings[-1].wheel_ticks * tick
+        if still_speed > 0 and start is not None:
+            wave = 0.0 * wave  # a quiet test: no excitation while it runs
         wrench = args.excitation * wave[:3] * wrench_max
         tau = baseline(robot.observation) * limits
         tau[:4] += jb_pinv @ wrench
         tau[4:] += args.excitation * wave[3:] * limits[4:]
-        u = t - SLIP_TEST[2]
-        if every > 0 and u >= 0:
-            test, u = divmod(u, every)
-            if u < SLIP_TEST[1] and test not in slipped:
-                angle = readings[-1].wheel_ticks * tick
-                if test not in began:
-                    began[test] = angle
-                if abs((angle - began[test]) @ NULL_SPACE) >= 2 * SLIP_ANGLE:
-                    slipped.add(test)  # the floor gave: the test is over
-                else:
-                    tau[:4] += (-1) ** int(test) * u / SLIP_TEST[1] * 2 * limits[:4] * NULL_SPACE
+        if start is not None:
+            u = t - start
+            if u >= SLIP_TEST[1] or abs((readings[-1].wheel_ticks * tick - began) @ NULL_SPACE) >= 2 * SLIP_ANGLE:
+                start, test, due = None, test + 1, due + every  # the floor gave, or the ramp ended
+            else:
+                tau[:4] += (-1) ** test * u / SLIP_TEST[1] * 2 * limits[:4] * NULL_SPACE
         robot.send(tau[:4], tau[4:])
         readings.append(robot.read())
         commands.append(tau)
@@ -157,7 +175,9 @@ def main(argv: list[str] | None = None) -> int:
             "driver": asdict(robot.driver), "excitation": {"share_of_limit": args.excitation,
                                                            "frequencies_hz": FREQUENCIES.tolist(),
                                                            "slip_tests": {"every_s": every, "ramp_s": SLIP_TEST[1],
-                                                                          "first_s": SLIP_TEST[2]}},
+                                                                          "first_s": SLIP_TEST[2],
+                                                                          "still_below_rad_s": still_speed,
+                                                                          "still_for_s": SLIP_STILL[1]}},
             "wheel_model": "rollers", "command": "python -m baselines.record " + " ".join(argv or sys.argv[1:])}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

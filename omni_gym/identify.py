@@ -23,7 +23,9 @@ was measured, in three steps (:func:`identify`):
    row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus
    the measured wheel angles, base pose and arm angles, each over its error at the start. The rollers'
    own state (roller spins, the base rocking on its contacts) is not in a log, and its effect grows with
-   the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %.
+   the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %. The whole body's
+   windows have local minima, and its refinement starts from several points (:data:`REFINEMENT_STARTS`,
+   :func:`refinement_starts`), the lowest minimum kept.
 4. **The floor friction from slip tests** (:class:`SlipTest`, :func:`floor_from_slip`), where the log has
    them (:func:`slip_tests`: torques along the wheels' null space, :data:`NULL_SPACE`, raised until the
    wheels slip): each test re-simulated on the rollers plant under a grid of frictions, the friction whose
@@ -58,7 +60,7 @@ from omni_gym.envs.core import COULOMB_SMOOTHING
 from omni_gym.plant import payload_inertia
 
 __all__ = ["FitResult", "InverseDynamics", "LogSignals", "Resimulator", "effective_inertia", "estimate_delay",
-           "identify", "parameter_space"]
+           "identify", "parameter_space", "refinement_starts"]
 
 WHEELS = ("fl", "fr", "rl", "rr")
 VEHICLE, WHOLE_BODY = "omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0"
@@ -608,6 +610,31 @@ class FitResult:
     sensitivity: dict[str, float]  # the least rise of the residual's sum of squares with the parameter moved
     # by a tenth of its range either way (the others at the fit), over its value at the fit
     floor: dict[str, Any] | None = None  # the floor friction from the slip tests (floor_from_slip), if any
+    start_costs: list[float] = field(default_factory=list)  # the refinement's minimum from each start
+
+
+REFINEMENT_STARTS = {VEHICLE: 1, WHOLE_BODY: 4}
+"""How many points :func:`identify`'s refinement starts from, keeping the lowest of the minima it reaches
+(:func:`refinement_starts`). The whole body's windows have local minima: on one log (``all``, seed 2, with
+slip tests), refined from the rigid fit the payload came out +40 % (residual 9,637), from the search
+range's start values +7 % (9,352), and from the truth within 1.2 % in every parameter (8,843). On the
+vehicle one start is kept: its studies were run so, and whether more would help it was not measured."""
+
+
+def refinement_starts(space: dict[str, tuple[float, float, float]], fixed: dict[str, float],
+                      rigid: dict[str, float], n: int) -> list[dict[str, float]]:
+    """``n`` starting points of the refinement: the rigid fit's values, then the search range's start
+    values, then quasi-random points of the box (a scrambled Sobol sequence with a fixed seed, so the same
+    logs give the same fit); the parameters in ``fixed`` stay at their values."""
+    from scipy.stats import qmc
+
+    names = [k for k in space if k not in fixed]
+    out = [rigid, {**rigid, **{k: space[k][0] for k in names}}][: max(n, 1)]
+    if n > 2:
+        z = qmc.Sobol(len(names), scramble=True, seed=0).random(n - 2)
+        out += [{**rigid, **{k: space[k][1] + u * (space[k][2] - space[k][1]) for k, u in zip(names, row, strict=True)}}
+                for row in z]
+    return [{**o, **fixed} for o in out]
 
 
 def _fit(space: dict[str, tuple[float, float, float]], fixed: dict[str, float], start: dict[str, float],
@@ -648,7 +675,8 @@ def _fit(space: dict[str, tuple[float, float, float]], fixed: dict[str, float], 
 
 def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed: dict[str, float] | None = None,
              cutoff: float = 2.0, refine: bool = True, window: float = 0.25, max_windows: int = 48,
-             nthread: int = 1) -> tuple[FitResult, list[InverseDynamics], list[Resimulator]]:
+             nthread: int = 1, starts: int | None = None
+             ) -> tuple[FitResult, list[InverseDynamics], list[Resimulator]]:
     """Fit the parameters of :func:`parameter_space` (those in ``fixed`` held at the value given) to one or
     more logs of one robot: each log's delay from its currents, then the filtered inverse dynamics of the
     rigid model from the start values, then (``refine``) the re-simulated windows (``max_windows`` per
@@ -657,9 +685,13 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     refined ones) and is held there in the refinement; the tests, and :data:`SLIP_SETTLE` after each, are
     left out of the other fits (the rigid model does not slip, and the windows start from states without
     the rollers' own). Without slip tests the floor friction is one of the refinement's parameters. Returns
-    the fit, the rigid models and the re-simulators (none without ``refine``)."""
+    the fit, the rigid models and the re-simulators (none without ``refine``). The refinement starts from
+    ``starts`` points (:func:`refinement_starts`; default :data:`REFINEMENT_STARTS` of the env) and keeps the
+    lowest minimum."""
     if not logs:
         raise ValueError("no logs to fit")
+    if starts is not None and starts < 1:
+        raise ValueError(f"starts must be at least 1, got {starts}")
     delays = [estimate_delay(log) for log in logs]
     spans = [[(a, b + int(round(SLIP_SETTLE / log.period))) for a, b in slip_tests(log)] for log in logs]
     rigid = [InverseDynamics(log, env_id, d, cutoff=cutoff, exclude=sp)
@@ -695,7 +727,11 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
             return np.concatenate([((s.simulate(vs) - s.measured[None]) / g).reshape(len(vs), -1)
                                    for s, g in zip(sims, sigmas, strict=True)], axis=1)
 
-        out = _fit(space, fixed, start, windows, max_iters, 2e-3)
+        fits = [_fit(space, fixed, begin, windows, max_iters, 2e-3)
+                for begin in refinement_starts(space, fixed, start,
+                                               REFINEMENT_STARTS[env_id] if starts is None else starts)]
+        out = min(fits, key=lambda f: float(np.sum(f["r1"] ** 2)))  # the lowest of the local minima found
+        out["starts"] = [float(np.sum(f["r1"] ** 2)) for f in fits]
         evaluate, width = windows, len(names)
     else:
         def evaluate(vs: list[dict[str, float]]) -> np.ndarray:
@@ -724,5 +760,6 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
                     names=names, delay=[d for d, _ in delays], delay_errors=[e for _, e in delays],
                     rms_start=np.sqrt((first["r0"].reshape(-1, nv) ** 2).mean(axis=0)),
                     rms_fit=np.sqrt((first["r1"].reshape(-1, nv) ** 2).mean(axis=0)), iterations=out["iterations"],
-                    confounded=out["confounded"], sensitivity=sensitivity, floor=floor)
+                    confounded=out["confounded"], sensitivity=sensitivity, floor=floor,
+                    start_costs=out.get("starts", []))
     return fit, rigid, sims

@@ -170,8 +170,12 @@ def test_record_writes_a_log_whose_excitation_turns_the_base(tmp_path):
     assert data["arm_current"].shape == (101, 5) and meta["scenario"]["payload_mass"] > 0
     assert meta["mocap_noise"] == 0.002 and meta["driver"]["wheel_ticks_per_rev"] == 400  # the scenario's sensing
     assert meta["gains"] == {} and meta["reference"] == "paths"
-    assert meta["excitation"]["slip_tests"]["every_s"] == 0.0  # slip tests on the vehicle only, by default
+    slip = meta["excitation"]["slip_tests"]
+    assert slip["every_s"] == 10.0 and slip["still_below_rad_s"] == 5.0  # the whole body's wait for a still base
     with pytest.raises(SystemExit):
         record.parse_args(["--out", "x.npz", "--seconds", "0"])
     with pytest.raises(SystemExit):
         record.parse_args(["--out", "x.npz", "--gain", "kp"])
+    for flag in ("--slip-every", "--slip-still"):
+        with pytest.raises(SystemExit):
+            record.parse_args(["--out", "x.npz", flag, "-1"])

@@ -3,6 +3,7 @@ the currents, the rigid model against the simulated robot, and fits of injected 
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -21,6 +22,8 @@ from omni_gym.identify import (
     estimate_delay,
     floor_from_slip,
     identify,
+    parameter_space,
+    refinement_starts,
     slip_tests,
 )
 
@@ -81,6 +84,30 @@ def test_the_delay_comes_out_exactly_from_the_currents(tmp_path):
         log, meta, _ = _record(tmp_path, f"d{latency}{delay}", f"action_delay: {delay}\nencoder_counts: 400\n"
                                "obs_noise_std: 0.002\n", seconds=3.0, extra=("--latency", str(latency)))
         assert estimate_delay(log)[0] == latency + delay == meta["total_delay_periods"]
+
+
+def test_the_whole_bodys_slip_tests_wait_for_a_still_base_and_measure_the_floor(tmp_path):
+    """On the whole body a due slip test waits until every wheel has been slower than 5 rad/s for 0.2 s, and
+    runs without the excitation; re-simulated with the robot's true values the tests give back the floor
+    within 5 % (0.6: −1.6 %, measured; the three tests −12 %, +1 % and +6 %)."""
+    from baselines.identify import truth_of
+    from baselines.record import SLIP_STILL, SLIP_TEST
+
+    mu = 0.6
+    log, meta, path = _record(tmp_path, "wb_floor", f"floor_friction: {mu}\npayload_mass: 0.5\n"
+                              "encoder_counts: 400\nobs_noise_std: 0.002\n", seconds=23.0, env=WB)
+    assert meta["excitation"]["slip_tests"]["still_below_rad_s"] == SLIP_STILL[0]
+    data, _ = load_log(path)
+    tests = slip_tests(log)
+    assert len(tests) >= 2, tests
+    wait = int(round(SLIP_STILL[1] / log.period))
+    for k, (a, _) in enumerate(tests):
+        assert a >= int(round((SLIP_TEST[2] + k * SLIP_TEST[0]) / log.period)), tests  # not before it was due
+        # the readings the test's first command was chosen on: every wheel still for 0.2 s
+        assert np.all(np.abs(data["wheel_velocity"][a - wait: a]) < SLIP_STILL[0]), a
+    test = SlipTest(log, WB, estimate_delay(log)[0])
+    floor = floor_from_slip([test], truth_of(meta, WB, 5))
+    assert floor["slipped"] == len(tests) and abs(floor["value"] / mu - 1) < 0.05, floor
 
 
 def test_the_rigid_model_explains_the_simulated_robot(tmp_path):
@@ -146,15 +173,37 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
     assert "truth" in report and "payload_mass" in report
     refined = tmp_path / "refined"
     assert cli.main(["--env", BASE, "--log", str(path), "--out", str(refined), "--window", "0.3", "--max-windows",
-                     "3"]) == 0
+                     "3", "--starts", "2"]) == 0
     assert (refined / "windows.png").stat().st_size > 0 and (refined / "forces.png").stat().st_size > 0
     assert "re-simulated windows" in (refined / "report.md").read_text()
+    assert "started from 2 points" in (refined / "report.md").read_text()
+    assert len(json.loads((refined / "fit.json").read_text())["refinement_minima"]) == 2
     assert cli.main(["--env", WB, "--log", str(path), "--out", str(out)]) == 2  # recorded on the vehicle
     assert cli.main(["--env", BASE, "--log", str(tmp_path / "none.npz"), "--out", str(out)]) == 2
     with pytest.raises(SystemExit):
         cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--fix", "payload_mass"])
     with pytest.raises(SystemExit):
         cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--spread", "1.5"])
+    with pytest.raises(SystemExit):
+        cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--starts", "0"])
+    with pytest.raises(ValueError, match="starts must be at least 1"):
+        identify([LogSignals.from_log(*load_log(path))], BASE, starts=0)
+
+
+def test_the_refinement_starts_from_the_rigid_fit_the_prior_and_a_fixed_sobol_sequence():
+    """refinement_starts: the rigid fit first, the search range's start values second, then quasi-random
+    points inside the box, the same on every call; a fixed parameter keeps its value in all of them."""
+    space = parameter_space(WB, "rollers", 5)
+    rigid = {k: v[1] + 0.3 * (v[2] - v[1]) for k, v in space.items()}
+    fixed = {"floor_friction": 0.7}
+    starts = refinement_starts(space, fixed, rigid, 5)
+    assert len(starts) == 5 and refinement_starts(space, fixed, rigid, 5) == starts
+    assert starts[0] == {**rigid, **fixed} and starts[1] == {**{k: v[0] for k, v in space.items()}, **fixed}
+    assert all(s["floor_friction"] == 0.7 for s in starts)
+    for s in starts[2:]:
+        assert all(space[k][1] <= s[k] <= space[k][2] for k in space)
+    assert len({s["payload_mass"] for s in starts}) == 5
+    assert refinement_starts(space, fixed, rigid, 1) == [{**rigid, **fixed}]
 
 
 def test_randomization_takes_the_prior_where_the_log_cannot_tell():
