@@ -617,8 +617,9 @@ REFINEMENT_STARTS = {VEHICLE: 1, WHOLE_BODY: 4}
 """How many points :func:`identify`'s refinement starts from, keeping the lowest of the minima it reaches
 (:func:`refinement_starts`). The whole body's windows have local minima: on one log (``all``, seed 2, with
 slip tests), refined from the rigid fit the payload came out +40 % (residual 9,637), from the search
-range's start values +7 % (9,352), and from the truth within 1.2 % in every parameter (8,843). On the
-vehicle one start is kept: its studies were run so, and whether more would help it was not measured."""
+range's start values +7 % (9,352), and from the truth within 1.2 % in every parameter (8,843). The
+vehicle's fit showed one minimum: on its study's draw 2 (``all``, seed 2) four starts reached residuals
+of 5,617, 5,617, 5,616 and 5,616, so it keeps one start."""
 
 
 def refinement_starts(space: dict[str, tuple[float, float, float]], fixed: dict[str, float],
