@@ -731,8 +731,8 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
         fits = [_fit(space, fixed, begin, windows, max_iters, 2e-3)
                 for begin in refinement_starts(space, fixed, start,
                                                REFINEMENT_STARTS[env_id] if starts is None else starts)]
-        out = min(fits, key=lambda f: float(np.sum(f["r1"] ** 2)))  # the lowest of the local minima found
-        out["starts"] = [float(np.sum(f["r1"] ** 2)) for f in fits]
+        minima = [float(np.sum(f["r1"] ** 2)) for f in fits]
+        out = {**fits[int(np.argmin(minima))], "starts": minima}  # the lowest of the local minima found
         evaluate, width = windows, len(names)
     else:
         def evaluate(vs: list[dict[str, float]]) -> np.ndarray:
