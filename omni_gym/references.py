@@ -19,7 +19,8 @@ task); the random families draw smooth paths and setpoints the robot can follow:
   ``setpoints`` (poses held a few seconds each);
 - whole body: ``setpoints`` (end-effector poses held a few seconds each) and ``paths`` (minimum-jerk
   segments between such poses, orientation included). Every pose is the forward kinematics of a base
-  pose and arm joints inside the joint limits (the nominal model), so it is reachable;
+  pose and arm joints inside the joint limits (the nominal model), so it is reachable (with ``payload=``,
+  also holdable with that mass at the tool: :class:`ReachablePoses`);
 - both: ``mixed``, each episode one of the env's families (:class:`Mixture`), for training on all of them;
   the vehicle's ``smooth`` is ``lissajous`` or ``waypoints`` (no setpoint jumps, whose errors of half a metre
   would dominate a tracking return).
@@ -38,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["VEHICLE_WIDTH", "WHOLE_BODY_WIDTH", "Lissajous", "Mixture", "Paths", "PoseSetpoints", "ReferenceRows",
-           "Waypoints", "WholeBodySetpoints", "make_reference", "reference_families"]
+__all__ = ["VEHICLE_WIDTH", "WHOLE_BODY_WIDTH", "Lissajous", "Mixture", "Paths", "PoseSetpoints", "ReachablePoses",
+           "ReferenceRows", "Waypoints", "WholeBodySetpoints", "make_reference", "reference_families"]
 
 VEHICLE_WIDTH = 9
 WHOLE_BODY_WIDTH = 19
@@ -160,31 +161,63 @@ class PoseSetpoints(Waypoints):
 
 
 # ---------------------------------------------------------------------------- the whole body
-class _ReachablePoses:
+class ReachablePoses:
     """End-effector poses drawn as the forward kinematics (the nominal model) of a base pose within
     ``radius`` of the origin and arm joints inside their limits (with ``margin``), at least ``min_height``
-    above the floor: every pose is reachable by construction."""
+    above the floor: every pose is reachable by construction.
 
-    def __init__(self, radius: float, min_height: float, margin: float) -> None:
+    With ``payload`` (kg), a drawn configuration is kept only if the arm can also *hold* it with that mass
+    at the tool: every joint's holding torque (:meth:`holding_torques`) within ``torque_share`` of its
+    limit (0.8, the weakest motor the ``all`` scenario draws). Reachable is not holdable: arm joint 4
+    (2 N·m) carries everything beyond it, so its holding torque is set by the tool's orientation alone
+    (joint 5 turns about the tool's axis), and with 1 kg at the tool 0.2175 m away it cannot hold the
+    tool level (2.13 N·m from the payload alone, beside up to 1.5 N·m from the wrist and gripper).
+    """
+
+    def __init__(self, radius: float, min_height: float, margin: float, payload: float | None = None,
+                 torque_share: float = 0.8) -> None:
         from omni_gym.control.nominal import NominalModel
         from omni_gym.robot.params import DEFAULT_PARAMS
 
+        if payload is not None and not (math.isfinite(payload) and payload >= 0):
+            raise ValueError(f"payload must be a mass ≥ 0 (kg) or None; got {payload!r}")
+        if not 0 < torque_share <= 1:
+            raise ValueError(f"torque_share must be in (0, 1]; got {torque_share!r}")
         self.radius, self.min_height = radius, min_height
+        self.payload, self.torque_share = payload, torque_share
         self._model = NominalModel(DEFAULT_PARAMS, arm="joints")
         lo, hi = DEFAULT_PARAMS.arm.ranges.T
         self._lo, self._hi = lo + margin, hi - margin
+        self._limits = np.array([j.torque_limit for j in DEFAULT_PARAMS.arm.joints])
+        self._gravity = self._model.model.opt.gravity.copy()
 
-    def draw(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
-        pos, quat = np.empty((k, 3)), np.empty((k, 4))
+    def holding_torques(self, q: np.ndarray, payload: float) -> np.ndarray:
+        """The arm joints' torques (5,) that hold configuration ``q`` (8,) at rest with ``payload`` kg at
+        the tool: eq. (36) at q̇ = q̈ = 0, g(q) − J_pᵀ m g, with J_p the tool point's linear Jacobian."""
+        h = self._model.bias(q, np.zeros_like(q))
+        J = self._model.geometric_jacobian(q)
+        return (h - payload * J[:3].T @ self._gravity)[3:]
+
+    def configurations(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """``k`` configurations (k, 8: base x, y, ψ, arm joints 1–5) drawn as described above."""
+        out = np.empty((k, 8))
         i = 0
         while i < k:
             r, phi = self.radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
             q = np.r_[r * math.cos(phi), r * math.sin(phi), rng.uniform(-np.pi, np.pi), rng.uniform(self._lo, self._hi)]
-            p, o = self._model.ee_pose(q)
-            if p[2] >= self.min_height:
-                pos[i], quat[i] = p, o
-                i += 1
-        return pos, quat
+            if self._model.ee_pose(q)[0][2] < self.min_height:
+                continue
+            if self.payload is not None and np.any(
+                    np.abs(self.holding_torques(q, self.payload)) > self.torque_share * self._limits):
+                continue
+            out[i] = q
+            i += 1
+        return out
+
+    def draw(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``k`` end-effector poses: positions (k, 3) and quaternions (k, 4), of :meth:`configurations`."""
+        poses = [self._model.ee_pose(q) for q in self.configurations(rng, k)]
+        return np.array([p for p, _ in poses]).reshape(k, 3), np.array([o for _, o in poses]).reshape(k, 4)
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -211,12 +244,13 @@ def _exp(r: np.ndarray) -> np.ndarray:
 
 
 class WholeBodySetpoints:
-    """``n`` reachable end-effector poses (:class:`_ReachablePoses`), each held for ``hold`` seconds."""
+    """``n`` reachable end-effector poses (:class:`ReachablePoses`), each held for ``hold`` seconds; with
+    ``payload`` (kg) only poses the arm can hold with that mass at the tool."""
 
     def __init__(self, n: tuple[int, int] = (3, 5), hold: tuple[float, float] = (6.0, 10.0), radius: float = 2.0,
-                 min_height: float = 0.15, margin: float = 0.2) -> None:
+                 min_height: float = 0.15, margin: float = 0.2, payload: float | None = None) -> None:
         self.n, self.hold = n, hold
-        self._poses = _ReachablePoses(radius, min_height, margin)
+        self._poses = ReachablePoses(radius, min_height, margin, payload)
         self.reset(np.random.default_rng(0))
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -232,15 +266,16 @@ class WholeBodySetpoints:
 class Paths(_PoseSequence):
     """Minimum-jerk segments between ``n`` reachable end-effector poses, the orientation turning about a
     fixed axis with the same profile, each segment as short as the limits allow, ``hold`` seconds at each
-    pose before moving on. The last pose is held."""
+    pose before moving on. The last pose is held. With ``payload`` (kg) the poses are ones the arm can hold
+    with that mass at the tool (the orientations between two of them are not checked)."""
 
     def __init__(self, n: tuple[int, int] = (3, 5), hold: tuple[float, float] = (1.0, 3.0), radius: float = 2.0,
                  min_height: float = 0.15, margin: float = 0.2, max_speed: float = 0.4, max_accel: float = 0.5,
-                 max_rate: float = 0.8, max_angular_accel: float = 1.0) -> None:
+                 max_rate: float = 0.8, max_angular_accel: float = 1.0, payload: float | None = None) -> None:
         self.n, self.hold = n, hold
         self.max_speed, self.max_accel, self.max_rate, self.max_angular_accel = (max_speed, max_accel, max_rate,
                                                                                  max_angular_accel)
-        self._poses = _ReachablePoses(radius, min_height, margin)
+        self._poses = ReachablePoses(radius, min_height, margin, payload)
         self.reset(np.random.default_rng(0))
 
     def reset(self, rng: np.random.Generator) -> None:

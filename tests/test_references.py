@@ -257,3 +257,65 @@ def test_vehicle_base_frame_errors():
     assert abs(obs[2]) > 0.1 and info["position_error"] < 2e-3  # the heading turned; still tracking
     with pytest.raises(TypeError, match="include_base_frame_errors must be True or False"):
         gym.make(BASE_ID, include_base_frame_errors="yes")
+
+
+def _held(q: np.ndarray, payload: float, torques: np.ndarray, seconds: float = 0.5) -> float:
+    """How far (rad, the largest arm joint) the nominal arm drifts from ``q`` in ``seconds`` with ``payload``
+    kg at the tool, the arm's joints driven by ``torques`` (the base's by what holds it) from rest."""
+    import mujoco
+
+    from omni_gym.control.nominal import NominalModel
+
+    model = NominalModel().model
+    model.body_mass[model.body("payload_ee").id] = payload
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_forward(model, data)
+    base = data.qfrc_bias[:3].copy()  # the base held in place: this test is about the arm
+    for _ in range(int(seconds / model.opt.timestep)):
+        mujoco.mj_forward(model, data)
+        data.qfrc_applied[:3] = base
+        data.qfrc_applied[3:] = torques
+        mujoco.mj_step(model, data)
+    return float(np.abs(data.qpos[3:] - q[3:]).max())
+
+
+def test_holdable_poses_are_held_by_the_torques_the_arm_has():
+    """``payload=``: the holding torques are physics. Applied to the simulated arm (the nominal model with
+    1 kg at the tool), they keep it where it is; a pose drawn without the check whose joint 4 would need
+    more than its 2 N·m sinks when joint 4 gives only its limit."""
+    from omni_gym.references import ReachablePoses
+    from omni_gym.robot.params import DEFAULT_PARAMS
+
+    limits = np.array([j.torque_limit for j in DEFAULT_PARAMS.arm.joints])
+    loaded = ReachablePoses(2.0, 0.15, 0.2, payload=1.0)
+    free = ReachablePoses(2.0, 0.15, 0.2)
+    rng = np.random.default_rng(3)
+    q_ok = q_bad = None
+    for q in free.configurations(rng, 200):  # one configuration of each kind
+        tau = loaded.holding_torques(q, 1.0)
+        if np.all(np.abs(tau) <= 0.8 * limits):
+            q_ok = q_ok if q_ok is not None else q
+        elif abs(tau[3]) > 1.3 * limits[3]:
+            q_bad = q_bad if q_bad is not None else q
+    assert np.all([np.all(np.abs(loaded.holding_torques(q, 1.0)) <= 0.8 * limits)
+                   for q in loaded.configurations(rng, 20)])
+    assert _held(q_ok, 1.0, loaded.holding_torques(q_ok, 1.0)) < 1e-3
+    assert _held(q_ok, 1.0, np.zeros(5)) > 0.05  # the torques do the holding, not the joints' damping
+    tau = loaded.holding_torques(q_bad, 1.0)
+    assert _held(q_bad, 1.0, tau) < 1e-3
+    assert _held(q_bad, 1.0, np.clip(tau, -limits, limits)) > 0.05
+
+
+def test_the_payload_option_keeps_the_default_draws_and_refuses_bad_values():
+    for cls in (WholeBodySetpoints, Paths):
+        a, b = cls(), cls(payload=None)
+        a.reset(np.random.default_rng(5))
+        b.reset(np.random.default_rng(5))
+        assert np.array_equal(a.pos, b.pos) and np.array_equal(a.quat, b.quat)
+        c = cls(payload=1.0)
+        c.reset(np.random.default_rng(5))
+        assert not np.array_equal(a.pos, c.pos)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="payload must be a mass"):
+            WholeBodySetpoints(payload=bad)
