@@ -566,9 +566,16 @@ class SlipTest:
 def floor_from_slip(tests: list[SlipTest], values: dict[str, float]) -> dict[str, Any]:
     """The floor friction from the slip tests of one robot's logs, the other parameters at ``values``: the
     mean of the tests' estimates, its 95 % half-width (Student's t over the tests), each test's estimate and
-    measured onset (s, None where it did not slip), and the residual's rise (the simulated onsets against the
-    measured, in periods, squared, plus a period's quantisation) with the friction moved by a tenth of its
-    search range either way, as :attr:`FitResult.sensitivity` gives it for the other parameters."""
+    measured onset (s, None where it did not slip), and its sensitivity: the rise of the tests' disagreement
+    with a friction a tenth of the search range from the mean, as :attr:`FitResult.sensitivity` gives the rise
+    of the residual for the other parameters.
+
+    The disagreement is Σ (μ_i − μ)² over the tests' estimates μ_i, plus each estimate's resolution (the
+    fine grid's step δ, δ²/12 a test), which the mean minimises: moved by s, it rises by n s², so the
+    sensitivity is n s² / (Σ (μ_i − μ)² + n δ²/12), never negative. (It had been the rise of the
+    re-simulated onsets' misfit, which has cliffs: at the mean a test whose own estimate is lower can stop
+    slipping within its window, and on one whole-body draw the misfit *fell* by 99.6 % a tenth of the range
+    below the mean, which marked a floor found within 3 % as not identifiable.)"""
     per_test = np.concatenate([t.estimates(values) for t in tests])
     measured = np.concatenate([t.measured for t in tests])
     out: dict[str, Any] = {"tests": int(per_test.size), "slipped": int(np.sum(~np.isnan(measured))),
@@ -584,13 +591,9 @@ def floor_from_slip(tests: list[SlipTest], values: dict[str, float]) -> dict[str
     half = (float(student.ppf(0.975, good.size - 1) * good.std(ddof=1) / math.sqrt(good.size)) if good.size > 1
             else math.inf)
     step = 0.1 * (tests[0].hi - tests[0].lo)
-    frictions = np.clip([mu, mu - step, mu + step], tests[0].lo, tests[0].hi)
-    slipped = ~np.isnan(measured)
-    onsets = np.concatenate([t.onsets(values, frictions) for t in tests], axis=1)[:, slipped]
-    onsets = np.where(np.isnan(onsets), 10.0 * max(t.sim.W for t in tests), onsets)  # no slip: far off
-    cost = np.sum((onsets - measured[slipped]) ** 2, axis=1) + slipped.sum() / 12.0
-    rise = [cost[k] / cost[0] - 1.0 for k in (1, 2) if frictions[k] != mu]
-    return {**out, "value": mu, "interval": half, "sensitivity": float(min(rise)) if rise else 0.0}
+    resolution = 4.0 * (tests[0].hi - tests[0].lo) / (tests[0].grid - 1) / (tests[0].grid - 1)  # the fine grid's
+    spread = float(np.sum((good - mu) ** 2)) + good.size * resolution**2 / 12.0
+    return {**out, "value": mu, "interval": half, "sensitivity": good.size * step**2 / spread}
 
 
 @dataclass

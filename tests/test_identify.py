@@ -301,3 +301,34 @@ def test_slip_tests_measure_the_floor_friction(tmp_path):
             assert "floor_friction" in fit.names and fit.floor["tests"] == 3
             assert abs(fit.values["floor_friction"] / mu - 1) < 0.05, fit.values
     assert onsets[0.9] > 1.2 * onsets[0.6], onsets
+
+
+class _Tests:
+    """Stands in for a SlipTest in floor_from_slip: fixed per-test estimates and onsets."""
+
+    lo, hi, grid, period = 0.3, 1.2, 27, 0.01
+
+    def __init__(self, estimates):
+        self._e = np.asarray(estimates, dtype=float)
+        self.measured = np.where(np.isnan(self._e), np.nan, 100.0)
+
+    def estimates(self, values):
+        return self._e
+
+
+def test_the_floors_sensitivity_is_the_rise_of_the_tests_disagreement():
+    """The mean of the tests' estimates minimises their disagreement Σ (μ_i − μ)² (plus each estimate's grid
+    resolution); a tenth of the range away it rises by n s². Never negative: the re-simulated onsets'
+    misfit, used before, fell by 99.6 % below the mean on a whole-body draw and marked a floor found within
+    3 % as not identifiable. Tests that agree give a large rise, scattered ones a small one, none 0."""
+    from baselines.identify import IDENTIFIABLE
+
+    step, delta = 0.09, 4 * 0.9 / 26 / 26
+    tight = floor_from_slip([_Tests([0.60, 0.61, 0.59])], {})
+    assert tight["value"] == pytest.approx(0.60)
+    assert tight["sensitivity"] == pytest.approx(3 * step**2 / (2e-4 + 3 * delta**2 / 12))
+    loose = floor_from_slip([_Tests([0.35, 0.9]), _Tests([0.6, np.nan])], {})
+    assert loose["value"] == pytest.approx(0.6166666) and loose["slipped"] == 3
+    assert IDENTIFIABLE < loose["sensitivity"] < tight["sensitivity"] / 100
+    none = floor_from_slip([_Tests([np.nan, np.nan])], {})
+    assert none["value"] is None and none["sensitivity"] == 0.0
