@@ -161,6 +161,11 @@ class PoseSetpoints(Waypoints):
 
 
 # ---------------------------------------------------------------------------- the whole body
+_MAX_MISSES = 10_000
+"""Rejected draws in a row after which :meth:`ReachablePoses.configurations` gives up (1 kg at the tool
+keeps about one configuration in three)."""
+
+
 class ReachablePoses:
     """End-effector poses drawn as the forward kinematics (the nominal model) of a base pose within
     ``radius`` of the origin and arm joints inside their limits (with ``margin``), at least ``min_height``
@@ -201,17 +206,20 @@ class ReachablePoses:
     def configurations(self, rng: np.random.Generator, k: int) -> np.ndarray:
         """``k`` configurations (k, 8: base x, y, ψ, arm joints 1–5) drawn as described above."""
         out = np.empty((k, 8))
-        i = 0
+        i = misses = 0
         while i < k:
             r, phi = self.radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
             q = np.r_[r * math.cos(phi), r * math.sin(phi), rng.uniform(-np.pi, np.pi), rng.uniform(self._lo, self._hi)]
-            if self._model.ee_pose(q)[0][2] < self.min_height:
+            if self._model.ee_pose(q)[0][2] < self.min_height or (self.payload is not None and np.any(
+                    np.abs(self.holding_torques(q, self.payload)) > self.torque_share * self._limits)):
+                misses += 1
+                if misses >= _MAX_MISSES:
+                    raise ValueError(f"no configuration in {_MAX_MISSES} draws in a row keeps the tool "
+                                     f"{self.min_height} m above the floor" + ("" if self.payload is None else
+                                     f" and holds {self.payload} kg within {self.torque_share} of every arm "
+                                     "joint's torque limit"))
                 continue
-            if self.payload is not None and np.any(
-                    np.abs(self.holding_torques(q, self.payload)) > self.torque_share * self._limits):
-                continue
-            out[i] = q
-            i += 1
+            out[i], i, misses = q, i + 1, 0
         return out
 
     def draw(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -319,3 +319,5 @@ def test_the_payload_option_keeps_the_default_draws_and_refuses_bad_values():
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="payload must be a mass"):
             WholeBodySetpoints(payload=bad)
+    with pytest.raises(ValueError, match="holds 1000.0 kg within 0.8 of every arm joint's torque limit"):
+        Paths(payload=1000.0)  # more than any pose allows: an error, not an endless draw

@@ -74,6 +74,8 @@ def test_the_script_prints_the_best_possible_change(capsys):
     (["--gains", "[1, 2]"], "--gains must be a JSON object"),
     (["--episodes", "0"], "--episodes must be at least 1"),
     (["--scenarios", "no_such_scenario"], "no_such_scenario"),
+    (["--env-kwargs", '{"no_such_kwarg": 1}', "--scenarios", "nominal"], "no_such_kwarg"),
+    (["--reference", "no_such_family", "--scenarios", "nominal"], "no_such_family"),
     (["--reference", "lissajous", "--episodes", "1", "--scenarios", "nominal", "--env-kwargs",
       '{"episode_duration": 3.0}'], "moves between jumps"),
 ])

@@ -99,7 +99,7 @@ def error_bound(reference: np.ndarray, time: np.ndarray, dt: float, a_max: float
     for j, k in enumerate(jumps):
         end = jumps[j + 1] if j + 1 < len(jumps) else len(reference)
         origin = start if j == 0 else reference[k - 1]
-        # the step at index k reports the state at time[k], one control step after the jump's command
+        # step k is the first to report the new setpoint: it appeared after time[k] − dt, no earlier
         since = time[k:end] - (time[k] - dt) if j else time[k:end]
         bound[k:end] = np.maximum(0.0, np.linalg.norm(reference[k] - origin) - reach(since, a_max, v_max))
     return bound
@@ -135,7 +135,11 @@ def main(argv: list[str] | None = None) -> int:
           f"| best possible change | per-episode bound / baseline |{retuned}")
     print(f"|---|---:|---:|---:|---:|---:|---:|---|{'---:|---:|' if gains else ''}")
     for name, scenario in scenarios.items():
-        env = gym.make(ENV_ID, reference=args.reference, **env_kwargs, **scenario)
+        try:
+            env = gym.make(ENV_ID, reference=args.reference, **env_kwargs, **scenario)
+        except (TypeError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
         a_max, v_max = limits(env, scenario)
         controllers = {"baseline": omni_gym.make_baseline(env)}
         if gains is not None:
