@@ -26,6 +26,12 @@ For each draw k of ``--scenario`` (every mismatch drawn from its evaluation rang
 5. **Evaluate** on the true plant, held-out seeds: the baseline, the starting policy, the residual tuned
    around the identified robot and the one tuned around the truth.
 
+With ``--from-scratch``, steps 3 and 4 train ``--config`` itself from nothing on each randomization
+instead (its own ``n_timesteps``; ``--policy`` and ``--learning-rate`` unused), each keeping the best of
+its checkpoints and its final model on its own model, and step 5 has no starting policy. That is the
+whole body's case: its shipped recipe is a DAgger fit of an expert (``configs/wholebody_residual_ppo_imitation.yaml``),
+and PPO fine-tuning from it made it worse in every run tried.
+
 The gain of a policy is the baseline's RMS position error less its own (mm); the figure of merit is
 gain(identified) / gain(true), the share of the gain kept by training on what the logs said instead of
 on what is true (the issue asks for ≥ 80 %). It is undefined on a draw where the policy tuned on the
@@ -65,6 +71,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="the run folder fine-tuning starts from")
     p.add_argument("--config", default="configs/base_residual_ppo_errors_all.yaml", help="fine-tuning config")
     p.add_argument("--steps", type=int, default=250_000, help="env steps of each fine-tuning")
+    p.add_argument("--from-scratch", action="store_true",
+                   help="train --config from nothing on each randomization (its own n_timesteps) instead of "
+                        "fine-tuning --policy")
     p.add_argument("--learning-rate", type=float, default=2.5e-4,
                    help="PPO's learning rate in the fine-tuning (the config's own: 1e-3, made for training "
                         "from the nominal model, moves the shipped network too far in 50k steps)")
@@ -92,16 +101,26 @@ def true_scenario(meta: dict[str, Any], env_id: str, scenario: str, spread: floa
                                 load_scenario(scenario, env_id))
 
 
+POLICIES = ("start", "identified", "true")
+"""The policies of a draw's evaluation beside the baseline (no ``start`` with ``--from-scratch``)."""
+
+
 def fine_tune(args: argparse.Namespace, scenario: Path, out: Path) -> Path:
-    """``--steps`` of the ``--config`` stage from ``--policy`` on ``scenario``; the run folder."""
+    """``--steps`` of the ``--config`` stage from ``--policy`` on ``scenario`` (with ``--from-scratch``, the
+    config's own run from nothing); the run folder."""
     if (out / "train_info.json").is_file():
         return out
     cfg = load_yaml(Path(args.config))
-    steps0 = int(load_policy_arrays(Path(args.policy) / "policy.npz")[0]["num_timesteps"])
-    cfg["hyperparams"] = {**cfg.get("hyperparams", {}), "learning_rate": args.learning_rate}
-    cfg.update(scenario=str(scenario.resolve()), init_from=str(Path(args.policy).resolve()),
-               n_timesteps=steps0 + args.steps, eval_freq=10 * args.steps,
-               checkpoint_freq=max(1, args.steps // 5))
+    if args.from_scratch:
+        steps = int(cfg["n_timesteps"])
+        cfg.pop("init_from", None)
+        cfg.update(scenario=str(scenario.resolve()), eval_freq=10 * steps, checkpoint_freq=max(1, steps // 4))
+    else:
+        steps0 = int(load_policy_arrays(Path(args.policy) / "policy.npz")[0]["num_timesteps"])
+        cfg["hyperparams"] = {**cfg.get("hyperparams", {}), "learning_rate": args.learning_rate}
+        cfg.update(scenario=str(scenario.resolve()), init_from=str(Path(args.policy).resolve()),
+                   n_timesteps=steps0 + args.steps, eval_freq=10 * args.steps,
+                   checkpoint_freq=max(1, args.steps // 5))
     config = out.parent / f"{out.name}.yaml"
     config.write_text(json.dumps(cfg))  # JSON is YAML
     code = train.main(["--config", str(config), "--out", str(out), "--no-progress", "--force",
@@ -112,12 +131,14 @@ def fine_tune(args: argparse.Namespace, scenario: Path, out: Path) -> Path:
 
 
 def select(args: argparse.Namespace, run: Path, scenario: Path) -> tuple[str, str, dict[str, float]]:
-    """The policy kept of a fine-tuning: the start or one of ``run``'s checkpoints, whichever has the lowest
-    mean RMS error on ``scenario`` (the model it was tuned on): its path, its name (``start`` or
-    ``s<env steps>``), and each candidate's error (mm)."""
+    """The policy kept of a fine-tuning: the start or one of ``run``'s checkpoints (with ``--from-scratch``,
+    one of its checkpoints or its final model), whichever has the lowest mean RMS error on ``scenario`` (the
+    model it was tuned on): its path, its name (``start``, ``s<env steps>`` or ``final``), and each
+    candidate's error (mm)."""
     out = run / "selection"
     ckpts = sorted((run / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda c: int(c.stem.split("_")[2]))
-    candidates = {"start": str(Path(args.policy)), **{f"s{c.stem.split('_')[2]}": str(c) for c in ckpts}}
+    first = {"final": str(run)} if args.from_scratch else {"start": str(Path(args.policy))}
+    candidates = {**first, **{f"s{c.stem.split('_')[2]}": str(c) for c in ckpts}}
     results = evaluate.evaluated(out, ["--env", args.env, "--policies", *(f"{k}:{v}" for k, v in candidates.items()),
                                        "--scenarios", str(scenario), "--episodes", str(args.select_episodes),
                                        "--seed", str(args.select_seed), "--workers", "1", "--no-plots"])
@@ -168,8 +189,9 @@ def main(argv: list[str] | None = None) -> int:
         kept_id, name_id, select_id = select(args, tuned_id, d / "id" / "identified_randomized.yaml")
         kept_true, name_true, select_true = select(args, tuned_true, true_rand)
         # 5. all of them on the true plant, held-out seeds
+        start = [] if args.from_scratch else [f"start:{args.policy}"]
         results = evaluate.evaluated(d / "eval", [
-            "--env", args.env, "--policies", "baseline", f"start:{args.policy}", f"identified:{kept_id}",
+            "--env", args.env, "--policies", "baseline", *start, f"identified:{kept_id}",
             f"true:{kept_true}", "--scenarios", str(truth_file), "--episodes", str(args.episodes), "--seed",
             str(args.eval_seed), "--workers", "1", "--no-plots"])
         base = errors(results, "baseline")
@@ -178,7 +200,10 @@ def main(argv: list[str] | None = None) -> int:
                                "baseline_mm": 1e3 * float(base.mean()), "wall_s": round(time.time() - started, 1),
                                "selected": {"identified": name_id, "true": name_true},
                                "selection_mm": {"identified": select_id, "true": select_true}}
-        for name in ("start", "identified", "true"):
+        for name in POLICIES:
+            if name == "start" and args.from_scratch:
+                row[name] = None
+                continue
             e = errors(results, name)
             vs = evaluate.versus_baseline([r for r in results["episodes"] if r["policy"] == name],
                                           [r for r in results["episodes"] if r["policy"] == "baseline"])
@@ -186,9 +211,11 @@ def main(argv: list[str] | None = None) -> int:
                          "gain_mm": 1e3 * float(base.mean() - e.mean())}
         # the share is defined only where tuning on the truth gains something over the baseline
         row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"] if row["true"]["gain_mm"] > 0 else None
-        tuning = row["true"]["gain_mm"] - row["start"]["gain_mm"]
-        added = row["identified"]["gain_mm"] - row["start"]["gain_mm"]
-        row["kept_of_tuning"] = added / tuning if tuning > 0 else None
+        row["kept_of_tuning"] = None
+        if row["start"] is not None:
+            tuning = row["true"]["gain_mm"] - row["start"]["gain_mm"]
+            added = row["identified"]["gain_mm"] - row["start"]["gain_mm"]
+            row["kept_of_tuning"] = added / tuning if tuning > 0 else None
         draws.append(row)
         write_json(out / "summary.json", {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]),
                                           "draws": draws})
@@ -199,8 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = {"command": "python -m baselines.close_loop " + " ".join(argv or sys.argv[1:]), "draws": draws,
                "kept_mean": float(np.mean(kept)) if kept else None, "kept_worst": float(np.min(kept)) if kept else None,
                "undefined_draws": [r["draw"] for r in draws if r["kept"] is None],
-               "worse_than_baseline": {n: [r["draw"] for r in draws if r[n]["gain_mm"] < 0]
-                                       for n in ("start", "identified", "true")},
+               "worse_than_baseline": {n: [r["draw"] for r in draws if r[n] is not None and r[n]["gain_mm"] < 0]
+                                       for n in POLICIES},
                "kept_of_tuning_mean": float(np.mean(of_tuning)) if of_tuning else None}
     write_json(out / "summary.json", summary)
     (out / "summary.md").write_text(markdown(summary, args))
@@ -215,17 +242,20 @@ def yaml_of(path: Path) -> dict[str, Any]:
 
 
 def markdown(s: dict[str, Any], args: argparse.Namespace) -> str:
+    how = (f"Trained `{args.config}` from scratch" if args.from_scratch else
+           f"Fine-tuned {args.steps:,} env steps from `{args.policy}`")
+    kept = "a checkpoint or the final model" if args.from_scratch else "the start or a checkpoint"
     lines = [f"# Closing the loop: {args.env}, true plants drawn from {args.scenario}", "", f"`{s['command']}`", "",
-             f"Fine-tuned {args.steps:,} env steps from `{args.policy}` on ±{100 * args.spread:g} % around the "
-             "identified and around the true values, each keeping the start or a checkpoint, whichever was "
+             f"{how} on ±{100 * args.spread:g} % around the "
+             f"identified and around the true values, each keeping {kept}, whichever was "
              f"best on {args.select_episodes} episodes of its own model; evaluated on the true plant, "
              f"{args.episodes} held-out episodes. RMS position error (mm), change against the baseline, worst "
              "episode / baseline.", "",
              "| draw | baseline | start | tuned on identified | tuned on truth | gain kept | of the tuning's |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
     for r in s["draws"]:
-        cells = [f"{r[n]['mm']:.2f} ({r[n]['change_%']:+.1f} %, worst {r[n]['worst_ratio']:.2f})"
-                 for n in ("start", "identified", "true")]
+        cells = ["–" if r[n] is None else
+                 f"{r[n]['mm']:.2f} ({r[n]['change_%']:+.1f} %, worst {r[n]['worst_ratio']:.2f})" for n in POLICIES]
         kept, tuning = ("–" if r[k] is None else f"{100 * r[k]:.0f} %" for k in ("kept", "kept_of_tuning"))
         lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells) + f" | {kept} | {tuning} |")
     lines += ["", "Kept after the selection (identified; truth): " + "; ".join(

@@ -275,6 +275,40 @@ def test_close_loop_tunes_around_identified_and_true_and_compares_on_the_true_pl
     assert "gain kept" in (tmp_path / "cl" / "summary.md").read_text()
 
 
+def test_close_loop_from_scratch_trains_the_config_on_each_randomization(tmp_path):
+    """``--from-scratch``: each randomization gets the config's own run from nothing (its n_timesteps, no
+    init_from), keeps the best of its final model and checkpoints, and the evaluation has no start."""
+    import json
+
+    from baselines import close_loop
+    from omni_gym.config import load_yaml
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "configs" / "base_residual_ppo_errors.yaml").read_text())
+    cfg.update(n_timesteps=4096, n_envs=2, hyperparams={**cfg["hyperparams"], "n_steps": 1024, "batch_size": 512})
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    argv = ["--draws", "2", "--seconds", "6", "--episodes", "1", "--select-episodes", "1", "--no-refine",
+            "--from-scratch", "--config", str(config), "--out", str(tmp_path / "cl")]
+    assert close_loop.main(argv) == 0
+    d = tmp_path / "cl" / "draw2"
+    for name, scenario in (("tuned_identified", d / "id" / "identified_randomized.yaml"),
+                           ("tuned_true", d / "true_randomized.yaml")):
+        info = json.loads((d / name / "train_info.json").read_text())
+        assert 4096 <= info["env_steps"] < 2 * 4096  # from nothing, not from a policy's 2M steps
+        run_cfg = load_yaml(d / f"{name}.yaml")
+        assert run_cfg["scenario"] == str(scenario.resolve()) and "init_from" not in run_cfg
+    summary = json.loads((tmp_path / "cl" / "summary.json").read_text())
+    row = summary["draws"][0]
+    assert row["start"] is None and row["kept_of_tuning"] is None
+    for name in ("identified", "true"):
+        scores = row["selection_mm"][name]
+        assert "final" in scores and "start" not in scores and scores[row["selected"][name]] == min(scores.values())
+    policies = {e["policy"] for e in json.loads((d / "eval" / "results.json").read_text())["episodes"]}
+    assert policies == {"baseline", "identified", "true"}
+    assert "from scratch" in (tmp_path / "cl" / "summary.md").read_text()
+
+
 def test_slip_tests_measure_the_floor_friction(tmp_path):
     """Physics against physics: torques along the wheels' null space (no wrench under J_b) raised until the
     wheels slip. On a grippier floor they slip later (0.84 s against 1.18 s, measured); re-simulating the
