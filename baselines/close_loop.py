@@ -211,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
                          "gain_mm": 1e3 * float(base.mean() - e.mean())}
         # the share is defined only where tuning on the truth gains something over the baseline
         row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"] if row["true"]["gain_mm"] > 0 else None
+        row["phases"] = phase_gains(results)
         row["kept_of_tuning"] = None
         if row["start"] is not None:
             tuning = row["true"]["gain_mm"] - row["start"]["gain_mm"]
@@ -233,6 +234,26 @@ def main(argv: list[str] | None = None) -> int:
     (out / "summary.md").write_text(markdown(summary, args))
     print(markdown(summary, args))
     return 0
+
+
+def phase_gains(results: dict[str, Any]) -> dict[str, dict[str, float | None]]:
+    """Per phase of the task (``baselines.evaluate``'s): the baseline's, the identified's and the truth's
+    mean RMS error (mm) and the gain kept there (None where the truth's run gains nothing). The whole
+    body's approach (5.8 m to the setpoint) is most of its episode's error, and what a residual gains
+    there is the imitated anticipation, which no plant parameter enters; the hold at the setpoint is
+    where the payload and the motors show."""
+    out: dict[str, dict[str, float | None]] = {}
+    phases = {p for e in results["episodes"] for p in e.get("phase_rms_position_error") or {}}
+    for phase in sorted(phases):
+        mm = {}
+        for name in ("baseline", "identified", "true"):
+            values = [e["phase_rms_position_error"][phase] for e in results["episodes"]
+                      if e["policy"] == name and (e.get("phase_rms_position_error") or {}).get(phase) is not None]
+            mm[name] = 1e3 * float(np.mean(values)) if values else float("nan")
+        gain_true = mm["baseline"] - mm["true"]  # NaN where a policy never reached the phase: no share
+        out[phase] = {**{f"{k}_mm": v for k, v in mm.items()},
+                      "kept": (mm["baseline"] - mm["identified"]) / gain_true if gain_true > 0 else None}
+    return out
 
 
 def yaml_of(path: Path) -> dict[str, Any]:
@@ -258,6 +279,13 @@ def markdown(s: dict[str, Any], args: argparse.Namespace) -> str:
                  f"{r[n]['mm']:.2f} ({r[n]['change_%']:+.1f} %, worst {r[n]['worst_ratio']:.2f})" for n in POLICIES]
         kept, tuning = ("–" if r[k] is None else f"{100 * r[k]:.0f} %" for k in ("kept", "kept_of_tuning"))
         lines.append(f"| {r['draw']} | {r['baseline_mm']:.2f} | " + " | ".join(cells) + f" | {kept} | {tuning} |")
+    lines += ["", "Per phase of the task (mean RMS error, mm: baseline / tuned on identified / tuned on truth; "
+              "gain kept):", ""]
+    for r in s["draws"]:
+        cells = [f"{p} {v['baseline_mm']:.1f} / {v['identified_mm']:.1f} / {v['true_mm']:.1f} ("
+                 + ("–" if v["kept"] is None else f"{100 * v['kept']:.0f} %") + ")"
+                 for p, v in r.get("phases", {}).items()]
+        lines.append(f"- draw {r['draw']}: " + "; ".join(cells))
     lines += ["", "Kept after the selection (identified; truth): " + "; ".join(
         f"draw {r['draw']}: {r['selected']['identified']}, {r['selected']['true']}" for r in s["draws"]) + "."]
     share = ("no draw where tuning on the truth gains" if s["kept_mean"] is None else

@@ -304,8 +304,17 @@ def test_close_loop_from_scratch_trains_the_config_on_each_randomization(tmp_pat
     for name in ("identified", "true"):
         scores = row["selection_mm"][name]
         assert "final" in scores and "start" not in scores and scores[row["selected"][name]] == min(scores.values())
-    policies = {e["policy"] for e in json.loads((d / "eval" / "results.json").read_text())["episodes"]}
-    assert policies == {"baseline", "identified", "true"}
+    episodes = json.loads((d / "eval" / "results.json").read_text())["episodes"]
+    assert {e["policy"] for e in episodes} == {"baseline", "identified", "true"}
+    for phase, v in row["phases"].items():  # the vehicle's phases on the paper's path, each a gain kept
+        base = [e["phase_rms_position_error"][phase] for e in episodes if e["policy"] == "baseline"]
+        if None in base:  # a phase the episode never reached (or the skip took whole)
+            continue
+        assert v["baseline_mm"] == pytest.approx(1e3 * np.mean(base))
+        gain = v["baseline_mm"] - v["true_mm"]
+        assert v["kept"] is None if gain <= 0 else v["kept"] == pytest.approx(
+            (v["baseline_mm"] - v["identified_mm"]) / gain)
+    assert {"start", "lemniscate"} <= set(row["phases"])
     assert "from scratch" in (tmp_path / "cl" / "summary.md").read_text()
 
 
