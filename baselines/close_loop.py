@@ -209,8 +209,7 @@ def main(argv: list[str] | None = None) -> int:
                                           [r for r in results["episodes"] if r["policy"] == "baseline"])
             row[name] = {"mm": 1e3 * float(e.mean()), "change_%": 100 * vs["change"], "worst_ratio": vs["worst_ratio"],
                          "gain_mm": 1e3 * float(base.mean() - e.mean())}
-        # the share is defined only where tuning on the truth gains something over the baseline
-        row["kept"] = row["identified"]["gain_mm"] / row["true"]["gain_mm"] if row["true"]["gain_mm"] > 0 else None
+        row["kept"] = share_kept(row["baseline_mm"], row["identified"]["mm"], row["true"]["mm"])
         row["phases"] = phase_gains(results)
         row["kept_of_tuning"] = None
         if row["start"] is not None:
@@ -236,23 +235,27 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def share_kept(baseline: float, identified: float, true: float) -> float | None:
+    """The gain kept, (baseline − identified) / (baseline − true), of three errors; None where the truth's
+    run gains nothing over the baseline (both gains negative would give a large, meaningless ratio)."""
+    return (baseline - identified) / (baseline - true) if baseline - true > 0 else None
+
+
 def phase_gains(results: dict[str, Any]) -> dict[str, dict[str, float | None]]:
-    """Per phase of the task (``baselines.evaluate``'s): the baseline's, the identified's and the truth's
-    mean RMS error (mm) and the gain kept there (None where the truth's run gains nothing). The whole
-    body's approach (5.8 m to the setpoint) is most of its episode's error, and what a residual gains
-    there is the imitated anticipation, which no plant parameter enters; the hold at the setpoint is
-    where the payload and the motors show."""
+    """Per phase of the task (``baselines.evaluate``'s, in the task's order): the baseline's, the
+    identified's and the truth's mean RMS error (mm) and the gain kept there. The whole body's approach
+    (5.8 m to the setpoint) is most of its episode's error, and what a residual gains there is the
+    imitated anticipation, which no plant parameter enters; the hold at the setpoint is where the payload
+    and the motors show."""
     out: dict[str, dict[str, float | None]] = {}
-    phases = {p for e in results["episodes"] for p in e.get("phase_rms_position_error") or {}}
-    for phase in sorted(phases):
+    for phase in evaluate.phases_of(results["episodes"]):
         mm = {}
         for name in ("baseline", "identified", "true"):
-            values = [e["phase_rms_position_error"][phase] for e in results["episodes"]
-                      if e["policy"] == name and (e.get("phase_rms_position_error") or {}).get(phase) is not None]
+            values = [e["phase_rms_position_error"].get(phase) for e in results["episodes"] if e["policy"] == name]
+            values = [v for v in values if v is not None]  # an episode that never reached the phase
             mm[name] = 1e3 * float(np.mean(values)) if values else float("nan")
-        gain_true = mm["baseline"] - mm["true"]  # NaN where a policy never reached the phase: no share
         out[phase] = {**{f"{k}_mm": v for k, v in mm.items()},
-                      "kept": (mm["baseline"] - mm["identified"]) / gain_true if gain_true > 0 else None}
+                      "kept": share_kept(mm["baseline"], mm["identified"], mm["true"])}
     return out
 
 

@@ -448,7 +448,7 @@ def results_table(records: list[dict[str, Any]], policies: list[str], scenarios:
             diverged = sum(r["diverged"] for r in rs)
             name = p + (f" ({diverged} diverged)" if diverged else "")
             lines.append(f"| {s} | {name} | {len(rs)} | " + " | ".join(cells) + " | " + " | ".join(change) + " |")
-    phases = [ph for ph in _phases_of(records)]
+    phases = phases_of(records)
     if phases:
         lines += ["", "RMS position error by phase (m; mean over episodes; median over the hold phase in brackets"
                   " where there is one):", "",
@@ -461,7 +461,7 @@ def results_table(records: list[dict[str, Any]], policies: list[str], scenarios:
     return "\n".join(lines) + "\n"
 
 
-def _phases_of(records: list[dict[str, Any]]) -> list[str]:
+def phases_of(records: list[dict[str, Any]]) -> list[str]:
     """The phases that occur in any of the records, in the task's order."""
     seen: list[str] = []
     for r in records:

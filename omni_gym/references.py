@@ -205,12 +205,20 @@ class ReachablePoses:
 
     def configurations(self, rng: np.random.Generator, k: int) -> np.ndarray:
         """``k`` configurations (k, 8: base x, y, ψ, arm joints 1–5) drawn as described above."""
-        out = np.empty((k, 8))
+        return self._draw(rng, k)[0]
+
+    def draw(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``k`` end-effector poses: positions (k, 3) and quaternions (k, 4), of :meth:`configurations`."""
+        return self._draw(rng, k)[1:]
+
+    def _draw(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q_out, pos, quat = np.empty((k, 8)), np.empty((k, 3)), np.empty((k, 4))
         i = misses = 0
         while i < k:
             r, phi = self.radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
             q = np.r_[r * math.cos(phi), r * math.sin(phi), rng.uniform(-np.pi, np.pi), rng.uniform(self._lo, self._hi)]
-            if self._model.ee_pose(q)[0][2] < self.min_height or (self.payload is not None and np.any(
+            p, o = self._model.ee_pose(q)
+            if p[2] < self.min_height or (self.payload is not None and np.any(
                     np.abs(self.holding_torques(q, self.payload)) > self.torque_share * self._limits)):
                 misses += 1
                 if misses >= _MAX_MISSES:
@@ -219,13 +227,9 @@ class ReachablePoses:
                                      f" and holds {self.payload} kg within {self.torque_share} of every arm "
                                      "joint's torque limit"))
                 continue
-            out[i], i, misses = q, i + 1, 0
-        return out
-
-    def draw(self, rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """``k`` end-effector poses: positions (k, 3) and quaternions (k, 4), of :meth:`configurations`."""
-        poses = [self._model.ee_pose(q) for q in self.configurations(rng, k)]
-        return np.array([p for p, _ in poses]).reshape(k, 3), np.array([o for _, o in poses]).reshape(k, 4)
+            q_out[i], pos[i], quat[i] = q, p, o
+            i, misses = i + 1, 0
+        return q_out, pos, quat
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

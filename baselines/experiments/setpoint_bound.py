@@ -76,7 +76,7 @@ def limits(env: gym.Env, scenario: dict) -> tuple[float, float]:
     u = env.unwrapped
     b = u.params.base
     mass = float(u.model.body_subtreemass[u.model.body("base_link").id])
-    a_max = 4.0 * b.wheel_torque_limit / b.wheel_radius / mass
+    a_max = float(u.wrench_scale[:2].max()) / mass  # F_max: the env's action ±1 along x or y
     if u.wheel_model == "rollers":
         mu = scenario.get("floor_friction", u.params.contact.friction)
         a_max = min(a_max, float(np.max(mu)) * float(-u.model.opt.gravity[2]))
