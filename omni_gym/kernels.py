@@ -4,15 +4,19 @@ Each kernel is the only implementation of what it computes; the env core (:mod:`
 the plant and the tasks call them. They loop over rows with scalar arithmetic, so that a step costs a
 few kernel calls instead of a hundred small NumPy operations (at N = 1 those dominated the step).
 
-A step is four calls: :func:`action_path` (the controls), :func:`step_outcome` (after the physics),
-the task's observation (:func:`robot_states` then :func:`base_observe` or :func:`ee_states` and
-:func:`whole_body_observe`) and :func:`step_terms` (rewards and info). These write into the caller's
-preallocated (N, ·) buffers, row by row for the rows they are given, and return at most a flag: a
-kernel that returns a new array costs about a microsecond more per array (NumPy boxing), several times
-the arithmetic of a row. The batched helpers (:func:`planar_states`, :func:`quat_errors`, ...) that the
-plant, the tasks and the controllers call return arrays, and share their per-row code with the step's
-kernels. Compiled on first use and cached on disk (numba's ``cache=True``): the first process pays the
-compile once.
+The step's kernels read and write the core's (N, ·) buffers through two records bound once, when the
+core is built (numba ``StructRef`` records that hold the arrays, not copies of them): :class:`CoreBuffers`
+(the action path, the step's outcome, the robot's state, the reward terms and the info) and the task's
+(:class:`BaseTaskBuffers`, :class:`WholeBodyTaskBuffers`: reference, observation layout). A kernel call
+then passes two objects instead of the 10 to 40 arrays it reads: unboxing arguments, about 0.1 µs
+each, was most of a step's cost at N = 1. A step is :func:`act` (the delayed action and the controls),
+the physics, and the task's fused kernel (:func:`base_step`, :func:`whole_body_step`: :func:`outcome`,
+:func:`sense`, the task's observation, :func:`terms`, :func:`finish`), or those pieces one by one where
+Python has a part in between (a user's reference, the sensor model) or not every row steps.
+
+The batched helpers (:func:`planar_states`, :func:`quat_errors`, ...) that the plant, the tasks and the
+controllers call return arrays, and share their per-row code with the step's kernels. Compiled on first
+use and cached on disk (numba's ``cache=True``): the first process pays the compile once.
 """
 
 from __future__ import annotations
@@ -20,19 +24,92 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.experimental import structref
 
-__all__ = ["action_path", "all_finite", "base_observe", "base_references", "body_twists", "ee_states", "motor_envelope",
-           "planar_states", "pose_errors", "quat_errors", "robot_states", "step_outcome", "step_terms",
-           "to_heading_frame", "whole_body_observe", "whole_body_references"]
+__all__ = ["BaseTaskBuffers", "CoreBuffers", "WholeBodyTaskBuffers", "act", "all_finite", "base_observe",
+           "base_references", "base_step", "body_twists", "ee_states", "finish", "motor_envelope", "outcome",
+           "planar_states", "pose_errors", "quat_errors", "sense", "terms", "to_heading_frame", "true_ee_states",
+           "whole_body_observe", "whole_body_references", "whole_body_step"]
 
 _TWO_PI = 2.0 * math.pi
+
+
+# ----------------------------------------------------------------------------- the step's records
+def _record(name: str, fields: tuple[str, ...], doc: str) -> type:
+    """A numba StructRef type and its Python proxy, constructed with the fields as keyword arguments by a
+    compiled constructor ``_new_<name>`` of this module (cached on disk as the kernels are): its arrays
+    are the caller's own, so that kernels and Python see the same memory."""
+
+    class RecordType(types.StructRef):
+        def preprocess_fields(self, fields):
+            return tuple((k, types.unliteral(t)) for k, t in fields)
+
+    RecordType.__name__ = RecordType.__qualname__ = f"{name}Type"
+    structref.register(RecordType)
+
+    def __new__(cls, **values):
+        missing, unknown = sorted(set(fields) - set(values)), sorted(set(values) - set(fields))
+        if missing or unknown:
+            raise TypeError(f"{name}: missing fields {missing}, unknown fields {unknown}")
+        return globals()[f"_new_{name}"](*(values[k] for k in fields))
+
+    proxy = type(name, (structref.StructRefProxy,), {"__new__": __new__, "__doc__": doc, "fields": fields,
+                                                     "__module__": __name__})
+    structref.define_proxy(proxy, RecordType, list(fields))
+    globals()[RecordType.__name__] = RecordType  # module-level: numba's cache finds the type again
+    return proxy
+
+
+CoreBuffers = _record("CoreBuffers", (
+    # the action path (:func:`act`)
+    "scale", "wrench", "jb_pinv", "jb", "ideal", "qpos", "qvel", "wheel_dof", "twist", "limit", "inv_no_load",
+    "strength", "arm_strength", "arm_limits", "damping", "coulomb", "smoothing", "ctrl", "wheel_act", "wrench_act",
+    "arm_act", "tau_out", "arm_out", "clipped", "torque_scale", "a_out", "delay", "delay_buf", "acting",
+    # the step's outcome (:func:`outcome`)
+    "rows", "dt", "steps", "elapsed", "warnings", "bad_before", "time", "t_before", "tolerance", "duration",
+    "max_steps", "healthy", "truncated",
+    # the true state (:func:`sense`)
+    "base_qpos", "base_dof", "arm_qpos", "arm_dof", "planar", "wheels", "joints", "joint_rates",
+    # the reward terms and the common info (:func:`terms`), the step's result (:func:`finish`)
+    "pos_err", "ori_err", "w_pos", "w_ori", "w_eff", "start", "obs", "bound", "half_width", "r_pos", "r_ori",
+    "r_eff", "r_div", "diverged", "reward", "force", "base_pose", "base_twist", "time_out", "in_bound", "last_obs",
+    "info_f", "info_b", "info_i", "last_f", "last_b", "last_i",
+), """The env core's buffers and constants that the step's kernels read and write (see the module docstring).""")
+
+BaseTaskBuffers = _record("BaseTaskBuffers", (
+    "paper", "stage", "tracking_end", "tolerance", "ref", "base_frame", "sensing", "m_planar", "m_wheels",
+    "info_ref", "info_stage",
+), """The vehicle task's buffers (:func:`base_observe`): the §6 reference, the measured state observed.""")
+
+WholeBodyTaskBuffers = _record("WholeBodyTaskBuffers", (
+    "site_xpos", "site_xquat", "cvel", "subtree_com", "site", "body", "root", "ee_pos", "ee_quat", "ee_vel",
+    "m_ee_pos", "m_ee_quat", "m_ee_vel", "m_planar", "m_joints", "m_joint_rates", "m_wheels", "paper",
+    "regulation_end", "setpoint", "setpoint_quat", "height", "tracking_quat", "ref_pos", "ref_quat", "ref_vel",
+    "ref_acc", "stage", "preview", "preview_at", "ahead_pos", "ahead_quat", "base_frame", "sensing", "info_ee_pos",
+    "info_ee_quat", "info_ref", "info_stage",
+), """The whole-body task's buffers (:func:`whole_body_observe`): the physics' site and body outputs, the end
+effector (true and measured), the §5 reference and its preview.""")
 
 
 @njit(cache=True)
 def _remainder(x: float, y: float) -> float:
     """x − y·round(x / y), ties to even (Python's math.remainder, NumPy's np.round)."""
     return x - y * np.round(x / y)
+
+@njit(cache=True)
+def _new_CoreBuffers(*values):
+    return CoreBuffers(*values)
+
+
+@njit(cache=True)
+def _new_BaseTaskBuffers(*values):
+    return BaseTaskBuffers(*values)
+
+
+@njit(cache=True)
+def _new_WholeBodyTaskBuffers(*values):
+    return WholeBodyTaskBuffers(*values)
 
 
 # ----------------------------------------------------------------------------- the base's state
@@ -99,18 +176,17 @@ def _wheel_speeds(qvel: np.ndarray, twist: np.ndarray, i: int, ideal: bool, jb: 
 
 
 @njit(cache=True)
-def robot_states(rows: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, a: int, b: int, ideal: bool, jb: np.ndarray,
-                 wheel_dof: np.ndarray, arm_qpos: np.ndarray, arm_dof: np.ndarray, planar: np.ndarray,
-                 twist: np.ndarray, wheels: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray) -> None:
-    """The true state of rows ``rows`` into their rows of the buffers: planar state (N, 6), body twist
-    (N, 3), wheel speeds (N, 4), arm joint angles and rates (N, n_arm)."""
+def sense(c, rows: np.ndarray) -> None:
+    """The true state of rows ``rows`` into their rows of :class:`CoreBuffers`' ``planar`` (N, 6),
+    ``twist`` (N, 3, the body twist), ``wheels`` (N, 4, the wheel speeds), ``joints`` and ``joint_rates``
+    (N, n_arm)."""
     for i in rows:
-        _planar_state(qpos, qvel, i, a, b, ideal, planar, i)
-        _body_twist(planar, i, twist)
-        _wheel_speeds(qvel, twist, i, ideal, jb, wheel_dof, wheels)
-        for k in range(arm_qpos.shape[0]):
-            joints[i, k] = qpos[i, arm_qpos[k]]
-            joint_rates[i, k] = qvel[i, arm_dof[k]]
+        _planar_state(c.qpos, c.qvel, i, c.base_qpos, c.base_dof, c.ideal, c.planar, i)
+        _body_twist(c.planar, i, c.twist)
+        _wheel_speeds(c.qvel, c.twist, i, c.ideal, c.jb, c.wheel_dof, c.wheels)
+        for k in range(c.arm_qpos.shape[0]):
+            c.joints[i, k] = c.qpos[i, c.arm_qpos[k]]
+            c.joint_rates[i, k] = c.qvel[i, c.arm_dof[k]]
 
 
 # ----------------------------------------------------------------------------- the action path
@@ -133,35 +209,57 @@ def motor_envelope(speeds: np.ndarray, limit: float, inv_no_load: float) -> tupl
 
 
 @njit(cache=True)
-def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np.ndarray, jb: np.ndarray,
-                ideal: bool, qvel: np.ndarray, wheel_dof: np.ndarray, twist: np.ndarray, limit: float,
-                inv_no_load: float, strength: np.ndarray, arm_strength: np.ndarray, arm_limits: np.ndarray,
-                damping: np.ndarray, coulomb: np.ndarray, smoothing: float, ctrl: np.ndarray, wheel_act: np.ndarray,
-                wrench_act: np.ndarray, arm_act: np.ndarray, tau_out: np.ndarray, arm_out: np.ndarray,
-                clipped: np.ndarray, torque_scale: np.ndarray, a_out: np.ndarray) -> None:
-    """Normalised actions (N, n) → the controls of every row (the module docstring of the env core):
-    clip to [−1, 1], scale, J_b⁺ (eq. 34) in wrench mode with the uniform scaling into the motor envelope,
-    motor strength, the envelope per wheel; on the ideal plant the wrench J_b (τ − D ω − C tanh(ω/0.01)).
+def act(c, action: np.ndarray, rows: np.ndarray) -> None:
+    """Normalised actions (N, n) → the controls of every row (the module docstring of the env core), into
+    :class:`CoreBuffers`: rows ``rows`` act on their action of ``delay`` steps ago (zeros before the
+    first), kept in ``delay_buf`` (N, max delay + 1, n); then clip to [−1, 1], scale, J_b⁺ (eq. 34) in
+    wrench mode with the uniform scaling into the motor envelope, motor strength, the envelope per wheel;
+    on the ideal plant the wrench J_b (τ − D ω − C tanh(ω/0.01)).
 
-    The wheel speeds are the hinge rates ``qvel`` with rollers, J_bᵀ of the body ``twist`` (N, 3) last
-    observed on the ideal plant. Writes the wheel torques (N, 4), arm torques (N, n_arm), whether the
-    action was clipped (N,), the torque scale (N,) and the clipped action (N, n) into the ``*_out`` buffers.
+    The wheel speeds are the hinge rates ``qvel`` with rollers, J_bᵀ of the body ``twist`` last observed
+    on the ideal plant. Writes the controls ``ctrl``, the wheel torques ``tau_out`` (N, 4), arm torques
+    ``arm_out`` (N, n_arm), whether the action was clipped ``clipped`` (N,), the torque scale (N,) and
+    the clipped action ``a_out`` (N, n); and the time and warning counters before the physics step
+    (``t_before``, ``bad_before``), which :func:`outcome` compares with those after it.
     """
     n, n_act = action.shape
-    n_arm = arm_limits.shape[0]
+    acting, buf = c.acting, c.delay_buf
+    for i in range(n):
+        for k in range(n_act):
+            acting[i, k] = action[i, k]
+    length = buf.shape[1]
+    if length > 1:
+        for i in rows:
+            slot = c.steps[i] % length
+            for k in range(n_act):
+                buf[i, slot, k] = action[i, k]
+            back = (c.steps[i] - c.delay[i]) % length
+            late = c.steps[i] >= c.delay[i]
+            for k in range(n_act):
+                acting[i, k] = buf[i, back, k] if late else 0.0
+    for i in range(c.time.shape[0]):
+        c.t_before[i] = c.time[i]
+        for k in range(c.warnings.shape[1]):
+            c.bad_before[i, k] = c.warnings[i, k]
+
+    scale, jb, jb_pinv, ctrl = c.scale, c.jb, c.jb_pinv, c.ctrl
+    limit, inv_no_load, wrench, ideal = c.limit, c.inv_no_load, c.wrench, c.ideal
+    a_out, tau_out = c.a_out, c.tau_out
+    n_arm = c.arm_limits.shape[0]
     first_arm = 3 if wrench else 4
     tau = np.empty(4)
     speeds = np.empty((n, 4))
     lo = np.empty(4)
     hi = np.empty(4)
+    drive = np.empty(4)
     for i in range(n):
-        _wheel_speeds(qvel, twist, i, ideal, jb, wheel_dof, speeds)
+        _wheel_speeds(c.qvel, c.twist, i, ideal, jb, c.wheel_dof, speeds)
         cut = False
         for k in range(n_act):
-            v = action[i, k]
-            c = min(max(v, -1.0), 1.0)
-            cut |= c != v
-            a_out[i, k] = c
+            v = acting[i, k]
+            x = min(max(v, -1.0), 1.0)
+            cut |= x != v
+            a_out[i, k] = x
         for k in range(4):
             lo[k], hi[k] = _envelope(speeds[i, k], limit, inv_no_load)
         s = 1.0
@@ -182,102 +280,107 @@ def action_path(action: np.ndarray, scale: np.ndarray, wrench: bool, jb_pinv: np
         else:
             for k in range(4):
                 tau[k] = a_out[i, k] * scale[k]
-        torque_scale[i] = s
+        c.torque_scale[i] = s
         for k in range(4):
-            d = tau[k] * strength[i, k]  # a weak motor (strength < 1) delivers s·τ
+            d = tau[k] * c.strength[i, k]  # a weak motor (strength < 1) delivers s·τ
             t = min(max(d, lo[k]), hi[k])
             cut |= t != d
             tau_out[i, k] = t
-        clipped[i] = cut
+        c.clipped[i] = cut
         if ideal:  # the wrench J_b τ on the planar joints, less the gearbox friction
-            drive = np.empty(4)
             for k in range(4):
-                drive[k] = tau_out[i, k] - damping[i] * speeds[i, k]
-                if coulomb[i] != 0.0:
-                    drive[k] -= coulomb[i] * math.tanh(speeds[i, k] / smoothing)
+                drive[k] = tau_out[i, k] - c.damping[i] * speeds[i, k]
+                if c.coulomb[i] != 0.0:
+                    drive[k] -= c.coulomb[i] * math.tanh(speeds[i, k] / c.smoothing)
             for j in range(3):
-                ctrl[i, wrench_act[j]] = (drive[0] * jb[j, 0] + drive[1] * jb[j, 1] + drive[2] * jb[j, 2]
-                                          + drive[3] * jb[j, 3])
+                ctrl[i, c.wrench_act[j]] = (drive[0] * jb[j, 0] + drive[1] * jb[j, 1] + drive[2] * jb[j, 2]
+                                            + drive[3] * jb[j, 3])
         else:
             for k in range(4):
-                ctrl[i, wheel_act[k]] = tau_out[i, k]
+                ctrl[i, c.wheel_act[k]] = tau_out[i, k]
         for j in range(n_arm):
             v = a_out[i, first_arm + j] * scale[first_arm + j]
-            arm_out[i, j] = v
-            lim = arm_limits[j]
-            ctrl[i, arm_act[j]] = min(max(v * arm_strength[i, j], -lim), lim)
+            c.arm_out[i, j] = v
+            lim = c.arm_limits[j]
+            ctrl[i, c.arm_act[j]] = min(max(v * c.arm_strength[i, j], -lim), lim)
 
 
 # ----------------------------------------------------------------------------- after the physics
 @njit(cache=True)
-def step_outcome(rows: np.ndarray, dt: float, steps: np.ndarray, elapsed: np.ndarray, bad_before: np.ndarray,
-                 bad_after: np.ndarray, t_before: np.ndarray, t: np.ndarray, tolerance: float, duration: float,
-                 max_steps: int, healthy: np.ndarray, truncated: np.ndarray) -> bool:
+def outcome(c, rows: np.ndarray) -> bool:
     """After the physics stepped rows ``rows`` by ``dt``: their step counts and episode times advanced,
     then per row (every row, into ``healthy`` and ``truncated`` (N,)) healthy (no bad-state warning
-    counted, ``bad_*`` (N, k) the counters, and the time advanced as asked; MuJoCo resets a diverged
-    simulation) and truncated (the episode's time, or ``max_steps`` > 0 steps, is up). Returns whether
-    every row is healthy."""
+    counted since :func:`act`, and the time advanced as asked; MuJoCo resets a diverged simulation) and
+    truncated (the episode's time, or ``max_steps`` > 0 steps, is up). Returns whether every row is
+    healthy."""
+    dt, t, t_before, bad_after, bad_before = c.dt, c.time, c.t_before, c.warnings, c.bad_before
     for i in rows:
-        steps[i] += 1
-        elapsed[i] += dt
+        c.steps[i] += 1
+        c.elapsed[i] += dt
     every = True
     for i in range(t.shape[0]):
         same = True
         for k in range(bad_after.shape[1]):
             same &= bad_after[i, k] == bad_before[i, k]
-        healthy[i] = same and abs(t[i] - (t_before[i] + dt)) < tolerance
-        every &= healthy[i]
-        truncated[i] = elapsed[i] >= duration - 1e-9 or (max_steps > 0 and steps[i] >= max_steps)
+        c.healthy[i] = same and abs(t[i] - (t_before[i] + dt)) < c.tolerance
+        every &= c.healthy[i]
+        c.truncated[i] = c.elapsed[i] >= c.duration - 1e-9 or (c.max_steps > 0 and c.steps[i] >= c.max_steps)
     return every
 
 
 @njit(cache=True)
-def step_terms(rows: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray, action: np.ndarray, time: np.ndarray,
-               w_pos: float, w_ori: float, w_effort: float, start: float, tau: np.ndarray, arm: np.ndarray,
-               jb: np.ndarray, planar: np.ndarray, twist: np.ndarray, obs: np.ndarray, bound: float,
-               half_width: float, r_pos: np.ndarray, r_ori: np.ndarray, r_eff: np.ndarray, r_div: np.ndarray,
-               diverged: np.ndarray, reward: np.ndarray, force: np.ndarray, base_pose: np.ndarray,
-               base_twist: np.ndarray, time_out: np.ndarray, in_bound: np.ndarray, truncated: np.ndarray) -> bool:
-    """The reward terms and the common info of rows ``rows`` just observed, into their rows of the
-    buffers: −w_pos·e_p and −w_ori·e_o (from ``start`` s on), −w_effort·mean(a²), their sum; the
-    generalized force applied (J_b τ and the arm torques); the true base pose and twist; the time.
+def terms(c, rows: np.ndarray) -> bool:
+    """The reward terms and the common info of rows ``rows`` just observed, into their rows of
+    :class:`CoreBuffers`: −w_pos·e_p and −w_ori·e_o (from ``start`` s on), −w_effort·mean(a²), their sum;
+    the generalized force applied (J_b τ and the arm torques); the true base pose and twist; the time.
     Then the checks: ``in_bound`` (every observation entry within ±``bound``; NaN is not), and
     ``truncated`` set where the base left the square of ±``half_width`` (the edge of the world).
     Returns whether every row of ``rows`` is in bound."""
+    action, tau, arm, jb, planar, obs = c.a_out, c.tau_out, c.arm_out, c.jb, c.planar, c.obs
     n_act = action.shape[1]
     n_arm = arm.shape[1]
-    k_eff = -w_effort / n_act
+    k_eff = -c.w_eff / n_act
+    w_pos, w_ori, start, bound = c.w_pos, c.w_ori, c.start, c.bound
     every = True
     for i in rows:
-        gate = 1.0 if (start <= 0.0 or time[i] >= start) else 0.0
-        r_pos[i] = (-w_pos * gate) * pos_err[i]
-        r_ori[i] = (-w_ori * gate) * ori_err[i]
+        gate = 1.0 if (start <= 0.0 or c.time[i] >= start) else 0.0
+        c.r_pos[i] = (-w_pos * gate) * c.pos_err[i]
+        c.r_ori[i] = (-w_ori * gate) * c.ori_err[i]
         s = 0.0
         for k in range(n_act):
             s += action[i, k] * action[i, k]
-        r_eff[i] = s * k_eff
-        r_div[i] = 0.0
-        diverged[i] = False
-        reward[i] = (r_pos[i] + r_ori[i]) + r_eff[i]
+        c.r_eff[i] = s * k_eff
+        c.r_div[i] = 0.0
+        c.diverged[i] = False
+        c.reward[i] = (c.r_pos[i] + c.r_ori[i]) + c.r_eff[i]
         for j in range(3):
-            force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
+            c.force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
         for j in range(n_arm):
-            force[i, 3 + j] = arm[i, j]
+            c.force[i, 3 + j] = arm[i, j]
         for k in range(3):
-            base_pose[i, k] = planar[i, k]
-            base_twist[i, k] = twist[i, k]
-        time_out[i] = time[i]
+            c.base_pose[i, k] = planar[i, k]
+            c.base_twist[i, k] = c.twist[i, k]
+        c.time_out[i] = c.time[i]
         ok = True
         for k in range(obs.shape[1]):
             if not abs(obs[i, k]) <= bound:
                 ok = False
                 break
-        in_bound[i] = ok
+        c.in_bound[i] = ok
         every &= ok
-        if max(abs(planar[i, 0]), abs(planar[i, 1])) > half_width:
-            truncated[i] = True
+        if max(abs(planar[i, 0]), abs(planar[i, 1])) > c.half_width:
+            c.truncated[i] = True
     return every
+
+
+@njit(cache=True)
+def finish(c) -> None:
+    """The step's result kept, after a step in which every row stepped, was observed and is in bound: the
+    observation into ``last_obs`` and the info into the last finite info (``last_*``)."""
+    c.last_obs[:, :] = c.obs
+    c.last_f[:, :] = c.info_f
+    c.last_b[:, :] = c.info_b
+    c.last_i[:, :] = c.info_i
 
 
 # ----------------------------------------------------------------------------- the vehicle's task (§6)
@@ -339,27 +442,27 @@ def _heading(o: np.ndarray, i: int, src: int, dst: int, count: int, c: float, s:
 
 
 @njit(cache=True)
-def base_observe(rows: np.ndarray, planar: np.ndarray, wheels: np.ndarray, time: np.ndarray, stage: np.ndarray,
-                 paper: bool, tracking_end: float, tolerance: float, ref: np.ndarray, base_frame: bool,
-                 sensing: bool, true_planar: np.ndarray, obs: np.ndarray, pos_err: np.ndarray, ori_err: np.ndarray,
-                 info_ref: np.ndarray, info_stage: np.ndarray) -> None:
+def base_observe(c, t, rows: np.ndarray) -> None:
     """The vehicle's observation (:class:`~omni_gym.envs.base_tracking_v0.YoubotBaseTrackingEnv`) of rows
     ``rows`` into their rows of ``obs``: planar state (6), body twist (3), wheel speeds (4), reference (9),
     pose error (3, yaw wrapped), velocity error (3), and with ``base_frame`` the two errors in the
-    heading frame (6), from the measured ``planar`` state and ``wheels``.
+    heading frame (6), from the measured state (:class:`BaseTaskBuffers`' ``m_planar``, ``m_wheels``).
 
     ``paper``: the §6 reference at ``time`` into ``ref`` (N, 9), its switch seeing the measured
     position and updating ``stage``; otherwise ``ref`` holds the rows' own references already. The
     errors the reward sees (‖e_xy‖, |e_ψ| into ``pos_err``, ``ori_err``) are those of the true state.
     """
+    planar, wheels, true_planar, ref, stage, time, obs = t.m_planar, t.m_wheels, c.planar, t.ref, t.stage, c.time, c.obs
+    pos_err, ori_err, info_ref, info_stage = c.pos_err, c.ori_err, t.info_ref, t.info_stage
     for i in rows:
-        if paper:
-            stage[i] = _base_reference(time[i], stage[i], planar[i, 0], planar[i, 1], tracking_end, tolerance, ref, i)
-        c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
+        if t.paper:
+            stage[i] = _base_reference(time[i], stage[i], planar[i, 0], planar[i, 1], t.tracking_end, t.tolerance,
+                                       ref, i)
+        cy, sy = math.cos(planar[i, 2]), math.sin(planar[i, 2])
         for k in range(6):
             obs[i, k] = planar[i, k]
         vx, vy = planar[i, 3], planar[i, 4]
-        obs[i, 6], obs[i, 7], obs[i, 8] = c * vx + s * vy, c * vy - s * vx, planar[i, 5]
+        obs[i, 6], obs[i, 7], obs[i, 8] = cy * vx + sy * vy, cy * vy - sy * vx, planar[i, 5]
         for k in range(4):
             obs[i, 9 + k] = wheels[i, k]
         for k in range(9):
@@ -369,9 +472,9 @@ def base_observe(rows: np.ndarray, planar: np.ndarray, wheels: np.ndarray, time:
         obs[i, 24] = _remainder(planar[i, 2] - ref[i, 2], _TWO_PI)
         for k in range(3):
             obs[i, 25 + k] = planar[i, 3 + k] - ref[i, 3 + k]
-        if base_frame:  # R_z(ψ)ᵀ of the world-frame errors (ψ error and rate kept)
-            _heading(obs, i, 22, 28, 2, c, s)
-        if sensing:
+        if t.base_frame:  # R_z(ψ)ᵀ of the world-frame errors (ψ error and rate kept)
+            _heading(obs, i, 22, 28, 2, cy, sy)
+        if t.sensing:
             ex, ey = true_planar[i, 0] - ref[i, 0], true_planar[i, 1] - ref[i, 1]
             eyaw = _remainder(true_planar[i, 2] - ref[i, 2], _TWO_PI)
         else:
@@ -381,6 +484,22 @@ def base_observe(rows: np.ndarray, planar: np.ndarray, wheels: np.ndarray, time:
         for k in range(3):
             info_ref[i, k] = ref[i, k]
         info_stage[i] = stage[i]
+
+
+@njit(cache=True)
+def base_step(c, t) -> int:
+    """After the physics stepped every row: :func:`outcome`, :func:`sense`, :func:`base_observe`,
+    :func:`terms` and :func:`finish` in one call, stopping where Python takes over. Returns 0 (done), 1
+    (a row is not healthy: only the outcome done) or 2 (a row left the observation bound: not finished)."""
+    rows = c.rows
+    if not outcome(c, rows):
+        return 1
+    sense(c, rows)
+    base_observe(c, t, rows)
+    if not terms(c, rows):
+        return 2
+    finish(c)
+    return 0
 
 
 # ----------------------------------------------------------------------------- the whole body's task (§5)
@@ -423,6 +542,23 @@ def to_heading_frame(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _ee_state(site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray, subtree_com: np.ndarray, site: int,
+              body: int, root: int, pos: np.ndarray, quat: np.ndarray, vel: np.ndarray, i: int) -> None:
+    """Row i of the end-effector buffers (see :func:`ee_states`)."""
+    sign = -1.0 if site_xquat[i, site, 0] < 0 else 1.0
+    for k in range(4):
+        quat[i, k] = sign * site_xquat[i, site, k]
+    wx, wy, wz = cvel[i, body, 0], cvel[i, body, 1], cvel[i, body, 2]
+    px, py, pz = site_xpos[i, site, 0], site_xpos[i, site, 1], site_xpos[i, site, 2]
+    rx, ry, rz = px - subtree_com[i, root, 0], py - subtree_com[i, root, 1], pz - subtree_com[i, root, 2]
+    pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+    vel[i, 0] = cvel[i, body, 3] + (wy * rz - wz * ry)
+    vel[i, 1] = cvel[i, body, 4] + (wz * rx - wx * rz)
+    vel[i, 2] = cvel[i, body, 5] + (wx * ry - wy * rx)
+    vel[i, 3], vel[i, 4], vel[i, 5] = wx, wy, wz
+
+
+@njit(cache=True)
 def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray,
               subtree_com: np.ndarray, site: int, body: int, root: int, pos: np.ndarray, quat: np.ndarray,
               vel: np.ndarray) -> None:
@@ -430,17 +566,16 @@ def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, c
     of simulations ``rows`` from MuJoCo's site pose and com-based body velocity (v_p = v_O + ω × (p − O)),
     into their rows of ``pos``, ``quat``, ``vel``."""
     for i in rows:
-        sign = -1.0 if site_xquat[i, site, 0] < 0 else 1.0
-        for k in range(4):
-            quat[i, k] = sign * site_xquat[i, site, k]
-        wx, wy, wz = cvel[i, body, 0], cvel[i, body, 1], cvel[i, body, 2]
-        px, py, pz = site_xpos[i, site, 0], site_xpos[i, site, 1], site_xpos[i, site, 2]
-        rx, ry, rz = px - subtree_com[i, root, 0], py - subtree_com[i, root, 1], pz - subtree_com[i, root, 2]
-        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
-        vel[i, 0] = cvel[i, body, 3] + (wy * rz - wz * ry)
-        vel[i, 1] = cvel[i, body, 4] + (wz * rx - wx * rz)
-        vel[i, 2] = cvel[i, body, 5] + (wx * ry - wy * rx)
-        vel[i, 3], vel[i, 4], vel[i, 5] = wx, wy, wz
+        _ee_state(site_xpos, site_xquat, cvel, subtree_com, site, body, root, pos, quat, vel, i)
+
+
+@njit(cache=True)
+def true_ee_states(t, rows: np.ndarray) -> None:
+    """:func:`ee_states` of the physics' outputs into the true end-effector buffers of
+    :class:`WholeBodyTaskBuffers` (``ee_pos``, ``ee_quat``, ``ee_vel``)."""
+    for i in rows:
+        _ee_state(t.site_xpos, t.site_xquat, t.cvel, t.subtree_com, t.site, t.body, t.root, t.ee_pos, t.ee_quat,
+                  t.ee_vel, i)
 
 
 @njit(cache=True)
@@ -483,37 +618,34 @@ def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.nda
 
 
 @njit(cache=True)
-def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
-                       wheels: np.ndarray, ee_pos: np.ndarray, ee_quat: np.ndarray, ee_vel: np.ndarray,
-                       time: np.ndarray, paper: bool, regulation_end: float, setpoint: np.ndarray,
-                       setpoint_quat: np.ndarray, height: float, tracking_quat: np.ndarray, ref_pos: np.ndarray,
-                       ref_quat: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray, stage: np.ndarray,
-                       preview: float, preview_at: int,
-                       ahead_pos: np.ndarray, ahead_quat: np.ndarray, base_frame: bool, sensing: bool,
-                       true_pos: np.ndarray, true_quat: np.ndarray, obs: np.ndarray, pos_err: np.ndarray,
-                       ori_err: np.ndarray, info_ee_pos: np.ndarray, info_ee_quat: np.ndarray,
-                       info_ref: np.ndarray, info_stage: np.ndarray) -> None:
+def whole_body_observe(c, t, rows: np.ndarray) -> None:
     """The whole body's observation (:class:`~omni_gym.envs.whole_body_tracking_v0.
     YoubotWholeBodyTrackingEnv`) of rows ``rows`` into their rows of ``obs``, from the measured base, arm
-    and end-effector state; with ``base_frame`` the errors turned into the heading frame too, and with
-    ``preview_at`` ≥ 0 the pose errors against the reference ``preview`` s ahead.
+    and end-effector state (:class:`WholeBodyTaskBuffers`' ``m_*``); with ``base_frame`` the errors
+    turned into the heading frame too, and with ``preview_at`` ≥ 0 the pose errors against the reference
+    ``preview`` s ahead.
 
     ``paper``: the §5 reference (:func:`whole_body_references`'s arguments) at ``time`` (and
-    ``time + preview``) into ``ref_*``, ``stage`` (and ``ahead_*``);
-    otherwise those hold the rows' own references already. The errors the reward sees (‖e_p‖, ‖e_o‖
-    into ``pos_err``, ``ori_err``) and the info's end-effector pose are those of the true state
-    (``true_pos``, ``true_quat``; the measured ones without ``sensing``).
+    ``time + preview``) into ``ref_*``, ``stage`` (and ``ahead_*``); otherwise those hold the rows' own
+    references already. The errors the reward sees (‖e_p‖, ‖e_o‖ into ``pos_err``, ``ori_err``) and the
+    info's end-effector pose are those of the true state (``ee_pos``, ``ee_quat``).
     """
+    planar, joints, joint_rates, wheels = t.m_planar, t.m_joints, t.m_joint_rates, t.m_wheels
+    ee_pos, ee_quat, ee_vel, true_pos, true_quat = t.m_ee_pos, t.m_ee_quat, t.m_ee_vel, t.ee_pos, t.ee_quat
+    ref_pos, ref_quat, ref_vel, ref_acc, stage = t.ref_pos, t.ref_quat, t.ref_vel, t.ref_acc, t.stage
+    ahead_pos, ahead_quat, preview_at, time, obs = t.ahead_pos, t.ahead_quat, t.preview_at, c.time, c.obs
+    pos_err, ori_err = c.pos_err, c.ori_err
+    info_ee_pos, info_ee_quat, info_ref, info_stage = t.info_ee_pos, t.info_ee_quat, t.info_ref, t.info_stage
     e = np.empty((1, 3))
     unused = np.empty((obs.shape[0], 6))  # the previewed velocity and acceleration
     for i in rows:
-        if paper:
-            stage[i] = _whole_body_reference(time[i], regulation_end, setpoint, setpoint_quat, height, tracking_quat,
-                                             ref_pos, ref_quat, ref_vel, ref_acc, i)
+        if t.paper:
+            stage[i] = _whole_body_reference(time[i], t.regulation_end, t.setpoint, t.setpoint_quat, t.height,
+                                             t.tracking_quat, ref_pos, ref_quat, ref_vel, ref_acc, i)
             if preview_at >= 0:
-                _whole_body_reference(time[i] + preview, regulation_end, setpoint, setpoint_quat, height,
-                                      tracking_quat, ahead_pos, ahead_quat, unused, unused, i)
-        c, s = math.cos(planar[i, 2]), math.sin(planar[i, 2])
+                _whole_body_reference(time[i] + t.preview, t.regulation_end, t.setpoint, t.setpoint_quat, t.height,
+                                      t.tracking_quat, ahead_pos, ahead_quat, unused, unused, i)
+        cy, sy = math.cos(planar[i, 2]), math.sin(planar[i, 2])
         vx, vy = planar[i, 3], planar[i, 4]
         o = obs
         for k in range(3):
@@ -522,7 +654,7 @@ def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray,
             o[i, 23 + k] = ee_pos[i, k]
             o[i, 36 + k] = ref_pos[i, k]
             o[i, 55 + k] = ee_pos[i, k] - ref_pos[i, k]
-        o[i, 16], o[i, 17], o[i, 18] = c * vx + s * vy, c * vy - s * vx, planar[i, 5]
+        o[i, 16], o[i, 17], o[i, 18] = cy * vx + sy * vy, cy * vy - sy * vx, planar[i, 5]
         _quat_error(ee_quat, i, ref_quat, i, e, 0)
         for k in range(3):
             o[i, 58 + k] = e[0, k]
@@ -538,18 +670,18 @@ def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray,
             o[i, 43 + k] = ref_vel[i, k]
             o[i, 49 + k] = ref_acc[i, k]
             o[i, 61 + k] = ee_vel[i, k] - ref_vel[i, k]
-        if base_frame:
-            _heading(o, i, 55, 67, 4, c, s)
+        if t.base_frame:
+            _heading(o, i, 55, 67, 4, cy, sy)
         if preview_at >= 0:
             k = preview_at
             _quat_error(ee_quat, i, ahead_quat, i, e, 0)
             for j in range(3):
                 o[i, k + j] = ee_pos[i, j] - ahead_pos[i, j]
                 o[i, k + 3 + j] = e[0, j]
-            if base_frame:
-                _heading(o, i, k, k + 6, 2, c, s)
+            if t.base_frame:
+                _heading(o, i, k, k + 6, 2, cy, sy)
         # the reward's errors, of the true end effector
-        if sensing:
+        if t.sensing:
             x, y, z = true_pos[i, 0] - ref_pos[i, 0], true_pos[i, 1] - ref_pos[i, 1], true_pos[i, 2] - ref_pos[i, 2]
             _quat_error(true_quat, i, ref_quat, i, e, 0)
         else:
@@ -563,6 +695,22 @@ def whole_body_observe(rows: np.ndarray, planar: np.ndarray, joints: np.ndarray,
         for k in range(4):
             info_ee_quat[i, k] = true_quat[i, k]
         info_stage[i] = stage[i]
+
+
+@njit(cache=True)
+def whole_body_step(c, t) -> int:
+    """After the physics stepped every row: :func:`outcome`, :func:`sense`, :func:`true_ee_states`,
+    :func:`whole_body_observe`, :func:`terms` and :func:`finish` in one call (see :func:`base_step`)."""
+    rows = c.rows
+    if not outcome(c, rows):
+        return 1
+    sense(c, rows)
+    true_ee_states(t, rows)
+    whole_body_observe(c, t, rows)
+    if not terms(c, rows):
+        return 2
+    finish(c)
+    return 0
 
 
 @njit(cache=True)

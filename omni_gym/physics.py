@@ -10,7 +10,9 @@ the simulations only through the arrays and methods of a physics object:
   ``subtree_com``), current after ``step(..., kinematics=True)`` or ``forward``;
 - ``expand(name)``: a writable (N, ...) per-simulation model field (payload, friction) and
   ``set_const(ids)`` after a change of mass (``mj_setConst``);
-- ``step(ids, nstep, kinematics)``, ``reset(ids, qpos)``, ``forward(ids)``, ``get_data(i, into)``.
+- ``step(ids, nstep, kinematics)``, ``reset(ids, qpos)``, ``forward(ids)``, ``get_data(i, into)``;
+- ``sync()``: bring the arrays that are copies rather than views (one MjData's ``time``) up to date
+  with the simulations, after a change made to them from outside (the env core calls it before a step).
 
 Two backends: :class:`BatchPhysics` on ``mujoco.batch`` (the vector envs: one call steps every
 simulation, on several threads) and :class:`DataPhysics`, one ``MjData`` (the single env, N = 1: its
@@ -54,6 +56,9 @@ class BatchPhysics:
     def time(self) -> np.ndarray:
         return self._time
 
+    def sync(self) -> None:
+        """Nothing to do: every array is a view of the batch."""
+
     def output(self, name: str) -> np.ndarray:
         return self.batch.bind(name)
 
@@ -87,14 +92,13 @@ class DataPhysics:
         self.qpos, self.qvel, self.ctrl = d.qpos[None], d.qvel[None], d.ctrl[None]
         self.warnings = d.warning.number[None, _BAD_SLICE]  # a live view of MuJoCo's warning counters
         self.nthread = 1
-        self._time = np.zeros(1)
+        self.time = np.array([d.time])
+        """(1,): the simulation's time (MjData's is a number, not an array to view), rewritten after each
+        step, reset and forward of this object and by :meth:`sync`."""
 
-    @property
-    def time(self) -> np.ndarray:
-        """(1,): the simulation's time, read when asked (MjData's time is a number, not an array to view);
-        one array, rewritten at each read, as BatchPhysics's is a live view."""
-        self._time[0] = self.data.time
-        return self._time
+    def sync(self) -> None:
+        """The time array read again from the MjData (changed from outside, e.g. by ``mj_step`` on it)."""
+        self.time[0] = self.data.time
 
     def output(self, name: str) -> np.ndarray:
         return getattr(self.data, name)[None]
@@ -111,6 +115,7 @@ class DataPhysics:
             return
         m, d = self.model, self.data
         mujoco.mj_step(m, d, nstep=nstep)
+        self.time[0] = d.time
         if kinematics:  # what BatchPhysics's stage VEL makes current and the tasks read
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
@@ -121,6 +126,7 @@ class DataPhysics:
             mujoco.mj_resetData(self.model, self.data)
             self.data.qpos[:] = qpos[0]
             mujoco.mj_forward(self.model, self.data)
+            self.time[0] = self.data.time
 
     def forward(self, ids: np.ndarray, kinematics_only: bool = False) -> None:
         if len(ids):
@@ -131,6 +137,7 @@ class DataPhysics:
                 mujoco.mj_comVel(m, d)
             else:
                 mujoco.mj_forward(m, d)
+            self.time[0] = d.time
 
     def get_data(self, i: int, into: mujoco.MjData | None = None) -> mujoco.MjData:
         return self.data

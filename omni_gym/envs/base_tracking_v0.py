@@ -175,6 +175,7 @@ class BaseTrackingCore(YoubotCore):
 
     env_id = "omni_gym/YoubotBaseTracking-v0"
     task_info = (("reference", 3, float), ("stage", None, int))
+    step_kernel = staticmethod(kernels.base_step)
 
     def __init__(self, n: int = 1, *, tracking_end: float = 25.0, origin_tolerance: float = 0.005,
                  arm_q: tuple[float, ...] | None = None, params: YoubotParams = DEFAULT_PARAMS,
@@ -200,6 +201,12 @@ class BaseTrackingCore(YoubotCore):
         """Each row's stage of the reference (1 lemniscate, 2 return, 3 circle)."""
         self.reference = np.zeros((self.n, 9))
         """Each row's reference at the last observation: pose, velocity, acceleration (world frame)."""
+        measured, v = self._measured, self.info.views
+        self.task_buffers = kernels.BaseTaskBuffers(
+            paper=self.reference_rows is None, stage=self.stage, tracking_end=float(self.task.tracking_end),
+            tolerance=float(self.task.origin_tolerance), ref=self.reference, base_frame=self.include_base_frame_errors,
+            sensing=self.sensing, m_planar=self._planar if measured is None else measured[0],
+            m_wheels=self._wheels if measured is None else measured[3], info_ref=v["reference"], info_stage=v["stage"])
 
     def _reset_task(self, ids: np.ndarray) -> None:
         if self.reference_rows is None:
@@ -209,17 +216,11 @@ class BaseTrackingCore(YoubotCore):
             self.reference_rows.reset(ids, self.rngs)
 
     def _observe(self, ids: np.ndarray) -> None:
-        planar, _, _, wheels = self._sense(ids)
-        time = self.physics.time
-        paper = self.reference_rows is None
-        if not paper:
-            self.reference[ids] = self.reference_rows.at(ids, time[ids])
-        v = self.info.views
+        self._sense(ids)
+        if self.reference_rows is not None:
+            self.reference[ids] = self.reference_rows.at(ids, self.physics.time[ids])
         # the paper's stage switch sees the measurement; rewards and info report the true state
-        kernels.base_observe(ids, planar, wheels, time, self.stage, paper, self.task.tracking_end,
-                             self.task.origin_tolerance, self.reference, self.include_base_frame_errors, self.sensing,
-                             self._planar, self._obs, v["position_error"], v["orientation_error"], v["reference"],
-                             v["stage"])
+        kernels.base_observe(self.buffers, self.task_buffers, ids)
 
     def marker_position(self, i: int) -> np.ndarray:
         return np.array([self.reference[i, 0], self.reference[i, 1], 0.01])

@@ -26,11 +26,14 @@ base leaves the square of ±WORLD_HALF_WIDTH is truncated (the edge of the world
 Each row draws its start pose, scenario and observation noise from its own generator (``rngs[i]``),
 so that row i of a batch seeded s + i sees what a single env seeded s + i sees.
 
-A step is four kernel calls (:mod:`omni_gym.kernels`) around the physics, each writing into (N, ·)
-buffers that the core allocates once: the controls and applied torques, the step's outcome, the task's
-observation and errors, the reward terms and info (:class:`InfoBuffers`: every info key a view of one
-float, one bool and one int array). The envs copy out what they hand on: the single env one row as
-Python scalars and small arrays, the vector env the arrays.
+A step is two kernel calls (:mod:`omni_gym.kernels`) around the physics: :func:`~omni_gym.kernels.act`
+(the delayed action and the controls) and the task's fused kernel (the step's outcome, the state, the
+observation, the reward terms and info), which read and write (N, ·) buffers that the core allocates
+once and binds into two records (:attr:`YoubotCore.buffers` and the task's): a kernel call passes those
+two objects, not the arrays. Where Python has a part in the middle (a user's reference, the sensor
+model) or only some rows step, the same kernels run one by one. The info is :class:`InfoBuffers`: every
+info key a view of one float, one bool and one int array. The envs copy out what they hand on: the
+single env one row as Python scalars and small arrays, the vector env the arrays.
 """
 
 from __future__ import annotations
@@ -115,10 +118,15 @@ class InfoBuffers:
             start = widths[dtype]
             widths[dtype] += 1 if width is None else width
             self._layout.append((name, dtype, start, width))
+        if any(width is not None and dtype is not float for _, dtype, _, width in self._layout):
+            raise ValueError("only float info entries may be arrays")  # (what row() relies on)
         self.arrays = {float: np.zeros((n, widths[float])), bool: np.zeros((n, widths[bool]), dtype=bool),
                        int: np.zeros((n, widths[int]), dtype=np.int64)}
         self.views = {name: self.arrays[dtype][:, start] if width is None else
                       self.arrays[dtype][:, start: start + width] for name, dtype, start, width in self._layout}
+        source = {float: 0, bool: 1, int: 2}
+        self._row_layout = [(name, source[dtype], start, None if width is None else start + width)
+                            for name, dtype, start, width in self._layout]
 
     def copy(self) -> dict[str, np.ndarray]:
         """Every key as its own contiguous (N, ...) array, which the next step does not touch."""
@@ -130,11 +138,11 @@ class InfoBuffers:
 
     def row(self, i: int) -> dict[str, Any]:
         """Row i: Python scalars for (N,) entries, and for the rest arrays of a copy of the row that
-        nothing else holds (one copy and one ``tolist`` per dtype: a single env's info in a few µs)."""
-        copies = {k: v[i].copy() for k, v in self.arrays.items()}
-        numbers = {k: v.tolist() for k, v in copies.items()}
-        return {name: numbers[dtype][start] if width is None else copies[dtype][start: start + width]
-                for name, dtype, start, width in self._layout}
+        nothing else holds (one copy, and one ``tolist`` per dtype: a single env's info in a few µs)."""
+        f = self.arrays[float][i].copy()
+        numbers = (f.tolist(), self.arrays[bool][i].tolist(), self.arrays[int][i].tolist())
+        return {name: numbers[k][start] if stop is None else f[start: stop]
+                for name, k, start, stop in self._row_layout}
 
     def save(self, into: InfoBuffers, ids: np.ndarray | None = None) -> None:
         """Copy rows ``ids`` (default every row) into the same rows of ``into``."""
@@ -263,7 +271,7 @@ class YoubotCore(abc.ABC):
         self._wheel_coulomb = np.zeros(n)
         self._any_coulomb = False
         self._wheel_damping = np.full(n, b.wheel_damping)
-        # the true state at the last observation of each row (:func:`omni_gym.kernels.robot_states`): the
+        # the true state at the last observation of each row (:func:`omni_gym.kernels.sense`): the
         # planar state, body twist (the ideal plant's wheel speeds in the next action path), wheel speeds,
         # arm joints and rates; and with sensing what the sensors reported
         self._planar, self._twist_now, self._wheels = np.zeros((n, 6)), np.zeros((n, 3)), np.zeros((n, 4))
@@ -298,6 +306,12 @@ class YoubotCore(abc.ABC):
     task_info: tuple[tuple[str, int | None, type], ...]
     """The task's own info keys: (name, width (None: one number), dtype), after base_pose and base_twist."""
 
+    step_kernel: Any
+    """The task's fused kernel after the physics (:func:`omni_gym.kernels.base_step`, ...), taking
+    :attr:`buffers` and :attr:`task_buffers`."""
+    task_buffers: Any
+    """The task's record of buffers (:class:`omni_gym.kernels.BaseTaskBuffers`, ...), bound once."""
+
     def _set_observation(self, structure: dict[str, int]) -> None:
         """The observation layout, and the buffers of the observation and the info."""
         self.observation_structure = structure
@@ -314,6 +328,32 @@ class YoubotCore(abc.ABC):
                 ("generalized_force", 3 + n_arm, float)]
         self.info, self._last_info = InfoBuffers(self.n, spec), InfoBuffers(self.n, spec)
         self._numpy_observe = self.sensing or self.reference_rows is not None
+        p, ph, v, n = self.plant, self.physics, self.info.views, self.n
+        self.buffers = kernels.CoreBuffers(
+            scale=self.action_scale, wrench=self.action_mode == "wrench", jb_pinv=self._jb_pinv, jb=self._jb,
+            ideal=bool(p.ideal), qpos=ph.qpos, qvel=ph.qvel, wheel_dof=self._wheel_dof, twist=self._twist_now,
+            limit=float(p.wheel_torque_limit), inv_no_load=float(self._inv_no_load), strength=self._wheel_strength,
+            arm_strength=self._arm_strength, arm_limits=np.asarray(p.arm_torque_limits, dtype=float),
+            damping=self._wheel_damping, coulomb=self._wheel_coulomb, smoothing=COULOMB_SMOOTHING, ctrl=ph.ctrl,
+            wheel_act=self._wheel_act, wrench_act=self._wrench_act, arm_act=self._arm_act, tau_out=v["wheel_torques"],
+            arm_out=v["arm_torques"], clipped=v["action_clipped"], torque_scale=v["torque_scale"],
+            a_out=v["clipped_action"], delay=self._delay, delay_buf=self._delay_buf, acting=np.zeros((n, n_act)),
+            rows=self.all_rows, dt=float(self.dt), steps=self.steps, elapsed=self.elapsed, warnings=ph.warnings,
+            bad_before=np.zeros_like(ph.warnings), time=ph.time, t_before=np.zeros(n), tolerance=float(self._time_tol),
+            duration=float(self.episode_duration), max_steps=int(self.max_episode_steps or 0), healthy=self._healthy,
+            truncated=self._truncated, base_qpos=int(p.base_qpos), base_dof=int(p.base_dof), arm_qpos=self._arm_qpos,
+            arm_dof=self._arm_dof, planar=self._planar, wheels=self._wheels, joints=self._joints,
+            joint_rates=self._joint_rates, pos_err=v["position_error"], ori_err=v["orientation_error"],
+            w_pos=self.position_weight, w_ori=self.orientation_weight, w_eff=self.effort_weight,
+            start=self.tracking_reward_start, obs=self._obs, bound=OBS_BOUND, half_width=WORLD_HALF_WIDTH,
+            r_pos=v["reward_position"], r_ori=v["reward_orientation"], r_eff=v["reward_effort"],
+            r_div=v["reward_divergence"], diverged=v["diverged"], reward=self._reward, force=v["generalized_force"],
+            base_pose=v["base_pose"], base_twist=v["base_twist"], time_out=v["time"], in_bound=self._in_bound,
+            last_obs=self.last_obs, info_f=self.info.arrays[float], info_b=self.info.arrays[bool],
+            info_i=self.info.arrays[int], last_f=self._last_info.arrays[float], last_b=self._last_info.arrays[bool],
+            last_i=self._last_info.arrays[int])
+        """The buffers and constants of the step's kernels (:class:`omni_gym.kernels.CoreBuffers`), bound once:
+        the arrays are the core's own."""
 
     @abc.abstractmethod
     def _reset_task(self, ids: np.ndarray) -> None:
@@ -465,38 +505,33 @@ class YoubotCore(abc.ABC):
         every = ids is None
         if every:
             ids = self.all_rows
-        # delayed actions: row i acts on the action of delay_i steps ago (zeros before that)
-        if self._delay_len > 1:
-            k = self.steps[ids] % self._delay_len
-            self._delay_buf[ids, k] = a[ids]
-            back = (self.steps[ids] - self._delay[ids]) % self._delay_len
-            delayed = np.where((self.steps[ids] >= self._delay[ids])[:, None], self._delay_buf[ids, back], 0.0)
-            a = a.copy()
-            a[ids] = delayed
-
-        self._apply_actions(a)
-        ph = self.physics
-        t0, bad0 = ph.time.copy(), ph.warnings.copy()
+        ph, c = self.physics, self.buffers
+        ph.sync()
+        kernels.act(c, a, ids)
         if ids.size:
             ph.step(None if every else ids, self.frame_skip, self.kinematics)
         healthy, truncated = self._healthy, self._truncated
-        all_healthy = kernels.step_outcome(ids, self.dt, self.steps, self.elapsed, bad0, ph.warnings, t0, ph.time,
-                                           self._time_tol, self.episode_duration, self.max_episode_steps or 0,
-                                           healthy, truncated)
+        info = self.info.views
+        # every row stepped, and nothing of Python's in the observation: the task's fused kernel
+        code = self.step_kernel(c, self.task_buffers) if every and not self._numpy_observe else -1
+        if code == 0:  # the usual step: every row stepped, observed and in bound
+            return self.last_obs.copy(), self._reward.copy(), np.zeros(n, dtype=bool), truncated.copy(), info
+        all_healthy = code == 2 if code >= 0 else kernels.outcome(c, ids)
         # a row whose physics step failed is not observed (no noise drawn, no task state advanced); one
         # observed beyond the observation bound diverged too
         everyone = every and all_healthy
         seen = ids if everyone else ids[healthy[ids]]
-        if self._numpy_observe:  # (a user reference's at(), the sensing model: NumPy on a diverged state)
-            with np.errstate(all="ignore"):
+        if code == 2:  # observed, and out of bound
+            all_in_bound = False
+        else:
+            if self._numpy_observe:  # (a user reference's at(), the sensing model: NumPy on a diverged state)
+                with np.errstate(all="ignore"):
+                    self._observe(seen)
+            else:  # every line of it compiled: no floating-point warnings to silence
                 self._observe(seen)
-        else:  # every line of it compiled: no floating-point warnings to silence
-            self._observe(seen)
-        all_in_bound = self._terms(seen)
-        info = self.info.views
-        if everyone and all_in_bound:  # the usual step: every row stepped and observed
-            self.last_obs, self._obs = self._obs, self.last_obs
-            self.info.save(self._last_info)
+            all_in_bound = kernels.terms(c, seen)
+        if everyone and all_in_bound:
+            kernels.finish(c)
             return self.last_obs.copy(), self._reward.copy(), np.zeros(n, dtype=bool), truncated.copy(), info
         in_bound = self._in_bound[seen]
         reward = np.zeros(n)
@@ -530,28 +565,12 @@ class YoubotCore(abc.ABC):
         self.info.save(self._last_info, good)
         return self.last_obs.copy(), reward, terminated, truncated, info
 
-    def _apply_actions(self, action: np.ndarray) -> None:
-        """The action path of the module docstring, for every row (:func:`omni_gym.kernels.action_path`):
-        writes the controls, and the applied torques and clipping into :attr:`info`."""
-        p, v = self.plant, self.info.views
-        # the ideal plant's wheel speeds come from the body twist of the current state, which is the one
-        # observed last (every row is observed after each step or reset that it goes through)
-        kernels.action_path(
-            action, self.action_scale, self.action_mode == "wrench", self._jb_pinv, self._jb, p.ideal,
-            self.physics.qvel, self._wheel_dof, self._twist_now, p.wheel_torque_limit, self._inv_no_load,
-            self._wheel_strength, self._arm_strength, p.arm_torque_limits, self._wheel_damping, self._wheel_coulomb,
-            COULOMB_SMOOTHING, self.physics.ctrl, self._wheel_act, self._wrench_act, self._arm_act,
-            v["wheel_torques"], v["arm_torques"], v["action_clipped"], v["torque_scale"], v["clipped_action"])
-
     # ------------------------------------------------------------------ sensing
     def _sense(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The true state of rows ``ids`` into the state buffers (:func:`omni_gym.kernels.robot_states`);
+        """The true state of rows ``ids`` into the state buffers (:func:`omni_gym.kernels.sense`);
         returns the (N, ·) buffers to observe from: planar state, arm joints and rates, wheel speeds, as
         the sensors report them (:meth:`measure`; the true ones without sensing)."""
-        p, ph = self.plant, self.physics
-        kernels.robot_states(ids, ph.qpos, ph.qvel, p.base_qpos, p.base_dof, p.ideal, self._jb, self._wheel_dof,
-                             self._arm_qpos, self._arm_dof, self._planar, self._twist_now, self._wheels,
-                             self._joints, self._joint_rates)
+        kernels.sense(self.buffers, ids)
         if not self.sensing:
             return self._planar, self._joints, self._joint_rates, self._wheels
         for buf, v in zip(self._measured, self.measure(ids, self._planar[ids], self._joints[ids],
@@ -596,12 +615,5 @@ class YoubotCore(abc.ABC):
     # ------------------------------------------------------------------ info
     def _terms(self, ids: np.ndarray) -> bool:
         """The reward terms, the common info and the bound and edge checks of rows ``ids`` just observed
-        (:func:`omni_gym.kernels.step_terms`); whether every one is in bound."""
-        v = self.info.views
-        return kernels.step_terms(
-            ids, v["position_error"], v["orientation_error"], v["clipped_action"], self.physics.time,
-            self.position_weight, self.orientation_weight, self.effort_weight, self.tracking_reward_start,
-            v["wheel_torques"], v["arm_torques"], self._jb, self._planar, self._twist_now, self._obs, OBS_BOUND,
-            WORLD_HALF_WIDTH, v["reward_position"], v["reward_orientation"], v["reward_effort"],
-            v["reward_divergence"], v["diverged"], self._reward, v["generalized_force"], v["base_pose"],
-            v["base_twist"], v["time"], self._in_bound, self._truncated)
+        (:func:`omni_gym.kernels.terms`); whether every one is in bound."""
+        return kernels.terms(self.buffers, ids)

@@ -254,6 +254,7 @@ class WholeBodyCore(YoubotCore):
     task_info = (("ee_position", 3, float), ("ee_quat", 4, float), ("reference", 3, float), ("stage", None, int))
 
     kinematics = True  # site poses and body velocities of the new state after each step
+    step_kernel = staticmethod(kernels.whole_body_step)
 
     def __init__(self, n: int = 1, *, regulation_end: float = 15.0, setpoint=(5.0, 3.0, 0.4),
                  setpoint_quat=(0.7065, 0.0, 0.7065, 0.0), tracking_height: float = 0.4,
@@ -294,6 +295,22 @@ class WholeBodyCore(YoubotCore):
         self._ahead = (np.zeros((n, 3)), np.zeros((n, 4)))  # and previewed (position, quaternion)
         self._stage = np.full(n, 1 if self.reference_rows is None else 0, dtype=np.int64)  # 0: a reference of its own
         self._n_obs = self.observation_space.shape[0]
+        t, v = self.task, self.info.views
+        measured = self._measured or (self._planar, self._joints, self._joint_rates, self._wheels)
+        ee = self._ee_measured if self.sensing else self._ee_true
+        self.task_buffers = kernels.WholeBodyTaskBuffers(
+            site_xpos=self._site_xpos, site_xquat=self._site_xquat, cvel=self._cvel, subtree_com=self._subtree_com,
+            site=int(self._site), body=self._site_body, root=self._site_root, ee_pos=self._ee_true[0],
+            ee_quat=self._ee_true[1], ee_vel=self._ee_true[2], m_ee_pos=ee[0], m_ee_quat=ee[1], m_ee_vel=ee[2],
+            m_planar=measured[0], m_joints=measured[1], m_joint_rates=measured[2], m_wheels=measured[3],
+            paper=self.reference_rows is None, regulation_end=float(t.regulation_end),
+            setpoint=np.asarray(t.setpoint, dtype=float), setpoint_quat=np.asarray(t.setpoint_quat, dtype=float),
+            height=float(t.tracking_height), tracking_quat=np.asarray(t.tracking_quat, dtype=float),
+            ref_pos=self._ref[0], ref_quat=self._ref[1], ref_vel=self._ref[2], ref_acc=self._ref[3], stage=self._stage,
+            preview=float(self.reference_preview), preview_at=-1 if self.preview_at is None else int(self.preview_at),
+            ahead_pos=self._ahead[0], ahead_quat=self._ahead[1], base_frame=self.include_base_frame_errors,
+            sensing=self.sensing, info_ee_pos=v["ee_position"], info_ee_quat=v["ee_quat"], info_ref=v["reference"],
+            info_stage=v["stage"])
         if self.sensing:
             # forward kinematics of the measured state, on a copy of the model without contacts
             scratch_model = copy.copy(m)
@@ -331,30 +348,18 @@ class WholeBodyCore(YoubotCore):
         kernels.ee_states(ids, *self._scratch_fields, self._site, self._site_body, self._site_root, *self._ee_measured)
 
     def _observe(self, ids: np.ndarray) -> None:
-        planar, joints, joint_rates, wheels = self._sense(ids)
-        true_ee = self._ee_true
-        kernels.ee_states(ids, self._site_xpos, self._site_xquat, self._cvel, self._subtree_com, self._site,
-                          self._site_body, self._site_root, *true_ee)
-        ee = true_ee
+        planar, joints, joint_rates, _ = self._sense(ids)
+        kernels.true_ee_states(self.task_buffers, ids)
         if self.sensing:
             self._measured_ee(ids, planar, joints, joint_rates)
-            ee = self._ee_measured
-        time = self.physics.time
-        paper = self.reference_rows is None
-        ref = self._ref
-        if not paper:  # the rows' own references (and h s ahead), stage 0
+        if self.reference_rows is not None:  # the rows' own references (and h s ahead), stage 0
+            time, ref = self.physics.time, self._ref
             r = self.reference_rows.at(ids, time[ids])
             ref[0][ids], ref[1][ids], ref[2][ids], ref[3][ids] = r[:, :3], r[:, 3:7], r[:, 7:13], r[:, 13:19]
             if self.preview_at is not None:
                 r = self.reference_rows.at(ids, time[ids] + self.reference_preview)
                 self._ahead[0][ids], self._ahead[1][ids] = r[:, :3], r[:, 3:7]
-        v, t = self.info.views, self.task
-        kernels.whole_body_observe(
-            ids, planar, joints, joint_rates, wheels, *ee, time, paper, t.regulation_end, t.setpoint, t.setpoint_quat,
-            t.tracking_height, t.tracking_quat, *ref, self._stage, self.reference_preview,
-            -1 if self.preview_at is None else self.preview_at, *self._ahead, self.include_base_frame_errors,
-            self.sensing, true_ee[0], true_ee[1], self._obs, v["position_error"], v["orientation_error"],
-            v["ee_position"], v["ee_quat"], v["reference"], v["stage"])
+        kernels.whole_body_observe(self.buffers, self.task_buffers, ids)
 
     def marker_position(self, i: int) -> np.ndarray:
         return self.reference_position[i].copy()
