@@ -93,11 +93,6 @@ effector (true and measured), the §5 reference and its preview.""")
 
 
 @njit(cache=True)
-def _remainder(x: float, y: float) -> float:
-    """x − y·round(x / y), ties to even (Python's math.remainder, NumPy's np.round)."""
-    return x - y * np.round(x / y)
-
-@njit(cache=True)
 def _new_CoreBuffers(*values):
     return CoreBuffers(*values)
 
@@ -110,6 +105,12 @@ def _new_BaseTaskBuffers(*values):
 @njit(cache=True)
 def _new_WholeBodyTaskBuffers(*values):
     return WholeBodyTaskBuffers(*values)
+
+
+@njit(cache=True)
+def _remainder(x: float, y: float) -> float:
+    """x − y·round(x / y), ties to even (Python's math.remainder, NumPy's np.round)."""
+    return x - y * np.round(x / y)
 
 
 # ----------------------------------------------------------------------------- the base's state
@@ -377,10 +378,18 @@ def terms(c, rows: np.ndarray) -> bool:
 def finish(c) -> None:
     """The step's result kept, after a step in which every row stepped, was observed and is in bound: the
     observation into ``last_obs`` and the info into the last finite info (``last_*``)."""
-    c.last_obs[:, :] = c.obs
-    c.last_f[:, :] = c.info_f
-    c.last_b[:, :] = c.info_b
-    c.last_i[:, :] = c.info_i
+    _copy(c.obs, c.last_obs)
+    _copy(c.info_f, c.last_f)
+    _copy(c.info_b, c.last_b)
+    _copy(c.info_i, c.last_i)
+
+
+@njit(cache=True)
+def _copy(src: np.ndarray, dst: np.ndarray) -> None:
+    """dst[:] = src of two (N, k) arrays, as a loop (a slice assignment costs seconds of compile)."""
+    for i in range(src.shape[0]):
+        for k in range(src.shape[1]):
+            dst[i, k] = src[i, k]
 
 
 # ----------------------------------------------------------------------------- the vehicle's task (§6)
