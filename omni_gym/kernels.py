@@ -29,7 +29,7 @@ from numba.experimental import structref
 
 __all__ = ["BaseTaskBuffers", "CoreBuffers", "WholeBodyTaskBuffers", "act", "all_finite", "base_observe",
            "base_references", "base_step", "body_twists", "ee_states", "finish", "motor_envelope", "outcome",
-           "planar_states", "pose_errors", "quat_errors", "sense", "terms", "to_heading_frame", "true_ee_states",
+           "planar_states", "pose_errors", "quat_errors", "sense", "terms", "to_heading_frame",
            "whole_body_observe", "whole_body_references", "whole_body_step"]
 
 _TWO_PI = 2.0 * math.pi
@@ -496,19 +496,34 @@ def base_observe(c, t, rows: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _stepped(c) -> bool:
+    """The start of a task's fused step, after the physics stepped every row: :func:`outcome`, then
+    :func:`sense` if every row is healthy; whether it is."""
+    if not outcome(c, c.rows):
+        return False
+    sense(c, c.rows)
+    return True
+
+
+@njit(cache=True)
+def _observed(c) -> int:
+    """The end of a task's fused step, after its observation of every row: :func:`terms`, then
+    :func:`finish` if every row is in bound. Returns 0 (done) or 2 (a row left the bound)."""
+    if not terms(c, c.rows):
+        return 2
+    finish(c)
+    return 0
+
+
+@njit(cache=True)
 def base_step(c, t) -> int:
     """After the physics stepped every row: :func:`outcome`, :func:`sense`, :func:`base_observe`,
     :func:`terms` and :func:`finish` in one call, stopping where Python takes over. Returns 0 (done), 1
     (a row is not healthy: only the outcome done) or 2 (a row left the observation bound: not finished)."""
-    rows = c.rows
-    if not outcome(c, rows):
+    if not _stepped(c):
         return 1
-    sense(c, rows)
-    base_observe(c, t, rows)
-    if not terms(c, rows):
-        return 2
-    finish(c)
-    return 0
+    base_observe(c, t, c.rows)
+    return _observed(c)
 
 
 # ----------------------------------------------------------------------------- the whole body's task (§5)
@@ -578,13 +593,6 @@ def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, c
         _ee_state(site_xpos, site_xquat, cvel, subtree_com, site, body, root, pos, quat, vel, i)
 
 
-@njit(cache=True)
-def true_ee_states(t, rows: np.ndarray) -> None:
-    """:func:`ee_states` of the physics' outputs into the true end-effector buffers of
-    :class:`WholeBodyTaskBuffers` (``ee_pos``, ``ee_quat``, ``ee_vel``)."""
-    for i in rows:
-        _ee_state(t.site_xpos, t.site_xquat, t.cvel, t.subtree_com, t.site, t.body, t.root, t.ee_pos, t.ee_quat,
-                  t.ee_vel, i)
 
 
 @njit(cache=True)
@@ -630,9 +638,9 @@ def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.nda
 def whole_body_observe(c, t, rows: np.ndarray) -> None:
     """The whole body's observation (:class:`~omni_gym.envs.whole_body_tracking_v0.
     YoubotWholeBodyTrackingEnv`) of rows ``rows`` into their rows of ``obs``, from the measured base, arm
-    and end-effector state (:class:`WholeBodyTaskBuffers`' ``m_*``); with ``base_frame`` the errors
-    turned into the heading frame too, and with ``preview_at`` ≥ 0 the pose errors against the reference
-    ``preview`` s ahead.
+    and end-effector state (:class:`WholeBodyTaskBuffers`' ``m_*``; the true end effector, ``ee_*``, first,
+    from the physics' site and body outputs); with ``base_frame`` the errors turned into the heading frame
+    too, and with ``preview_at`` ≥ 0 the pose errors against the reference ``preview`` s ahead.
 
     ``paper``: the §5 reference (:func:`whole_body_references`'s arguments) at ``time`` (and
     ``time + preview``) into ``ref_*``, ``stage`` (and ``ahead_*``); otherwise those hold the rows' own
@@ -648,6 +656,8 @@ def whole_body_observe(c, t, rows: np.ndarray) -> None:
     e = np.empty((1, 3))
     unused = np.empty((obs.shape[0], 6))  # the previewed velocity and acceleration
     for i in rows:
+        _ee_state(t.site_xpos, t.site_xquat, t.cvel, t.subtree_com, t.site, t.body, t.root, true_pos, true_quat,
+                  t.ee_vel, i)  # the true end effector, from the physics' outputs
         if t.paper:
             stage[i] = _whole_body_reference(time[i], t.regulation_end, t.setpoint, t.setpoint_quat, t.height,
                                              t.tracking_quat, ref_pos, ref_quat, ref_vel, ref_acc, i)
@@ -708,18 +718,12 @@ def whole_body_observe(c, t, rows: np.ndarray) -> None:
 
 @njit(cache=True)
 def whole_body_step(c, t) -> int:
-    """After the physics stepped every row: :func:`outcome`, :func:`sense`, :func:`true_ee_states`,
-    :func:`whole_body_observe`, :func:`terms` and :func:`finish` in one call (see :func:`base_step`)."""
-    rows = c.rows
-    if not outcome(c, rows):
+    """After the physics stepped every row: :func:`outcome`, :func:`sense`, :func:`whole_body_observe`,
+    :func:`terms` and :func:`finish` in one call (see :func:`base_step`)."""
+    if not _stepped(c):
         return 1
-    sense(c, rows)
-    true_ee_states(t, rows)
-    whole_body_observe(c, t, rows)
-    if not terms(c, rows):
-        return 2
-    finish(c)
-    return 0
+    whole_body_observe(c, t, c.rows)
+    return _observed(c)
 
 
 @njit(cache=True)

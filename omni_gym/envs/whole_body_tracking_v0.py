@@ -349,7 +349,6 @@ class WholeBodyCore(YoubotCore):
 
     def _observe(self, ids: np.ndarray) -> None:
         planar, joints, joint_rates, _ = self._sense(ids)
-        kernels.true_ee_states(self.task_buffers, ids)
         if self.sensing:
             self._measured_ee(ids, planar, joints, joint_rates)
         if self.reference_rows is not None:  # the rows' own references (and h s ahead), stage 0
