@@ -9,7 +9,8 @@ core is built (numba ``StructRef`` records that hold the arrays, not copies of t
 (the action path, the step's outcome, the robot's state, the reward terms and the info) and the task's
 (:class:`BaseTaskBuffers`, :class:`WholeBodyTaskBuffers`: reference, observation layout). A kernel call
 then passes two objects instead of the 10 to 40 arrays it reads: unboxing arguments, about 0.1 µs
-each, was most of a step's cost at N = 1. A step is :func:`act` (the delayed action and the controls),
+each, was most of a step's cost at N = 1; and the core calls the step's two kernels through their
+compiled code bound once (:func:`compiled`), which skips the type resolution of every call. A step is :func:`act` (the delayed action and the controls),
 the physics, and the task's fused kernel (:func:`base_step`, :func:`whole_body_step`: :func:`outcome`,
 :func:`sense`, the task's observation, :func:`terms`, :func:`finish`), or those pieces one by one where
 Python has a part in between (a user's reference, the sensor model) or not every row steps.
@@ -25,11 +26,12 @@ import math
 
 import numpy as np
 from numba import njit, types
+from numba.core.typing.typeof import Purpose, typeof
 from numba.experimental import structref
 
 __all__ = ["BaseTaskBuffers", "CoreBuffers", "WholeBodyTaskBuffers", "act", "all_finite", "base_observe",
-           "base_references", "base_step", "body_twists", "ee_states", "finish", "motor_envelope", "outcome",
-           "planar_states", "pose_errors", "quat_errors", "sense", "terms", "to_heading_frame",
+           "base_references", "base_step", "body_twists", "compiled", "ee_states", "finish", "motor_envelope",
+           "outcome", "planar_states", "pose_errors", "quat_errors", "sense", "terms", "to_heading_frame",
            "whole_body_observe", "whole_body_references", "whole_body_step"]
 
 _TWO_PI = 2.0 * math.pi
@@ -90,6 +92,20 @@ WholeBodyTaskBuffers = _record("WholeBodyTaskBuffers", (
     "info_ee_quat", "info_ref", "info_stage",
 ), """The whole-body task's buffers (:func:`whole_body_observe`): the physics' site and body outputs, the end
 effector (true and measured), the §5 reference and its preview.""")
+
+
+def compiled(kernel, *args):
+    """The compiled code of ``kernel`` for the types of ``args``, as a callable that takes arguments of
+    those types (numba's ``Dispatcher.compile``: loaded from the disk cache, or compiled, as a call would).
+
+    A call of the kernel itself resolves its arguments' types first: for each record about 0.7 µs (its
+    ``_numba_type_`` looked up twice and the hash of a type of up to 77 fields), against 0.2 µs for an
+    array, and most of what a step's kernels cost at N = 1. The core binds its step's two kernels this
+    way once (``YoubotCore._bind_step``). Only for arguments whose types are fixed, as a record's are: an
+    array of another dtype raises ``TypeError``, but one of another number of dimensions or layout would
+    be misread, so a caller checks those.
+    """
+    return kernel.compile(tuple(typeof(a, Purpose.argument) for a in args))
 
 
 @njit(cache=True)

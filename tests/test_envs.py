@@ -640,6 +640,22 @@ def test_divergence_in_wrench_mode(make, env_id, wheel_model):
     assert np.isfinite(obs).all() and not terminated and not info["diverged"]
 
 
+@pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
+def test_step_results_are_the_callers_own(env_id):
+    """What a step returns is not overwritten by the next one (the core's buffers are copied out)."""
+    env = gym.make(env_id, wheel_model="ideal")
+    env.reset(seed=0)
+    a = np.full(env.action_space.shape, 0.2, dtype=np.float32)
+    obs, _, terminated, _, info = env.step(a)
+    kept = obs.copy(), {k: np.copy(v) for k, v in info.items()}
+    obs2, *_ = env.step(a)
+    assert not np.array_equal(obs, obs2)
+    np.testing.assert_array_equal(obs, kept[0])
+    for k, v in kept[1].items():
+        np.testing.assert_array_equal(info[k], v, err_msg=k)
+    assert terminated is False
+
+
 @wheel_models
 def test_divergence_obs_is_a_new_array(make, wheel_model):
     env = make(WB_ID, wheel_model=wheel_model, action_mode="wheel_torque").unwrapped

@@ -349,3 +349,18 @@ def test_returned_info_is_not_kept():
     u.core.physics.qvel[1, u.model.joint(u.plant.params.arm.joints[0].name).dofadr[0]] = 1e12
     _, _, terminated, _, info2 = env.step(zero)
     assert terminated[1] and np.array_equal(info2["base_pose"][1], truth)
+
+
+@pytest.mark.parametrize("env_id", omni_gym.ENV_IDS)
+def test_action_layout_does_not_matter(env_id):
+    """A Fortran-ordered action batch (which the step's kernel bound for C-ordered ones does not take)
+    gives the same steps as the same actions C-ordered."""
+    a, b = (gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", wheel_model="ideal")
+            for _ in range(2))
+    a.reset(seed=4), b.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        act = rng.uniform(-1, 1, a.action_space.shape)
+        out_c, out_f = a.step(np.ascontiguousarray(act)), b.step(np.asfortranarray(act))
+        for x, y in zip(out_c[:4], out_f[:4], strict=True):
+            np.testing.assert_array_equal(x, y)

@@ -294,6 +294,9 @@ class YoubotCore(abc.ABC):
         self._time_tol = 1e-6 * self.dt + 1e-12
         self._healthy, self._truncated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         self._in_bound, self._reward = np.zeros(n, dtype=bool), np.zeros(n)
+        self._none_terminated = np.zeros(n, dtype=bool)
+        self._none_terminated.flags.writeable = False
+        self._bound: tuple[Any, Any] | None = None  # the step's compiled kernels (_bind_step)
         self.last_obs: np.ndarray | None = None
         self.info: InfoBuffers | None = None
         """The info of the last step or reset (the kernels' output buffers; zero in rows the last step did
@@ -488,33 +491,50 @@ class YoubotCore(abc.ABC):
         return changed
 
     # ------------------------------------------------------------------ step
+    def _bind_step(self) -> tuple[Any, Any]:
+        """:func:`~omni_gym.kernels.act` and the task's :attr:`step_kernel` compiled for this core's
+        records (:func:`omni_gym.kernels.compiled`), bound at the first step, once both records exist."""
+        c = self.buffers
+        self._bound = (kernels.compiled(kernels.act, c, np.zeros((self.n, self.action_space.shape[0])),
+                                        self.all_rows),
+                       kernels.compiled(self.step_kernel, c, self.task_buffers))
+        return self._bound
+
     def check_actions(self, actions: Any) -> np.ndarray:
         """The actions (N, n_act) as float64, with an error naming any bad entry."""
         return checked_actions(actions, "actions", (self.n, *self.action_space.shape))
 
-    def step(self, a: np.ndarray, ids: np.ndarray | None = None
+    def step(self, a: np.ndarray, ids: np.ndarray | None = None, copy: bool = True
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """Step rows ``ids`` (default: all) with checked actions ``a`` (N, n_act; other rows' are ignored).
+        """Step rows ``ids`` (default: all) with checked actions ``a`` (N, n_act float64, as
+        :meth:`check_actions` returns them; other rows' are ignored).
 
         Returns the observations (N, n_obs; rows not stepped as last observed), rewards, terminated and
         truncated (N,; False where not stepped) and the info of every row (N, ...; zero where not
         stepped). The info arrays are :attr:`info`'s views, which the next step overwrites: a caller that
-        keeps them copies them (``info.copy()``, ``info.row(i)``).
+        keeps them copies them (``info.copy()``, ``info.row(i)``). With ``copy=False`` the other four may
+        be the core's buffers too (the single env, which copies its one row).
         """
         n = self.n
         every = ids is None
         if every:
             ids = self.all_rows
         ph, c = self.physics, self.buffers
+        bound = self._bound or self._bind_step()
         ph.sync()
-        kernels.act(c, a, ids)
+        if every and a.ndim == 2 and a.flags.c_contiguous:  # the types its compiled code was bound for
+            bound[0](c, a, ids)
+        else:
+            kernels.act(c, a, ids)
         if ids.size:
             ph.step(None if every else ids, self.frame_skip, self.kinematics)
         healthy, truncated = self._healthy, self._truncated
         info = self.info.views
         # every row stepped, and nothing of Python's in the observation: the task's fused kernel
-        code = self.step_kernel(c, self.task_buffers) if every and not self._numpy_observe else -1
+        code = bound[1](c, self.task_buffers) if every and not self._numpy_observe else -1
         if code == 0:  # the usual step: every row stepped, observed and in bound
+            if not copy:
+                return self.last_obs, self._reward, self._none_terminated, truncated, info
             return self.last_obs.copy(), self._reward.copy(), np.zeros(n, dtype=bool), truncated.copy(), info
         all_healthy = code == 2 if code >= 0 else kernels.outcome(c, ids)
         # a row whose physics step failed is not observed (no noise drawn, no task state advanced); one
@@ -532,6 +552,8 @@ class YoubotCore(abc.ABC):
             all_in_bound = kernels.terms(c, seen)
         if everyone and all_in_bound:
             kernels.finish(c)
+            if not copy:
+                return self.last_obs, self._reward, self._none_terminated, truncated, info
             return self.last_obs.copy(), self._reward.copy(), np.zeros(n, dtype=bool), truncated.copy(), info
         in_bound = self._in_bound[seen]
         reward = np.zeros(n)

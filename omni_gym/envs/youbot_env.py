@@ -119,12 +119,13 @@ class YoubotEnv(gym.Env):
         if self._terminated:  # the simulation diverged: MuJoCo has reset it, the episode is over
             raise gym.error.ResetNeeded("the episode terminated (the simulation diverged): call reset() before "
                                         "stepping again")
-        obs, reward, terminated, truncated, _ = self.core.step(checked_actions(action, "action",
-                                                                               self.action_space.shape)[None])
+        core = self.core
+        a = checked_actions(action, "action", self.action_space.shape)[None]
+        obs, reward, terminated, truncated, _ = core.step(a, copy=False)  # the core's buffers: row 0 copied out
         self._terminated = bool(terminated[0])
         if self.render_mode == "human":
             self.render()
-        return obs[0], float(reward[0]), self._terminated, bool(truncated[0]), self.core.info.row(0)
+        return obs[0].copy(), float(reward[0]), self._terminated, bool(truncated[0]), core.info.row(0)
 
     # ------------------------------------------------------------------ rendering
     render_geoms: Sequence[dict[str, Any]] = ()
