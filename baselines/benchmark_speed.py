@@ -14,7 +14,10 @@ Ant-v5 for comparison, on one core:
 
 Measurements are repeated and interleaved (every config and kind once per repetition, the kind
 order reversed on odd repetitions); the table shows medians over repetitions, kept and overhead
-being the medians of the per-repetition values (raw and env measured seconds apart).
+being the medians of the per-repetition values (raw and env measured seconds apart), and "best" the
+kept fraction of each kind's fastest repetition (env and raw each at their best: on a shared machine
+other processes only ever slow a run down, so the fastest is the least disturbed, as ``timeit`` reports
+the minimum).
 
     python -m baselines.benchmark_speed              # default, ~1-2 min
     python -m baselines.benchmark_speed --quick      # ~10 s smoke run
@@ -244,12 +247,13 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"Median of {args.repeats} interleaved repetitions ({args.steps} env steps each; "
           f"± = half the range). kept = env steps/s × frame_skip / raw mj_step/s; "
-          f"overhead = 1/env rate − frame_skip/raw rate.")
+          f"overhead = 1/env rate − frame_skip/raw rate; best = the same from each kind's fastest "
+          f"repetition (timeit's estimate: other processes only ever slow a run down).")
     print()
     print("| env | plant | frame_skip | raw mj_step/s | physics µs/env step "
-          "| unwrapped env steps/s | kept | overhead µs/step "
-          "| gym.make env steps/s | kept | overhead µs/step |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| unwrapped env steps/s | kept | best | overhead µs/step "
+          "| gym.make env steps/s | kept | best | overhead µs/step |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for i, c in enumerate(configs):
         raw = c.samples["raw"]
         cells = [c.env_id, c.plant, str(c.frame_skip), f"{med(raw):,.0f} {spread(raw)}",
@@ -257,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
         for kind in KINDS[1:]:
             xs = c.samples[kind]
             cells += [f"{med(xs):,.0f} {spread(xs)}", f"{100 * med(kept[i, kind]):.0f} %",
-                      f"{med(overhead[i, kind]):.0f}"]
+                      f"{100 * max(xs) * c.frame_skip / max(raw):.0f} %", f"{med(overhead[i, kind]):.0f}"]
         print("| " + " | ".join(cells) + " |")
     print()
     for c in configs:

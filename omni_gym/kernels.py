@@ -10,9 +10,10 @@ core is built (numba ``StructRef`` records that hold the arrays, not copies of t
 (:class:`BaseTaskBuffers`, :class:`WholeBodyTaskBuffers`: reference, observation layout). A kernel call
 then passes two objects instead of the 10 to 40 arrays it reads: unboxing arguments, about 0.1 µs
 each, was most of a step's cost at N = 1; and the core calls the step's two kernels through their
-compiled code bound once (:func:`compiled`), which skips the type resolution of every call. A step is :func:`act` (the delayed action and the controls),
-the physics, and the task's fused kernel (:func:`base_step`, :func:`whole_body_step`: :func:`outcome`,
-:func:`sense`, the task's observation, :func:`terms`, :func:`finish`), or those pieces one by one where
+compiled code bound once (:func:`compiled`), which skips the type resolution of every call. A step
+is :func:`act` (the delayed action and the controls), the physics, and the task's fused kernel
+(:func:`base_step`, :func:`whole_body_step`: :func:`outcome`, :func:`sense`, the task's observation,
+:func:`terms`, :func:`finish`), or those pieces one by one where
 Python has a part in between (a user's reference, the sensor model) or not every row steps.
 
 The batched helpers (:func:`planar_states`, :func:`quat_errors`, ...) that the plant, the tasks and the
