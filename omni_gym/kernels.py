@@ -32,8 +32,9 @@ from numba.experimental import structref
 
 __all__ = ["BaseTaskBuffers", "CoreBuffers", "WholeBodyTaskBuffers", "act", "all_finite", "base_observe",
            "base_references", "base_step", "body_twists", "compiled", "ee_states", "finish", "motor_envelope",
-           "outcome", "planar_states", "pose_errors", "quat_errors", "sense", "terms", "to_heading_frame",
-           "whole_body_observe", "whole_body_references", "whole_body_step"]
+           "normalised_actions", "outcome", "planar_states", "pose_errors", "quat_errors", "sense",
+           "site_bias_accelerations", "terms", "to_heading_frame", "vehicle_law", "whole_body_observe",
+           "whole_body_references", "whole_body_step", "whole_body_task", "whole_body_torques"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -750,3 +751,213 @@ def all_finite(a: np.ndarray) -> bool:
         if not math.isfinite(x):
             return False
     return True
+
+
+# ----------------------------------------------------------------------------- the controllers' laws
+@njit(cache=True)
+def vehicle_law(o: np.ndarray, pose_at: int, ref_acc_at: int, pose_err_at: int, vel_err_at: int, kp: np.ndarray,
+                kd: np.ndarray, H: np.ndarray, h: np.ndarray, D: np.ndarray, qd: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The vehicle's computed torque (:class:`~omni_gym.control.VehicleComputedTorque`) for N finite
+    observations ``o``: ë = ẍ_d − K_D ė − K_P e (eq. 44) from the observation's entries at the given
+    indices, Q = H ë + h + D q̇ (eq. 36) with the nominal H (N, 3, 3), h (N, 3), D (3,) at the observed
+    velocity q̇ (N, 3), and the body wrench (R(ψ)ᵀ Q_xy, Q_ψ). Returns (Q, wrench, ë), each (N, 3)."""
+    n = o.shape[0]
+    Q, wrench, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    for i in range(n):
+        for k in range(3):
+            acc[i, k] = (o[i, ref_acc_at + k] - kd[k] * o[i, vel_err_at + k]) - kp[k] * o[i, pose_err_at + k]
+        for k in range(3):
+            Q[i, k] = ((H[i, k, 0] * acc[i, 0] + H[i, k, 1] * acc[i, 1] + H[i, k, 2] * acc[i, 2]) + h[i, k]
+                       + D[k] * qd[i, k])
+        c, s = math.cos(o[i, pose_at + 2]), math.sin(o[i, pose_at + 2])
+        wrench[i, 0] = c * Q[i, 0] + s * Q[i, 1]
+        wrench[i, 1] = -s * Q[i, 0] + c * Q[i, 1]
+        wrench[i, 2] = Q[i, 2]
+    return Q, wrench, acc
+
+
+@njit(cache=True)
+def normalised_actions(wrench: np.ndarray, arm: np.ndarray, ok: np.ndarray, scale: np.ndarray, wheel_torque: bool,
+                       jb_pinv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A controller's SI body wrenches (N, 3) and arm torques (N, n_arm) → normalised actions (N, n_act)
+    of the env's action mode: the wrench itself, or the wheel torques J_b⁺ F (eq. 34) with
+    ``wheel_torque``; each entry over its ``scale``, clipped to [−1, 1]. Returns the actions, whether a
+    row saturated (an entry beyond ±1 before the clip), and which rows act: ``ok`` (finite observation)
+    and every entry finite; the others act zero."""
+    n, n_arm = wrench.shape[0], arm.shape[1]
+    base = 4 if wheel_torque else 3
+    a = np.zeros((n, base + n_arm))
+    saturated = np.zeros(n, dtype=np.bool_)
+    acting = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        if wheel_torque:
+            for k in range(4):
+                a[i, k] = (wrench[i, 0] * jb_pinv[k, 0] + wrench[i, 1] * jb_pinv[k, 1]
+                           + wrench[i, 2] * jb_pinv[k, 2]) / scale[k]
+        else:
+            for k in range(3):
+                a[i, k] = wrench[i, k] / scale[k]
+        for j in range(n_arm):
+            a[i, base + j] = arm[i, j] / scale[base + j]
+        big, finite, nan = 0.0, True, False
+        for k in range(base + n_arm):
+            finite &= math.isfinite(a[i, k])
+            nan |= math.isnan(a[i, k])
+            big = max(big, abs(a[i, k]))
+        saturated[i] = big > 1.0 and not nan  # (as NumPy's max, which a NaN makes NaN)
+        acting[i] = ok[i] and finite
+        for k in range(base + n_arm):
+            a[i, k] = min(max(a[i, k], -1.0), 1.0) if acting[i] else 0.0
+    return a, saturated, acting
+
+
+@njit(cache=True)
+def site_bias_accelerations(cdof_dot: np.ndarray, qdot: np.ndarray, dofs: np.ndarray, cvel: np.ndarray,
+                            pos: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """J̇q̇ (N, 6: linear, angular) of a site at positions ``pos`` (N, 3): the spatial acceleration at
+    q̈ = 0, Σ_j cdof_dot_j q̇_j over ``dofs`` (MuJoCo's com-based (N, nv, 6) ``cdof_dot``: angular, then
+    linear at the subtree centre of mass ``origin`` (N, 3)), shifted to the site with the body's
+    velocity ``cvel`` (N, 6) there: a_p = a_O + α × r + ω × v_p, v_p = v_O + ω × r, r = p − O."""
+    n = qdot.shape[0]
+    out = np.empty((n, 6))
+    acc = np.empty(6)
+    for i in range(n):
+        for k in range(6):
+            acc[k] = 0.0
+        for j in dofs:
+            for k in range(6):
+                acc[k] += cdof_dot[i, j, k] * qdot[i, j]
+        r0, r1, r2 = pos[i, 0] - origin[i, 0], pos[i, 1] - origin[i, 1], pos[i, 2] - origin[i, 2]
+        w0, w1, w2 = cvel[i, 0], cvel[i, 1], cvel[i, 2]
+        v0 = cvel[i, 3] + (w1 * r2 - w2 * r1)
+        v1 = cvel[i, 4] + (w2 * r0 - w0 * r2)
+        v2 = cvel[i, 5] + (w0 * r1 - w1 * r0)
+        out[i, 0] = (acc[3] + (acc[1] * r2 - acc[2] * r1)) + (w1 * v2 - w2 * v1)
+        out[i, 1] = (acc[4] + (acc[2] * r0 - acc[0] * r2)) + (w2 * v0 - w0 * v2)
+        out[i, 2] = (acc[5] + (acc[0] * r1 - acc[1] * r0)) + (w0 * v1 - w1 * v0)
+        out[i, 3], out[i, 4], out[i, 5] = acc[0], acc[1], acc[2]
+    return out
+
+
+@njit(cache=True)
+def whole_body_task(o: np.ndarray, q_at: int, qd_at: int, ref_pos_at: int, ref_quat_at: int, ref_vel_at: int,
+                    ref_acc_at: int, preview_at: int, ee_pos: np.ndarray, ee_quat: np.ndarray, J: np.ndarray,
+                    kp: np.ndarray, kd: np.ndarray, max_position_error: float, max_orientation_error: float,
+                    lo: np.ndarray, hi: np.ndarray, margin: float, posture: np.ndarray, kp_posture: float,
+                    kd_posture: float, kp_limit: float, h: np.ndarray, D: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The task side of the whole body's computed torque (:class:`~omni_gym.control.WholeBodyComputedTorque`)
+    for N finite observations ``o``: the clamped task error e (N, 6; with ``preview_at`` ≥ 0, the preview
+    error at a setpoint), ë_ref = ẍ_d − K_v ė − K_p e (eq. 44, ė = J q̇ − ẋ_d), the joint-limit-weighted
+    Jacobian J·W (N, 6, 8), the bias h + D q̇ (N, 8) and the null-space acceleration acc_0 (N, 8: base
+    damping, arm posture and limit repulsion). Returns (e, ë_ref, J·W, h + D q̇, acc_0)."""
+    n, n_arm = o.shape[0], lo.shape[0]
+    nv = 3 + n_arm
+    e, acc_ref = np.empty((n, 6)), np.empty((n, 6))
+    Jw, bias, acc0 = np.empty((n, 6, nv)), np.empty((n, nv)), np.empty((n, nv))
+    err = np.empty((1, 3))
+    for i in range(n):
+        still = True
+        for k in range(3):
+            still &= o[i, ref_vel_at + k] == 0.0 and o[i, ref_vel_at + 3 + k] == 0.0
+            still &= o[i, ref_acc_at + k] == 0.0 and o[i, ref_acc_at + 3 + k] == 0.0
+        if preview_at >= 0 and still:  # a setpoint: aim at the reference h s ahead (anticipation)
+            for k in range(6):
+                e[i, k] = o[i, preview_at + k]
+        else:
+            for k in range(3):
+                e[i, k] = ee_pos[i, k] - o[i, ref_pos_at + k]
+            _quat_error(ee_quat, i, o[:, ref_quat_at: ref_quat_at + 4], i, err, 0)
+            for k in range(3):
+                e[i, 3 + k] = err[0, k]
+        for start, limit in ((0, max_position_error), (3, max_orientation_error)):
+            norm = math.sqrt(e[i, start] * e[i, start] + e[i, start + 1] * e[i, start + 1]
+                             + e[i, start + 2] * e[i, start + 2])
+            if norm > limit:
+                f = limit / norm
+                for k in range(3):
+                    e[i, start + k] *= f
+        for r in range(6):
+            de = 0.0
+            for j in range(nv):
+                de += J[i, r, j] * o[i, qd_at + j]
+            de -= o[i, ref_vel_at + r]
+            acc_ref[i, r] = (o[i, ref_acc_at + r] - kd[r] * de) - kp[r] * e[i, r]
+        for j in range(nv):
+            w = 1.0
+            if j >= 3:
+                qa = o[i, q_at + j]
+                closeness = min(max((margin - min(qa - lo[j - 3], hi[j - 3] - qa)) / margin, 0.0), 1.0)
+                w = 1.0 - closeness
+                acc0[i, j] = w * (kp_posture * (posture[j - 3] - qa)) - kd_posture * o[i, qd_at + j]
+                acc0[i, j] += kp_limit * (max(lo[j - 3] + margin - qa, 0.0) - max(qa - hi[j - 3] + margin, 0.0))
+            else:
+                acc0[i, j] = -kd_posture * o[i, qd_at + j]
+            for r in range(6):
+                Jw[i, r, j] = J[i, r, j] * w
+            bias[i, j] = h[i, j] + D[j] * o[i, qd_at + j]
+    return e, acc_ref, Jw, bias, acc0
+
+
+@njit(cache=True)
+def whole_body_torques(H: np.ndarray, Hinv: np.ndarray, Jw: np.ndarray, Lam: np.ndarray, acc_ref: np.ndarray,
+                       Jdot_qdot: np.ndarray, bias: np.ndarray, acc0: np.ndarray, yaw: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """τ = (J·W)ᵀ Λ (ë_ref + μ) + (I − (J·W)ᵀ J̄ᵀ)(H acc_0 + h + D q̇), μ = J·W H⁻¹ (h + D q̇) − J̇q̇
+    (eqs. 42–43), J̄ = H⁻¹ (J·W)ᵀ Λ, from :func:`whole_body_task`'s outputs and H, H⁻¹, Λ (N, ·, ·); and
+    the body wrench of τ's base part (R(ψ)ᵀ (Q_x, Q_y), Q_ψ). Returns (τ (N, 8), wrench (N, 3))."""
+    n, nv = bias.shape
+    tau, wrench = np.empty((n, nv)), np.empty((n, 3))
+    JH = np.empty((6, nv))
+    Jbar = np.empty((nv, 6))
+    HJt = np.empty(6)
+    g = np.empty(6)
+    t0 = np.empty(nv)
+    for i in range(n):
+        for r in range(6):  # J·W H⁻¹
+            for j in range(nv):
+                s = 0.0
+                for k in range(nv):
+                    s += Jw[i, r, k] * Hinv[i, k, j]
+                JH[r, j] = s
+        for r in range(6):  # ë_ref + μ
+            s = 0.0
+            for j in range(nv):
+                s += JH[r, j] * bias[i, j]
+            g[r] = acc_ref[i, r] + (s - Jdot_qdot[i, r])
+        for j in range(nv):  # J̄ = H⁻¹ (J·W)ᵀ Λ
+            for r in range(6):
+                s = 0.0
+                for k in range(nv):
+                    s += Hinv[i, j, k] * Jw[i, r, k]
+                HJt[r] = s
+            for c in range(6):
+                s = 0.0
+                for r in range(6):
+                    s += HJt[r] * Lam[i, r, c]
+                Jbar[j, c] = s
+        for j in range(nv):  # the null-space torque's argument, H acc_0 + h + D q̇
+            s = 0.0
+            for k in range(nv):
+                s += H[i, j, k] * acc0[i, k]
+            t0[j] = s + bias[i, j]
+        for j in range(nv):
+            task = 0.0
+            for r in range(6):
+                lg = 0.0
+                for c in range(6):
+                    lg += Lam[i, r, c] * g[c]
+                task += Jw[i, r, j] * lg
+            null = t0[j]
+            for k in range(nv):
+                p = 0.0
+                for r in range(6):
+                    p += Jw[i, r, j] * Jbar[k, r]
+                null -= p * t0[k]
+            tau[i, j] = task + null
+        c, s = math.cos(yaw[i]), math.sin(yaw[i])
+        wrench[i, 0] = c * tau[i, 0] + s * tau[i, 1]
+        wrench[i, 1] = -s * tau[i, 0] + c * tau[i, 1]
+        wrench[i, 2] = tau[i, 2]
+    return tau, wrench

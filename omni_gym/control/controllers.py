@@ -20,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from omni_gym import kernels
 from omni_gym.control.nominal import NominalModel
 from omni_gym.envs.base_tracking_v0 import BASE_OBSERVATION_STRUCTURE
 from omni_gym.envs.whole_body_tracking_v0 import WHOLE_BODY_OBSERVATION_STRUCTURE
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
-from omni_gym.tasks import quat_errors
 
 __all__ = ["BaselinePolicy", "VehicleComputedTorque", "WholeBodyComputedTorque", "damped_pinv"]
 
@@ -35,19 +35,6 @@ def _slices(structure: dict[str, int]) -> dict[str, slice]:
         out[name] = slice(i, i + n)
         i += n
     return out
-
-
-def _body_wrenches(Q: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Rows of world-frame (Q_x, Q_y, Q_ψ) → body wrenches (Fx, Fy, Mz), as
-    :meth:`NominalModel.base_force_to_body_wrench`."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack([c * Q[:, 0] + s * Q[:, 1], -s * Q[:, 0] + c * Q[:, 1], Q[:, 2]], axis=1)
-
-
-def _clamp_rows(v: np.ndarray, limit: float) -> np.ndarray:
-    """Each row of v scaled down to norm ``limit`` where it is longer."""
-    n = np.sqrt((v * v).sum(axis=1))
-    return v * np.where(n > limit, limit / np.where(n > 0, n, 1.0), 1.0)[:, None]
 
 
 def damped_pinv(A: np.ndarray, damping: float) -> np.ndarray:
@@ -77,16 +64,11 @@ class BaselinePolicy(abc.ABC):
         """SI base wrenches (N, 3; body frame) and arm torques (N, n_arm) → normalised actions of the env's
         action mode (wheel torques through J_b⁺, eq. 34); rows with ``ok`` False (non-finite
         observations) act zero."""
-        if self.action_mode == "wrench":
-            cmd = np.concatenate([wrench, arm_torques], axis=1)
-        else:
-            cmd = np.concatenate([wrench @ self.model.mapping.J_b_pinv.T, arm_torques], axis=1)
-        a = cmd / self.action_scale
-        self.last_info["saturated"] = np.abs(a).max(axis=1) > 1.0
+        a, saturated, _ = kernels.normalised_actions(wrench, arm_torques, ok, self.action_scale,
+                                                     self.action_mode != "wrench", self.model.mapping.J_b_pinv)
+        # (a row whose action is not finite, e.g. from a 1e306 error, acts zero too: never pass a NaN on)
+        self.last_info["saturated"] = saturated
         self.last_info["invalid_observation"] = ~ok
-        ok = ok & np.isfinite(a).all(axis=1)  # as _safe: never pass a NaN on (e.g. from a 1e306 error)
-        a = np.clip(a, -1.0, 1.0)
-        a[~ok] = 0.0
         return a
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -154,16 +136,17 @@ class VehicleComputedTorque(BaselinePolicy):
 
     def _act_batch(self, obs: np.ndarray) -> np.ndarray:
         """The law for N observations in one pass: H and h of all N states from one ``mujoco.batch`` call
-        (:meth:`NominalModel.dynamics`), the rest array operations."""
+        (:meth:`NominalModel.dynamics`), the rest a compiled loop over the rows
+        (:func:`omni_gym.kernels.vehicle_law`)."""
         s = self._s
         ok = np.isfinite(obs).all(axis=1)
         o = np.where(ok[:, None], obs, 0.0)
         q, qd = o[:, s["base_pose"]], o[:, s["base_velocity"]]
-        acc = o[:, s["reference_acceleration"]] - self.kd * o[:, s["velocity_error"]] \
-            - self.kp * o[:, s["pose_error"]]  # eq. (44)
         dyn = self.model.dynamics(q, qd)
-        Q = np.einsum("nij,nj->ni", dyn.H, acc) + dyn.h + dyn.D * qd
-        wrench = _body_wrenches(Q, q[:, 2])
+        # eq. (44), then Q = H ë + h + D q̇ and its body wrench: one compiled pass over the rows
+        Q, wrench, acc = kernels.vehicle_law(o, s["base_pose"].start, s["reference_acceleration"].start,
+                                             s["pose_error"].start, s["velocity_error"].start, self.kp, self.kd,
+                                             dyn.H, dyn.h, dyn.D, qd)
         self.last_info = {"generalized_force": Q, "wrench": wrench, "desired_acceleration": acc}
         return self._to_actions(wrench, np.zeros((obs.shape[0], 0)), ok)
 
@@ -255,52 +238,34 @@ class WholeBodyComputedTorque(BaselinePolicy):
         self.damping = float(damping)
         self.singular_threshold = float(singular_threshold)
         self.ranges = params.arm.ranges
+        self._lo, self._hi = np.ascontiguousarray(self.ranges[:, 0]), np.ascontiguousarray(self.ranges[:, 1])
         self.model = NominalModel(params, arm="joints", include_wheel_inertia=include_wheel_inertia)
         self._s = _slices(WHOLE_BODY_OBSERVATION_STRUCTURE)
 
     def _act_batch(self, obs: np.ndarray) -> np.ndarray:
         """The law (class docstring) for N observations in one pass: the nominal model of all N states from
-        one ``mujoco.batch`` call (:meth:`NominalModel.dynamics`), the law as stacked linear algebra."""
-        s, n = self._s, obs.shape[0]
+        one ``mujoco.batch`` call (:meth:`NominalModel.dynamics`); the task side and the torques are
+        compiled loops over the rows (:func:`omni_gym.kernels.whole_body_task`,
+        :func:`~omni_gym.kernels.whole_body_torques`), around NumPy's batched H⁻¹, eigenvalues and Λ."""
+        s = self._s
         ok = np.isfinite(obs).all(axis=1)
         o = np.where(ok[:, None], obs, 0.0)
         q, qd = o[:, s["q"]], o[:, s["qdot"]]
         dyn = self.model.dynamics(q, qd)
-        H, J = dyn.H, dyn.J
-        e_pos = dyn.ee_position - o[:, s["reference_position"]]
-        e_ori = quat_errors(dyn.ee_quat, o[:, s["reference_quat"]])
-        if self.preview_at is not None:  # rows at a setpoint aim at the reference h s ahead (anticipation)
-            k = self.preview_at
-            still = ~(o[:, s["reference_velocity"]].any(axis=1) | o[:, s["reference_acceleration"]].any(axis=1))
-            e_pos = np.where(still[:, None], o[:, k:k + 3], e_pos)
-            e_ori = np.where(still[:, None], o[:, k + 3:k + 6], e_ori)
-        e = np.concatenate([_clamp_rows(e_pos, self.max_position_error),
-                            _clamp_rows(e_ori, self.max_orientation_error)], axis=1)
-        de = np.einsum("nij,nj->ni", J, qd) - o[:, s["reference_velocity"]]
-        acc_ref = o[:, s["reference_acceleration"]] - self.kd * de - self.kp * e  # eq. (44)
-        qa, qda = q[:, 3:], qd[:, 3:]
-        lo, hi = self.ranges[:, 0], self.ranges[:, 1]
-        margin = self.limit_margin
-        closeness = np.clip((margin - np.minimum(qa - lo, hi - qa)) / margin, 0.0, 1.0)
-        weights = np.ones((n, 8))
-        weights[:, 3:] = 1.0 - closeness
-        Jw = J * weights[:, None, :]
-        JwT = Jw.transpose(0, 2, 1)
+        H = dyn.H
+        # the task error, ë_ref (eq. 44), J·W, the bias and the null-space acceleration: one compiled pass
+        e, acc_ref, Jw, bias, acc0 = kernels.whole_body_task(
+            o, s["q"].start, s["qdot"].start, s["reference_position"].start, s["reference_quat"].start,
+            s["reference_velocity"].start, s["reference_acceleration"].start,
+            -1 if self.preview_at is None else self.preview_at, dyn.ee_position, dyn.ee_quat, dyn.J, self.kp,
+            self.kd, self.max_position_error, self.max_orientation_error, self._lo, self._hi, self.limit_margin,
+            self.posture, self.kp_posture, self.kd_posture, self.kp_limit, dyn.h, dyn.D)
         Hinv = np.linalg.inv(H)
-        A = Jw @ Hinv @ JwT
+        A = Jw @ Hinv @ Jw.transpose(0, 2, 1)
         lam_min = np.linalg.eigvalsh(A)[:, 0]
         mu_damp = self.damping**2 * np.maximum(0.0, 1.0 - lam_min / self.singular_threshold) ** 2
         Lam = np.linalg.inv(A + mu_damp[:, None, None] * np.eye(6))
-        bias = dyn.h + dyn.D * qd
-        mu = np.einsum("nij,nj->ni", Jw @ Hinv, bias) - dyn.Jdot_qdot           # eq. (42)
-        tau_task = np.einsum("nij,nj->ni", JwT @ Lam, acc_ref + mu)             # eq. (43)
-        acc0 = np.zeros((n, 8))
-        acc0[:, :3] = -self.kd_posture * qd[:, :3]
-        acc0[:, 3:] = (1.0 - closeness) * (self.kp_posture * (self.posture - qa)) - self.kd_posture * qda
-        acc0[:, 3:] += self.kp_limit * (np.maximum(lo + margin - qa, 0.0) - np.maximum(qa - hi + margin, 0.0))
-        Jbar = Hinv @ JwT @ Lam
-        null = np.eye(8) - JwT @ Jbar.transpose(0, 2, 1)
-        tau = tau_task + np.einsum("nij,nj->ni", null, np.einsum("nij,nj->ni", H, acc0) + bias)
-        wrench = _body_wrenches(tau[:, :3], q[:, 2])
+        # eqs. (42)–(43) and the null-space term, and the base part's body wrench: one compiled pass
+        tau, wrench = kernels.whole_body_torques(H, Hinv, Jw, Lam, acc_ref, dyn.Jdot_qdot, bias, acc0, q[:, 2])
         self.last_info = {"generalized_force": tau, "wrench": wrench, "task_error": e}
         return self._to_actions(wrench, tau[:, 3:], ok)

@@ -33,6 +33,7 @@ wrench is F = (R(ψ)ᵀ (Q_x, Q_y), Q_ψ) (:meth:`NominalModel.base_force_to_bod
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -40,6 +41,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from omni_gym import kernels
 from omni_gym.plant import wheel_inertia_armature, youbot_force_mapping
 from omni_gym.robot.mjcf import build_spec
 from omni_gym.robot.params import DEFAULT_PARAMS, YoubotParams
@@ -131,7 +133,9 @@ class NominalModel:
         n = q.shape[0]
         m = self.model
         if getattr(self, "_batch", None) is None or self._batch.nsim != n:
-            b = self._batch = mujoco.batch.Batch(m, n, nthread=1, persistent=False)
+            # one thread per CPU, at most N (as the vector env's physics): the simulations are independent,
+            # so the result does not depend on it; at N = 128 two threads take 0.6× the time of one
+            b = self._batch = mujoco.batch.Batch(m, n, nthread=min(os.cpu_count() or 1, n), persistent=False)
             # outputs are copied out only for fields bound before the call
             self._batch_fields = {f: b.bind(f) for f in ("qpos", "qvel", "M", "qfrc_bias", "site_xpos",
                                                           "site_xquat", "cvel", "cdof_dot", "subtree_com")}
@@ -159,14 +163,10 @@ class NominalModel:
         quat[quat[:, 0] < 0] *= -1.0
         jacp, jacr = self._batch.jac(body, pos)
         # J̇q̇: spatial acceleration at q̈ = 0, com-based (angular; linear at O), then at the site
-        acc = np.einsum("njk,nj->nk", f["cdof_dot"][:, self._ee_dofs], qdot[:, self._ee_dofs])
-        vel = f["cvel"][:, body]
-        r = pos - f["subtree_com"][:, int(m.body_rootid[body])]
-        omega, v_o = vel[:, :3], vel[:, 3:]
-        v_p = v_o + np.cross(omega, r)
-        a_p = acc[:, 3:] + np.cross(acc[:, :3], r) + np.cross(omega, v_p)
+        out.Jdot_qdot = kernels.site_bias_accelerations(f["cdof_dot"], np.ascontiguousarray(qdot, dtype=float),
+                                                        self._ee_dofs, f["cvel"][:, body], pos,
+                                                        f["subtree_com"][:, int(m.body_rootid[body])])
         out.J = np.concatenate([jacp, jacr], axis=1)
-        out.Jdot_qdot = np.concatenate([a_p, acc[:, :3]], axis=1)
         out.ee_position, out.ee_quat = pos, quat
         return out
 
