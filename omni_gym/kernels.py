@@ -755,6 +755,16 @@ def all_finite(a: np.ndarray) -> bool:
 
 # ----------------------------------------------------------------------------- the controllers' laws
 @njit(cache=True)
+def _body_wrench(Q: np.ndarray, i: int, yaw: float, out: np.ndarray) -> None:
+    """Row i of ``out`` = the body wrench (F_x, F_y, M_z) = (R(ψ)ᵀ (Q_x, Q_y), Q_ψ) of row i's world-frame
+    generalized force on the base (its first three entries), ψ = ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    out[i, 0] = c * Q[i, 0] + s * Q[i, 1]
+    out[i, 1] = -s * Q[i, 0] + c * Q[i, 1]
+    out[i, 2] = Q[i, 2]
+
+
+@njit(cache=True)
 def vehicle_law(o: np.ndarray, pose_at: int, ref_acc_at: int, pose_err_at: int, vel_err_at: int, kp: np.ndarray,
                 kd: np.ndarray, H: np.ndarray, h: np.ndarray, D: np.ndarray, qd: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -770,10 +780,7 @@ def vehicle_law(o: np.ndarray, pose_at: int, ref_acc_at: int, pose_err_at: int, 
         for k in range(3):
             Q[i, k] = ((H[i, k, 0] * acc[i, 0] + H[i, k, 1] * acc[i, 1] + H[i, k, 2] * acc[i, 2]) + h[i, k]
                        + D[k] * qd[i, k])
-        c, s = math.cos(o[i, pose_at + 2]), math.sin(o[i, pose_at + 2])
-        wrench[i, 0] = c * Q[i, 0] + s * Q[i, 1]
-        wrench[i, 1] = -s * Q[i, 0] + c * Q[i, 1]
-        wrench[i, 2] = Q[i, 2]
+        _body_wrench(Q, i, o[i, pose_at + 2], wrench)
     return Q, wrench, acc
 
 
@@ -956,8 +963,5 @@ def whole_body_torques(H: np.ndarray, Hinv: np.ndarray, Jw: np.ndarray, Lam: np.
                     p += Jw[i, r, j] * Jbar[k, r]
                 null -= p * t0[k]
             tau[i, j] = task + null
-        c, s = math.cos(yaw[i]), math.sin(yaw[i])
-        wrench[i, 0] = c * tau[i, 0] + s * tau[i, 1]
-        wrench[i, 1] = -s * tau[i, 0] + c * tau[i, 1]
-        wrench[i, 2] = tau[i, 2]
+        _body_wrench(tau, i, yaw[i], wrench)
     return tau, wrench

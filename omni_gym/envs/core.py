@@ -405,7 +405,7 @@ class YoubotCore(abc.ABC):
         v = self.info.views  # no torques applied yet
         v["wheel_torques"][ids], v["arm_torques"][ids], v["clipped_action"][ids] = 0.0, 0.0, 0.0
         v["action_clipped"][ids], v["torque_scale"][ids] = False, 1.0
-        self._terms(ids)
+        kernels.terms(self.buffers, ids)  # the reward terms and the common info
         self.last_obs[ids] = self._obs[ids]
         self.info.save(self._last_info, ids)
         return self.last_obs.copy(), self.info.take(ids)
@@ -533,9 +533,7 @@ class YoubotCore(abc.ABC):
         # every row stepped, and nothing of Python's in the observation: the task's fused kernel
         code = bound[1](c, self.task_buffers) if every and not self._numpy_observe else -1
         if code == 0:  # the usual step: every row stepped, observed and in bound
-            if not copy:
-                return self.last_obs, self._reward, self._none_terminated, truncated, info
-            return self.last_obs.copy(), self._reward.copy(), np.zeros(n, dtype=bool), truncated.copy(), info
+            return self._usual_results(copy)
         all_healthy = code == 2 if code >= 0 else kernels.outcome(c, ids)
         # a row whose physics step failed is not observed (no noise drawn, no task state advanced); one
         # observed beyond the observation bound diverged too
@@ -552,9 +550,7 @@ class YoubotCore(abc.ABC):
             all_in_bound = kernels.terms(c, seen)
         if everyone and all_in_bound:
             kernels.finish(c)
-            if not copy:
-                return self.last_obs, self._reward, self._none_terminated, truncated, info
-            return self.last_obs.copy(), self._reward.copy(), np.zeros(n, dtype=bool), truncated.copy(), info
+            return self._usual_results(copy)
         in_bound = self._in_bound[seen]
         reward = np.zeros(n)
         reward[seen] = self._reward[seen]
@@ -586,6 +582,14 @@ class YoubotCore(abc.ABC):
             truncated[np.setdiff1d(self.all_rows, ids)] = False
         self.info.save(self._last_info, good)
         return self.last_obs.copy(), reward, terminated, truncated, info
+
+    def _usual_results(self, copy: bool
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """A step's results where every row stepped, was observed and is in bound (none terminated)."""
+        if not copy:
+            return self.last_obs, self._reward, self._none_terminated, self._truncated, self.info.views
+        return (self.last_obs.copy(), self._reward.copy(), np.zeros(self.n, dtype=bool), self._truncated.copy(),
+                self.info.views)
 
     # ------------------------------------------------------------------ sensing
     def _sense(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -633,9 +637,3 @@ class YoubotCore(abc.ABC):
             joint_rates = joint_rates + draws[:, 6 + k: 6 + 2 * k]
             wheel_rates = wheel_rates + draws[:, 6 + 2 * k:]
         return planar, joints, joint_rates, wheel_rates
-
-    # ------------------------------------------------------------------ info
-    def _terms(self, ids: np.ndarray) -> bool:
-        """The reward terms, the common info and the bound and edge checks of rows ``ids`` just observed
-        (:func:`omni_gym.kernels.terms`); whether every one is in bound."""
-        return kernels.terms(self.buffers, ids)
