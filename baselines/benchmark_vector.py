@@ -9,13 +9,18 @@ control step of one sub-env = ``frame_skip`` physics steps):
 - native: ``vectorization_mode="vector_entry_point"``, the batched env, on ``--threads`` threads;
 - raw: ``mujoco.batch.Batch.step`` on the same model with the same threads, replaying the ctrl sequence
   the native env wrote from the same start state: the physics alone, the limit of any env layer;
-- kept = native / raw; native/async;
+- kept = native / raw: the median of the repetitions' ratios (native and raw timed in turns, each pair
+  seconds apart), and "best", the ratio of each one's fastest repetition; native/async;
 - baseline: µs per sub-env of one batched call of the paper's controller on the N observations.
 
-Then thread scaling at N = 32 and 128 (``--scaling-n``): native and raw with one thread and with ``--threads``.
+Then thread scaling at N = 32 and 128 (``--scaling-n``): native and raw with one thread and with
+``--threads``, the four timed in turns, × the median of the repetitions' ratios and the best runs' ratio.
 
 Every sub-env gets the same fixed action (a 30 % forward push and small arm torques), as in
-``benchmark_speed``. Each figure is the best of ``--repeats`` timed runs of at least ``--min-time`` s.
+``benchmark_speed``. Rates are the best of ``--repeats`` timed runs of at least ``--min-time`` s; the
+runs compared in a ratio are interleaved (the order reversed on odd repetitions), as in
+``benchmark_speed``: on a shared machine, two phases timed a minute apart differ by more than the env
+layer costs.
 
     python -m baselines.benchmark_vector              # ~3-5 min on 2 cores
     python -m baselines.benchmark_vector --quick      # smoke run, ~20 s
@@ -26,6 +31,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import sys
 import time
 
@@ -85,37 +91,74 @@ def time_env(venv: gym.vector.VectorEnv, n: int, args) -> float:
     return best
 
 
-def time_native_and_raw(env_id: str, wheel_model: str, n: int, threads: int, args) -> tuple[float, float]:
-    """(native env steps/s, raw batch env-steps/s) on ``threads`` threads, raw replaying native's ctrl."""
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", wheel_model=wheel_model,
-                        nthread=threads)
-    u = venv.unwrapped
-    native = time_env(venv, n, args)
-    # the ctrl sequence of one timed run, from the reset state
-    action = fixed_action(venv.action_space)
-    venv.reset(seed=0)
-    state0 = u.batch.state.copy()
-    k = max(3, int(args.min_time * native / n))
-    ctrls = np.empty((k, *u.core.physics.ctrl.shape))
-    for i in range(k):
-        venv.step(action)
-        ctrls[i] = u.core.physics.ctrl
-    raw_batch = mujoco.batch.Batch(u.model, n, nthread=threads, persistent=True)
-    raw_ctrl = raw_batch.bind("ctrl")
-    frame_skip = u.frame_skip
-    stage = int(mujoco.mjtStage.mjSTAGE_VEL if u.core.kinematics else mujoco.mjtStage.mjSTAGE_NONE)
-    best = 0.0
-    for _ in range(args.repeats):
-        raw_batch.reset()
-        raw_batch.state[:] = state0
-        raw_batch.forward()
-        t = time.perf_counter()
+class NativeAndRaw:
+    """The native env and a raw batch replaying the ctrl sequence it wrote, timed in turns.
+
+    The raw batch (``mujoco.batch.Batch.step`` on the same model with the same threads) starts from the
+    native env's reset state and is fed, step by step, the ctrl the native env wrote in a recorded run of
+    the same length: the same trajectory's physics without the env layer. :meth:`native` and :meth:`raw`
+    each time one run of ``k`` steps (the native one from a fresh reset), so that a caller can alternate
+    them and compare each pair measured seconds apart, not two phases minutes apart.
+    """
+
+    def __init__(self, env_id: str, wheel_model: str, n: int, threads: int, args) -> None:
+        self.n = n
+        self.venv = venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                                        wheel_model=wheel_model, nthread=threads)
+        u = venv.unwrapped
+        self.action = action = fixed_action(venv.action_space)
+        venv.reset(seed=0)
+        self.k = k = steps_for(lambda: venv.step(action), args.min_time)
+        venv.reset(seed=0)
+        self.state0 = u.batch.state.copy()
+        self.ctrls = np.empty((k, *u.core.physics.ctrl.shape))
         for i in range(k):
-            raw_ctrl[:] = ctrls[i]
-            raw_batch.step(nstep=frame_skip, stage=stage)
-        best = max(best, n * k / (time.perf_counter() - t))
-    venv.close()
-    return native, best
+            venv.step(action)
+            self.ctrls[i] = u.core.physics.ctrl
+        self.batch = mujoco.batch.Batch(u.model, n, nthread=threads, persistent=True)
+        self.frame_skip = u.frame_skip
+        self.stage = int(mujoco.mjtStage.mjSTAGE_VEL if u.core.kinematics else mujoco.mjtStage.mjSTAGE_NONE)
+
+    def native(self) -> float:
+        """Env steps/s of one run of ``k`` native steps from a fresh reset."""
+        venv, action = self.venv, self.action
+        venv.reset(seed=0)
+        t = time.perf_counter()
+        for _ in range(self.k):
+            venv.step(action)
+        return self.n * self.k / (time.perf_counter() - t)
+
+    def raw(self) -> float:
+        """Env steps/s of the raw batch replaying the recorded ctrl sequence from the same state."""
+        b, ctrl, ctrls, nstep, stage = self.batch, self.batch.bind("ctrl"), self.ctrls, self.frame_skip, self.stage
+        b.reset()
+        b.state[:] = self.state0
+        b.forward()
+        t = time.perf_counter()
+        for i in range(self.k):
+            ctrl[:] = ctrls[i]
+            b.step(nstep=nstep, stage=stage)
+        return self.n * self.k / (time.perf_counter() - t)
+
+    def close(self) -> None:
+        self.venv.close()
+
+
+def interleaved(runs: list, repeats: int) -> list[list[float]]:
+    """Each of ``runs`` (no-argument timers) ``repeats`` times, all of them once per repetition, the order
+    reversed on odd repetitions → per run, its ``repeats`` figures."""
+    out: list[list[float]] = [[] for _ in runs]
+    for r in range(repeats):
+        order = list(range(len(runs)))[:: -1 if r % 2 else 1]
+        for j in order:
+            out[j].append(runs[j]())
+    return out
+
+
+def kept(native: list[float], raw: list[float]) -> tuple[float, float]:
+    """(median of the repetitions' native/raw, best native / best raw): the first pairs runs measured
+    seconds apart; the second takes each at its least disturbed (other processes only slow a run down)."""
+    return (statistics.median(a / b for a, b in zip(native, raw, strict=True)), max(native) / max(raw))
 
 
 def time_baseline(env_id: str, wheel_model: str, n: int, args) -> float:
@@ -135,9 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     print(f"# vector-env benchmark: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"mujoco {mujoco.__version__}, gymnasium {gym.__version__}, threads={args.threads}")
-    print("\n| env | wheels | N | sync | async | native | raw batch | kept (native/raw) | native/async "
+    print("\n| env | wheels | N | sync | async | native | raw batch | kept (native/raw) | best | native/async "
           "| baseline µs/env |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
         short = env_id.split("/")[-1].replace("Youbot", "").replace("-v0", "")
         for wm in args.wheel_models:
@@ -150,25 +193,32 @@ def main(argv: list[str] | None = None) -> int:
                     asy = gym.make_vec(env_id, num_envs=n, vectorization_mode="async", wheel_model=wm)
                     r_async = time_env(asy, n, args)
                     asy.close()
-                r_native, r_raw = time_native_and_raw(env_id, wm, n, args.threads, args)
+                pair = NativeAndRaw(env_id, wm, n, args.threads, args)
+                native, raw = interleaved([pair.native, pair.raw], args.repeats)
+                pair.close()
+                median_kept, best_kept = kept(native, raw)
                 base_us = time_baseline(env_id, wm, n, args)
                 a_txt = f"{r_async:,.0f}" if r_async == r_async else "–"
-                ratio = f"{r_native / r_async:.1f}×" if r_async == r_async else "–"
-                print(f"| {short} | {wm} | {n} | {r_sync:,.0f} | {a_txt} | {r_native:,.0f} | {r_raw:,.0f} "
-                      f"| {r_native / r_raw:.0%} | {ratio} | {base_us:.1f} |", flush=True)
+                ratio = f"{max(native) / r_async:.1f}×" if r_async == r_async else "–"
+                print(f"| {short} | {wm} | {n} | {r_sync:,.0f} | {a_txt} | {max(native):,.0f} | {max(raw):,.0f} "
+                      f"| {median_kept:.0%} | {best_kept:.0%} | {ratio} | {base_us:.1f} |", flush=True)
 
-    print("\nThread scaling (env steps/s):\n")
-    print(f"| env | wheels | N | native 1 thread | native {args.threads} threads | ×  | raw 1 thread "
-          f"| raw {args.threads} threads | × |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("\nThread scaling (env steps/s; × is the median of the repetitions' ratios, best × that of the "
+          "fastest runs):\n")
+    print(f"| env | wheels | N | native 1 thread | native {args.threads} threads | × | best × | raw 1 thread "
+          f"| raw {args.threads} threads | × | best × |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for env_id in args.envs:
         short = env_id.split("/")[-1].replace("Youbot", "").replace("-v0", "")
         for wm in args.wheel_models:
             for n in args.scaling_n:
-                n1, r1 = time_native_and_raw(env_id, wm, n, 1, args)
-                n2, r2 = time_native_and_raw(env_id, wm, n, args.threads, args)
-                print(f"| {short} | {wm} | {n} | {n1:,.0f} | {n2:,.0f} | {n2 / n1:.2f} | {r1:,.0f} | {r2:,.0f} "
-                      f"| {r2 / r1:.2f} |", flush=True)
+                one, many = (NativeAndRaw(env_id, wm, n, t, args) for t in (1, args.threads))
+                n1, n2, r1, r2 = interleaved([one.native, many.native, one.raw, many.raw], args.repeats)
+                one.close()
+                many.close()
+                nx, rx = kept(n2, n1), kept(r2, r1)
+                print(f"| {short} | {wm} | {n} | {max(n1):,.0f} | {max(n2):,.0f} | {nx[0]:.2f} | {nx[1]:.2f} "
+                      f"| {max(r1):,.0f} | {max(r2):,.0f} | {rx[0]:.2f} | {rx[1]:.2f} |", flush=True)
     return 0
 
 

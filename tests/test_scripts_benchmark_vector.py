@@ -31,7 +31,7 @@ def test_benchmark_vector_prints_every_row():
     assert len(rows) == len(omni_gym.ENV_IDS) * 2 * 2, out.stdout
     for r in rows:
         assert all(c and "nan" not in c.lower() for c in r), r
-        assert r[7].endswith("%"), r  # kept
+        assert r[7].endswith("%") and r[8].endswith("%"), r  # kept: median and best
     assert len(_rows(out.stdout, "| env | wheels | N | native 1 thread |")) == len(omni_gym.ENV_IDS) * 2
 
 
