@@ -71,6 +71,8 @@ class Args:
     profile_steps: int = 3000
     profile_top: int = 25
     """rows of the profile (sorted by own time) to print"""
+    scenario: str | None = None
+    """the omni_gym envs' mismatch scenario (``scenario=``: e.g. ``all``, with the sensor model); default none"""
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -89,6 +91,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     p.add_argument("--profile-plant", choices=PLANTS, default=d.profile_plant)
     p.add_argument("--profile-steps", type=int, default=d.profile_steps)
     p.add_argument("--profile-top", type=int, default=d.profile_top)
+    p.add_argument("--scenario", default=d.scenario,
+                   help="the omni_gym envs' mismatch scenario (e.g. all: payload, friction, delay, sensor noise)")
     ns = vars(p.parse_args(argv))
     quick = {"steps": 500, "repeats": 3, "warmup": 20}
     for k, v in quick.items():
@@ -116,7 +120,8 @@ def make_configs(args: Args) -> list[Config]:
     configs = []
     for plant in PLANTS:
         for env_id in omni_gym.ENV_IDS:
-            configs.append(new_config(env_id, plant, gym.make(env_id, wheel_model=plant), args))
+            extra = {} if args.scenario is None else {"scenario": args.scenario}
+            configs.append(new_config(env_id, plant, gym.make(env_id, wheel_model=plant, **extra), args))
     if args.ant:
         configs.append(new_config(ANT_ID, "-", gym.make(ANT_ID), args))
     return configs
@@ -248,7 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Median of {args.repeats} interleaved repetitions ({args.steps} env steps each; "
           f"± = half the range). kept = env steps/s × frame_skip / raw mj_step/s; "
           f"overhead = 1/env rate − frame_skip/raw rate; best = the same from each kind's fastest "
-          f"repetition (timeit's estimate: other processes only ever slow a run down).")
+          f"repetition (timeit's estimate: other processes only ever slow a run down)."
+          + ("" if args.scenario is None else f" omni_gym envs under scenario {args.scenario!r}."))
     print()
     print("| env | plant | frame_skip | raw mj_step/s | physics µs/env step "
           "| unwrapped env steps/s | kept | best | overhead µs/step "

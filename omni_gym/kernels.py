@@ -13,8 +13,10 @@ each, was most of a step's cost at N = 1; and the core calls the step's two kern
 compiled code bound once (:func:`compiled`), which skips the type resolution of every call. A step
 is :func:`act` (the delayed action and the controls), the physics, and the task's fused kernel
 (:func:`base_step`, :func:`whole_body_step`: :func:`outcome`, :func:`sense`, the task's observation,
-:func:`terms`, :func:`finish`), or those pieces one by one where
-Python has a part in between (a user's reference, the sensor model) or not every row steps.
+:func:`terms`, :func:`finish`). Where Python has a part before the observation (the sensor model's
+noise draws, a user's reference) the fused kernel runs as two halves around it (:func:`stepped`, then
+:func:`measure` and :func:`base_observed` or :func:`whole_body_observed`); where not every row steps,
+the pieces run one by one.
 
 The batched helpers (:func:`planar_states`, :func:`quat_errors`, ...) that the plant, the tasks and the
 controllers call return arrays, and share their per-row code with the step's kernels. Compiled on first
@@ -30,11 +32,12 @@ from numba import njit, types
 from numba.core.typing.typeof import Purpose, typeof
 from numba.experimental import structref
 
-__all__ = ["BaseTaskBuffers", "CoreBuffers", "WholeBodyTaskBuffers", "act", "all_finite", "base_observe",
-           "base_references", "base_step", "body_twists", "compiled", "ee_states", "finish", "motor_envelope",
-           "normalised_actions", "outcome", "planar_states", "pose_errors", "quat_errors", "sense",
-           "site_bias_accelerations", "terms", "to_heading_frame", "vehicle_law", "whole_body_observe",
-           "whole_body_references", "whole_body_step", "whole_body_task", "whole_body_torques"]
+__all__ = ["BaseTaskBuffers", "CoreBuffers", "SensorBuffers", "WholeBodyTaskBuffers", "act", "all_finite",
+           "base_observe", "base_observed", "base_references", "base_step", "body_twists", "compiled", "finish",
+           "measure", "measured_configurations", "motor_envelope", "normalised_actions", "outcome", "planar_states",
+           "pose_errors", "quat_errors", "sense", "site_bias_accelerations", "stepped", "terms", "to_heading_frame",
+           "vehicle_law", "whole_body_observe", "whole_body_observed", "whole_body_references", "whole_body_step",
+           "whole_body_task", "whole_body_torques"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -91,9 +94,17 @@ WholeBodyTaskBuffers = _record("WholeBodyTaskBuffers", (
     "m_ee_pos", "m_ee_quat", "m_ee_vel", "m_planar", "m_joints", "m_joint_rates", "m_wheels", "paper",
     "regulation_end", "setpoint", "setpoint_quat", "height", "tracking_quat", "ref_pos", "ref_quat", "ref_vel",
     "ref_acc", "stage", "preview", "preview_at", "ahead_pos", "ahead_quat", "base_frame", "sensing", "info_ee_pos",
-    "info_ee_quat", "info_ref", "info_stage",
+    "info_ee_quat", "info_ref", "info_stage", "s_qpos", "s_qvel", "s_site_xpos", "s_site_xquat", "s_cvel",
+    "s_subtree_com",
 ), """The whole-body task's buffers (:func:`whole_body_observe`): the physics' site and body outputs, the end
-effector (true and measured), the §5 reference and its preview.""")
+effector (true and measured), the §5 reference and its preview; with sensing the scratch simulations that
+give the measured state's kinematics (``s_*``, :func:`measured_configurations`).""")
+
+SensorBuffers = _record("SensorBuffers", (
+    "encoders", "resolution", "ideal", "wheel_qpos", "qpos", "dt", "elapsed", "ideal_angles", "prev", "noise_std",
+    "noise", "planar", "joints", "joint_rates", "wheels", "m_planar", "m_joints", "m_joint_rates", "m_wheels",
+), """The sensor model's buffers (:func:`measure`): the encoders' resolution and last counts, the noise drawn,
+the true state sensed and what the sensors report of it.""")
 
 
 def compiled(kernel, *args):
@@ -123,6 +134,11 @@ def _new_BaseTaskBuffers(*values):
 @njit(cache=True)
 def _new_WholeBodyTaskBuffers(*values):
     return WholeBodyTaskBuffers(*values)
+
+
+@njit(cache=True)
+def _new_SensorBuffers(*values):
+    return SensorBuffers(*values)
 
 
 @njit(cache=True)
@@ -206,6 +222,59 @@ def sense(c, rows: np.ndarray) -> None:
         for k in range(c.arm_qpos.shape[0]):
             c.joints[i, k] = c.qpos[i, c.arm_qpos[k]]
             c.joint_rates[i, k] = c.qvel[i, c.arm_dof[k]]
+
+
+@njit(cache=True)
+def measure(s, rows: np.ndarray) -> None:
+    """What the robots' sensors report of the true state that :func:`sense` wrote, for rows ``rows``, into
+    their rows of :class:`SensorBuffers`' ``m_planar`` (N, 6), ``m_joints``, ``m_joint_rates`` (N, n_arm)
+    and ``m_wheels`` (N, 4).
+
+    With ``encoders`` the wheel and joint angles are quantised at the motor, floor(θ / δ) δ with δ the
+    ``resolution`` of each (4 + n_arm,), and their rates are the counts differenced over the control period
+    ``dt`` (zero at an episode's first observation, ``elapsed`` 0, where the counts start); the wheel
+    angles are the hinges' with rollers, and on the ideal plant, which has no wheels, the integral of the
+    true wheel speeds J_bᵀ ν (from 0 at the episode's start, in ``ideal_angles``). The last counts are kept
+    in ``prev``. With ``noise_std`` > 0 every entry then gets ``noise_std`` times the row's ``noise``
+    (N, 6 + 2 n_arm + 4: planar state, joints, joint rates, wheel speeds), standard normal draws that the
+    caller made from the row's own generator (``Generator.standard_normal``: ``Generator.normal(0, σ)`` is
+    σ times the same draws)."""
+    n_arm = s.joints.shape[1]
+    res, dt, std, noise = s.resolution, s.dt, s.noise_std, s.noise
+    for i in rows:
+        start = s.elapsed[i] == 0
+        for k in range(6):
+            s.m_planar[i, k] = s.planar[i, k]
+        for k in range(4):
+            s.m_wheels[i, k] = s.wheels[i, k]
+        for k in range(n_arm):
+            s.m_joints[i, k] = s.joints[i, k]
+            s.m_joint_rates[i, k] = s.joint_rates[i, k]
+        if s.encoders:
+            for k in range(4 + n_arm):
+                if k >= 4:
+                    angle = s.joints[i, k - 4]
+                elif s.ideal:
+                    angle = 0.0 if start else s.ideal_angles[i, k] + s.wheels[i, k] * dt
+                    s.ideal_angles[i, k] = angle
+                else:
+                    angle = s.qpos[i, s.wheel_qpos[k]]
+                count = np.floor(angle / res[k]) * res[k]
+                rate = (count - (count if start else s.prev[i, k])) / dt
+                s.prev[i, k] = count
+                if k < 4:
+                    s.m_wheels[i, k] = rate * 0.0 if start else rate
+                else:
+                    s.m_joints[i, k - 4] = count
+                    s.m_joint_rates[i, k - 4] = s.joint_rates[i, k - 4] * 0.0 if start else rate
+        if std > 0:
+            for k in range(6):
+                s.m_planar[i, k] += std * noise[i, k]
+            for k in range(n_arm):
+                s.m_joints[i, k] += std * noise[i, 6 + k]
+                s.m_joint_rates[i, k] += std * noise[i, 6 + n_arm + k]
+            for k in range(4):
+                s.m_wheels[i, k] += std * noise[i, 6 + 2 * n_arm + k]
 
 
 # ----------------------------------------------------------------------------- the action path
@@ -514,9 +583,11 @@ def base_observe(c, t, rows: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _stepped(c) -> bool:
-    """The start of a task's fused step, after the physics stepped every row: :func:`outcome`, then
-    :func:`sense` if every row is healthy; whether it is."""
+def stepped(c) -> bool:
+    """The start of a task's step, after the physics stepped every row: :func:`outcome`, then :func:`sense`
+    if every row is healthy; whether it is. The first half of the fused step where Python has a part
+    before the observation (the sensor model's noise, a user's reference): then the task's ``*_observed``
+    kernel is the second."""
     if not outcome(c, c.rows):
         return False
     sense(c, c.rows)
@@ -538,8 +609,16 @@ def base_step(c, t) -> int:
     """After the physics stepped every row: :func:`outcome`, :func:`sense`, :func:`base_observe`,
     :func:`terms` and :func:`finish` in one call, stopping where Python takes over. Returns 0 (done), 1
     (a row is not healthy: only the outcome done) or 2 (a row left the observation bound: not finished)."""
-    if not _stepped(c):
+    if not stepped(c):
         return 1
+    base_observe(c, t, c.rows)
+    return _observed(c)
+
+
+@njit(cache=True)
+def base_observed(c, t) -> int:
+    """The second half of :func:`base_step` (after :func:`stepped` and Python's part): :func:`base_observe`
+    of every row, :func:`terms` and :func:`finish`. Returns 0 (done) or 2 (a row left the bound)."""
     base_observe(c, t, c.rows)
     return _observed(c)
 
@@ -586,7 +665,8 @@ def to_heading_frame(v: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def _ee_state(site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray, subtree_com: np.ndarray, site: int,
               body: int, root: int, pos: np.ndarray, quat: np.ndarray, vel: np.ndarray, i: int) -> None:
-    """Row i of the end-effector buffers (see :func:`ee_states`)."""
+    """Row i of the end-effector buffers ``pos`` (N, 3), ``quat`` (N, 4; w ≥ 0) and ``vel`` (N, 6: linear,
+    angular; world frame) from MuJoCo's site pose and com-based body velocity (v_p = v_O + ω × (p − O))."""
     sign = -1.0 if site_xquat[i, site, 0] < 0 else 1.0
     for k in range(4):
         quat[i, k] = sign * site_xquat[i, site, k]
@@ -598,19 +678,6 @@ def _ee_state(site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray, s
     vel[i, 1] = cvel[i, body, 4] + (wz * rx - wx * rz)
     vel[i, 2] = cvel[i, body, 5] + (wx * ry - wy * rx)
     vel[i, 3], vel[i, 4], vel[i, 5] = wx, wy, wz
-
-
-@njit(cache=True)
-def ee_states(rows: np.ndarray, site_xpos: np.ndarray, site_xquat: np.ndarray, cvel: np.ndarray,
-              subtree_com: np.ndarray, site: int, body: int, root: int, pos: np.ndarray, quat: np.ndarray,
-              vel: np.ndarray) -> None:
-    """End-effector position (N, 3), quaternion (w ≥ 0) and velocity (N, 6: linear, angular; world frame)
-    of simulations ``rows`` from MuJoCo's site pose and com-based body velocity (v_p = v_O + ω × (p − O)),
-    into their rows of ``pos``, ``quat``, ``vel``."""
-    for i in rows:
-        _ee_state(site_xpos, site_xquat, cvel, subtree_com, site, body, root, pos, quat, vel, i)
-
-
 
 
 @njit(cache=True)
@@ -653,6 +720,35 @@ def whole_body_references(t: np.ndarray, regulation_end: float, setpoint: np.nda
 
 
 @njit(cache=True)
+def measured_configurations(c, t, rows: np.ndarray) -> None:
+    """The configurations the whole body's sensors report, for rows ``rows``, into their rows of the scratch
+    simulations' ``s_qpos`` and ``s_qvel`` (:class:`WholeBodyTaskBuffers`), whose kinematics then give the
+    measured end effector (:func:`whole_body_observe`): the true state with the measured planar base pose
+    and twist (``m_planar``; with rollers the base level at its true height, turned by ψ about z, its roll
+    and pitch rates zero) and arm joints and rates (``m_joints``, ``m_joint_rates``)."""
+    qpos, qvel, sq, sv, planar = c.qpos, c.qvel, t.s_qpos, t.s_qvel, t.m_planar
+    a, b = c.base_qpos, c.base_dof
+    for i in rows:
+        for k in range(qpos.shape[1]):
+            sq[i, k] = qpos[i, k]
+        for k in range(qvel.shape[1]):
+            sv[i, k] = qvel[i, k]
+        if c.ideal:
+            for k in range(3):
+                sq[i, a + k] = planar[i, k]
+                sv[i, b + k] = planar[i, 3 + k]
+        else:
+            sq[i, a], sq[i, a + 1] = planar[i, 0], planar[i, 1]
+            half = planar[i, 2] / 2
+            sq[i, a + 3], sq[i, a + 4], sq[i, a + 5], sq[i, a + 6] = math.cos(half), 0.0, 0.0, math.sin(half)
+            sv[i, b], sv[i, b + 1] = planar[i, 3], planar[i, 4]  # (the z velocity stays the true one)
+            sv[i, b + 3], sv[i, b + 4], sv[i, b + 5] = 0.0, 0.0, planar[i, 5]
+        for k in range(c.arm_qpos.shape[0]):
+            sq[i, c.arm_qpos[k]] = t.m_joints[i, k]
+            sv[i, c.arm_dof[k]] = t.m_joint_rates[i, k]
+
+
+@njit(cache=True)
 def whole_body_observe(c, t, rows: np.ndarray) -> None:
     """The whole body's observation (:class:`~omni_gym.envs.whole_body_tracking_v0.
     YoubotWholeBodyTrackingEnv`) of rows ``rows`` into their rows of ``obs``, from the measured base, arm
@@ -676,6 +772,9 @@ def whole_body_observe(c, t, rows: np.ndarray) -> None:
     for i in rows:
         _ee_state(t.site_xpos, t.site_xquat, t.cvel, t.subtree_com, t.site, t.body, t.root, true_pos, true_quat,
                   t.ee_vel, i)  # the true end effector, from the physics' outputs
+        if t.sensing:  # and the measured one, from the scratch simulations' (measured_configurations)
+            _ee_state(t.s_site_xpos, t.s_site_xquat, t.s_cvel, t.s_subtree_com, t.site, t.body, t.root, ee_pos,
+                      ee_quat, ee_vel, i)
         if t.paper:
             stage[i] = _whole_body_reference(time[i], t.regulation_end, t.setpoint, t.setpoint_quat, t.height,
                                              t.tracking_quat, ref_pos, ref_quat, ref_vel, ref_acc, i)
@@ -738,8 +837,15 @@ def whole_body_observe(c, t, rows: np.ndarray) -> None:
 def whole_body_step(c, t) -> int:
     """After the physics stepped every row: :func:`outcome`, :func:`sense`, :func:`whole_body_observe`,
     :func:`terms` and :func:`finish` in one call (see :func:`base_step`)."""
-    if not _stepped(c):
+    if not stepped(c):
         return 1
+    whole_body_observe(c, t, c.rows)
+    return _observed(c)
+
+
+@njit(cache=True)
+def whole_body_observed(c, t) -> int:
+    """The second half of :func:`whole_body_step` (see :func:`base_observed`)."""
     whole_body_observe(c, t, c.rows)
     return _observed(c)
 

@@ -8,6 +8,7 @@ runs in a few seconds.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -300,6 +301,27 @@ def test_obs_noise(env_id, noisy):
     assert (d != 0).all()
     assert d.std() == pytest.approx(std, rel=0.15)
     assert abs(d.mean()) < 4 * std / math.sqrt(d.size)
+
+
+@pytest.mark.parametrize("wheel_model", ["ideal", "rollers"])
+def test_obs_noise_is_the_rows_own_normal_draws(wheel_model):
+    """Each step's noise is Generator.normal(0, σ) of the env's own generator, drawn in the order planar
+    state, arm joints, joint rates, wheel speeds: the observation of a noisy env minus that of a clean one
+    in the same state is exactly those draws (the whole body: q = base pose and joints, q̇, wheel speeds)."""
+    std = 0.01
+    clean = gym.make(WB_ID, wheel_model=wheel_model)
+    noisy = gym.make(WB_ID, wheel_model=wheel_model, obs_noise_std=std)
+    zero = np.zeros(clean.action_space.shape, np.float32)
+    clean.reset(seed=5)
+    noisy.reset(seed=5)
+    for _ in range(3):
+        twin = copy.deepcopy(noisy.unwrapped.core.rngs[0])
+        oc, *_ = clean.step(zero)
+        on, *_ = noisy.step(zero)
+        d = twin.normal(0.0, std, 6 + 2 * 5 + 4)  # planar (pose, velocity), joints, joint rates, wheel speeds
+        expected = np.concatenate([d[0:3], d[6:11], d[3:6], d[11:16], d[16:20]])
+        np.testing.assert_allclose((on - oc)[np.r_[0:16, 19:23]], expected, rtol=0, atol=1e-12)
+        assert twin.bit_generator.state == noisy.unwrapped.core.rngs[0].bit_generator.state  # nothing else drawn
 
 
 def test_whole_body_task_entries_follow_the_measured_q():

@@ -176,6 +176,8 @@ class BaseTrackingCore(YoubotCore):
     env_id = "omni_gym/YoubotBaseTracking-v0"
     task_info = (("reference", 3, float), ("stage", None, int))
     step_kernel = staticmethod(kernels.base_step)
+    observe_kernel = staticmethod(kernels.base_observe)
+    observed_kernel = staticmethod(kernels.base_observed)
 
     def __init__(self, n: int = 1, *, tracking_end: float = 25.0, origin_tolerance: float = 0.005,
                  arm_q: tuple[float, ...] | None = None, params: YoubotParams = DEFAULT_PARAMS,
@@ -215,12 +217,10 @@ class BaseTrackingCore(YoubotCore):
             self.stage[ids] = 0
             self.reference_rows.reset(ids, self.rngs)
 
-    def _observe(self, ids: np.ndarray) -> None:
-        self._sense(ids)
+    def _prepare(self, ids: np.ndarray) -> None:
+        # (then base_observe: the paper's stage switch sees the measurement; rewards and info the true state)
         if self.reference_rows is not None:
             self.reference[ids] = self.reference_rows.at(ids, self.physics.time[ids])
-        # the paper's stage switch sees the measurement; rewards and info report the true state
-        kernels.base_observe(self.buffers, self.task_buffers, ids)
 
     def marker_position(self, i: int) -> np.ndarray:
         return np.array([self.reference[i, 0], self.reference[i, 1], 0.01])

@@ -30,8 +30,10 @@ A step is two kernel calls (:mod:`omni_gym.kernels`) around the physics: :func:`
 (the delayed action and the controls) and the task's fused kernel (the step's outcome, the state, the
 observation, the reward terms and info), which read and write (N, ·) buffers that the core allocates
 once and binds into two records (:attr:`YoubotCore.buffers` and the task's): a kernel call passes those
-two objects, not the arrays. Where Python has a part in the middle (a user's reference, the sensor
-model) or only some rows step, the same kernels run one by one. The info is :class:`InfoBuffers`: every
+two objects, not the arrays. Where Python has a part before the observation (the sensor model's noise,
+drawn from each row's generator; a user's reference), the fused kernel runs as its two halves around it
+(:func:`~omni_gym.kernels.stepped`, then the sensor model :func:`~omni_gym.kernels.measure` and the
+task's ``*_observed``); where only some rows step, the kernels run one by one. The info is :class:`InfoBuffers`: every
 info key a view of one float, one bool and one int array. The envs copy out what they hand on: the
 single env one row as Python scalars and small arrays, the vector env the arrays.
 """
@@ -287,7 +289,7 @@ class YoubotCore(abc.ABC):
         self._delay = np.zeros(n, dtype=int)
         self._delay_len = mm.action_delay[1] + 1
         self._delay_buf = np.zeros((n, self._delay_len, self.action_space.shape[0]))
-        self._encoder_prev = np.zeros((n, 4 + self.n_arm)) if self.encoder_resolution is not None else None
+        self._encoder_prev = np.zeros((n, 4 + self.n_arm))
         self._ideal_wheel_angles = np.zeros((n, 4))
         # MuJoCo puts a diverged simulation's time back to 0: any tolerance far below a control period finds
         # that, and one that scales with it stays above the rounding of frame_skip additions of dt
@@ -312,6 +314,12 @@ class YoubotCore(abc.ABC):
     step_kernel: Any
     """The task's fused kernel after the physics (:func:`omni_gym.kernels.base_step`, ...), taking
     :attr:`buffers` and :attr:`task_buffers`."""
+    observe_kernel: Any
+    """The task's observation of some rows (:func:`omni_gym.kernels.base_observe`, ...), taking
+    :attr:`buffers`, :attr:`task_buffers` and the rows."""
+    observed_kernel: Any
+    """The second half of :attr:`step_kernel` where Python has a part before the observation
+    (:func:`omni_gym.kernels.base_observed`, ...): every row's observation, the reward terms, the result."""
     task_buffers: Any
     """The task's record of buffers (:class:`omni_gym.kernels.BaseTaskBuffers`, ...), bound once."""
 
@@ -330,7 +338,9 @@ class YoubotCore(abc.ABC):
                 ("torque_scale", None, float), ("clipped_action", n_act, float),
                 ("generalized_force", 3 + n_arm, float)]
         self.info, self._last_info = InfoBuffers(self.n, spec), InfoBuffers(self.n, spec)
-        self._numpy_observe = self.sensing or self.reference_rows is not None
+        self._split = self.sensing or self.reference_rows is not None
+        """Whether Python has a part between the physics and the observation (the sensor model's noise draws,
+        a user's reference): the step then runs its kernels in two halves around it."""
         p, ph, v, n = self.plant, self.physics, self.info.views, self.n
         self.buffers = kernels.CoreBuffers(
             scale=self.action_scale, wrench=self.action_mode == "wrench", jb_pinv=self._jb_pinv, jb=self._jb,
@@ -357,16 +367,36 @@ class YoubotCore(abc.ABC):
             last_i=self._last_info.arrays[int])
         """The buffers and constants of the step's kernels (:class:`omni_gym.kernels.CoreBuffers`), bound once:
         the arrays are the core's own."""
+        measured = self._measured or (np.zeros((n, 6)), np.zeros((n, self.n_arm)), np.zeros((n, self.n_arm)),
+                                       np.zeros((n, 4)))
+        self._noise = np.zeros((n, 6 + 2 * self.n_arm + 4 if self.mismatch.obs_noise_std > 0 else 0))
+        self.sensor_buffers = kernels.SensorBuffers(
+            encoders=self.encoder_resolution is not None, ideal=bool(p.ideal),
+            resolution=np.ones(4 + self.n_arm) if self.encoder_resolution is None else self.encoder_resolution,
+            wheel_qpos=np.zeros(4, dtype=np.int64) if p.ideal else p.wheel_qpos.astype(np.int64), qpos=ph.qpos,
+            dt=float(self.dt), elapsed=self.elapsed, ideal_angles=self._ideal_wheel_angles, prev=self._encoder_prev,
+            noise_std=float(self.mismatch.obs_noise_std), noise=self._noise, planar=self._planar, joints=self._joints,
+            joint_rates=self._joint_rates, wheels=self._wheels, m_planar=measured[0], m_joints=measured[1],
+            m_joint_rates=measured[2], m_wheels=measured[3])
+        """The sensor model's buffers (:class:`omni_gym.kernels.SensorBuffers`), its arrays the core's own."""
 
     @abc.abstractmethod
     def _reset_task(self, ids: np.ndarray) -> None:
         """Reset the task state of rows ``ids``."""
 
     @abc.abstractmethod
+    def _prepare(self, ids: np.ndarray) -> None:
+        """The task's Python part of the observation of rows ``ids``, after :meth:`_sense`: a user's
+        reference at the rows' times (:attr:`reference_rows`), whatever the task derives from the
+        measured state outside its kernel."""
+
     def _observe(self, ids: np.ndarray) -> None:
         """The observations of rows ``ids`` at their current state into their rows of ``_obs``, and the
         task's info (its own keys, ``position_error`` and ``orientation_error``: the true errors) into
-        :attr:`info`; :meth:`_sense` first."""
+        :attr:`info`: :meth:`_sense`, :meth:`_prepare`, then the task's :attr:`observe_kernel`."""
+        self._sense(ids)
+        self._prepare(ids)
+        self.observe_kernel(self.buffers, self.task_buffers, ids)
 
     @abc.abstractmethod
     def marker_position(self, i: int) -> np.ndarray:
@@ -491,14 +521,21 @@ class YoubotCore(abc.ABC):
         return changed
 
     # ------------------------------------------------------------------ step
-    def _bind_step(self) -> tuple[Any, Any]:
+    def _bind_step(self) -> tuple[Any, ...]:
         """:func:`~omni_gym.kernels.act` and the task's :attr:`step_kernel` compiled for this core's
-        records (:func:`omni_gym.kernels.compiled`), bound at the first step, once both records exist."""
-        c = self.buffers
-        self._bound = (kernels.compiled(kernels.act, c, np.zeros((self.n, self.action_space.shape[0])),
-                                        self.all_rows),
-                       kernels.compiled(self.step_kernel, c, self.task_buffers))
-        return self._bound
+        records (:func:`omni_gym.kernels.compiled`), bound at the first step, once the records exist; where
+        Python has a part before the observation (:attr:`_split`), also the two halves of the step
+        (:func:`~omni_gym.kernels.stepped`, the task's :attr:`observed_kernel`) and the sensor model's
+        :func:`~omni_gym.kernels.measure` of every row."""
+        c, t, rows = self.buffers, self.task_buffers, self.all_rows
+        bound = (kernels.compiled(kernels.act, c, np.zeros((self.n, self.action_space.shape[0])), rows),
+                 kernels.compiled(self.step_kernel, c, t))
+        if self._split:
+            bound += (kernels.compiled(kernels.stepped, c),
+                      kernels.compiled(kernels.measure, self.sensor_buffers, rows),
+                      kernels.compiled(self.observed_kernel, c, t))
+        self._bound = bound
+        return bound
 
     def check_actions(self, actions: Any) -> np.ndarray:
         """The actions (N, n_act) as float64, with an error naming any bad entry."""
@@ -530,8 +567,20 @@ class YoubotCore(abc.ABC):
             ph.step(None if every else ids, self.frame_skip, self.kinematics)
         healthy, truncated = self._healthy, self._truncated
         info = self.info.views
-        # every row stepped, and nothing of Python's in the observation: the task's fused kernel
-        code = bound[1](c, self.task_buffers) if every and not self._numpy_observe else -1
+        code = -1
+        if every and not self._split:  # every row stepped, nothing of Python's in the observation: fused
+            code = bound[1](c, self.task_buffers)
+        elif every:  # the two halves of the fused kernel around Python's part (noise draws, a user's reference)
+            code = 1
+            if bound[2](c):  # every row healthy, and sensed
+                if self.sensing:
+                    self._measure(ids, bound[3])
+                if self.reference_rows is not None:
+                    with np.errstate(all="ignore"):  # (a user reference's at() may warn)
+                        self._prepare(ids)
+                else:
+                    self._prepare(ids)
+                code = bound[4](c, self.task_buffers)
         if code == 0:  # the usual step: every row stepped, observed and in bound
             return self._usual_results(copy)
         all_healthy = code == 2 if code >= 0 else kernels.outcome(c, ids)
@@ -542,7 +591,7 @@ class YoubotCore(abc.ABC):
         if code == 2:  # observed, and out of bound
             all_in_bound = False
         else:
-            if self._numpy_observe:  # (a user reference's at(), the sensing model: NumPy on a diverged state)
+            if self._split:  # (a user reference's at(), the sensing model: NumPy on a diverged state)
                 with np.errstate(all="ignore"):
                     self._observe(seen)
             else:  # every line of it compiled: no floating-point warnings to silence
@@ -593,47 +642,23 @@ class YoubotCore(abc.ABC):
 
     # ------------------------------------------------------------------ sensing
     def _sense(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The true state of rows ``ids`` into the state buffers (:func:`omni_gym.kernels.sense`);
-        returns the (N, ·) buffers to observe from: planar state, arm joints and rates, wheel speeds, as
-        the sensors report them (:meth:`measure`; the true ones without sensing)."""
+        """The true state of rows ``ids`` into the state buffers (:func:`omni_gym.kernels.sense`), then what
+        the sensors report of it (:meth:`_measure`); returns the (N, ·) buffers to observe from: planar
+        state, arm joints and rates, wheel speeds, as the sensors report them (the true ones without
+        sensing)."""
         kernels.sense(self.buffers, ids)
         if not self.sensing:
             return self._planar, self._joints, self._joint_rates, self._wheels
-        for buf, v in zip(self._measured, self.measure(ids, self._planar[ids], self._joints[ids],
-                                                        self._joint_rates[ids], self._wheels[ids]), strict=True):
-            buf[ids] = v
+        self._measure(ids)
         return self._measured
 
-    def measure(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray,
-                wheel_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """What the robots' sensors report: with ``encoder_counts`` the wheel and joint angles quantised
-        at the motor (rates by differencing over the control period; the ideal plant's wheel angles by
-        integrating J_bᵀ ν), and with ``obs_noise_std`` Gaussian noise on every entry, drawn from each
-        row's own generator."""
-        mm = self.mismatch
-        start = self.elapsed[ids] == 0
-        if self.encoder_resolution is not None:
-            res = self.encoder_resolution
-            if self.plant.ideal:
-                angles = np.where(start[:, None], 0.0, self._ideal_wheel_angles[ids] + wheel_rates * self.dt)
-                self._ideal_wheel_angles[ids] = angles
-            else:
-                angles = self.physics.qpos[ids][:, self.plant.wheel_qpos]
-            counts = np.floor(np.concatenate([angles, joints], axis=1) / res) * res
-            prev = np.where(start[:, None], counts, self._encoder_prev[ids])
-            rates = (counts - prev) / self.dt
-            self._encoder_prev[ids] = counts
-            wheel_rates, joints = rates[:, :4], counts[:, 4:]
-            joint_rates = np.where(start[:, None], joint_rates * 0.0, rates[:, 4:])
-            wheel_rates = np.where(start[:, None], wheel_rates * 0.0, wheel_rates)
-        if mm.obs_noise_std > 0:
-            std, k = mm.obs_noise_std, joints.shape[1]
-            # the one per-row loop of the step: each row's noise comes from its own generator
-            draws = np.zeros((ids.size, 6 + 2 * k + 4))
-            for row, i in enumerate(ids):
-                draws[row] = self.rngs[i].normal(0.0, std, 6 + 2 * k + 4)
-            planar = planar + draws[:, :6]
-            joints = joints + draws[:, 6: 6 + k]
-            joint_rates = joint_rates + draws[:, 6 + k: 6 + 2 * k]
-            wheel_rates = wheel_rates + draws[:, 6 + 2 * k:]
-        return planar, joints, joint_rates, wheel_rates
+    def _measure(self, ids: np.ndarray, measure: Any = kernels.measure) -> None:
+        """What the robots' sensors report of rows ``ids`` (:func:`omni_gym.kernels.measure`: encoders
+        quantised at the motor, Gaussian noise of ``obs_noise_std`` on every entry), the noise drawn from
+        each row's own generator, in the order of ``ids``: the one per-row loop of the step. ``measure``:
+        the kernel, or its compiled code bound for every row."""
+        if self._noise.shape[1]:
+            noise, rngs = self._noise, self.rngs
+            for i in ids.tolist():
+                rngs[i].standard_normal(out=noise[i])
+        measure(self.sensor_buffers, ids)

@@ -255,6 +255,8 @@ class WholeBodyCore(YoubotCore):
 
     kinematics = True  # site poses and body velocities of the new state after each step
     step_kernel = staticmethod(kernels.whole_body_step)
+    observe_kernel = staticmethod(kernels.whole_body_observe)
+    observed_kernel = staticmethod(kernels.whole_body_observed)
 
     def __init__(self, n: int = 1, *, regulation_end: float = 15.0, setpoint=(5.0, 3.0, 0.4),
                  setpoint_quat=(0.7065, 0.0, 0.7065, 0.0), tracking_height: float = 0.4,
@@ -298,6 +300,13 @@ class WholeBodyCore(YoubotCore):
         t, v = self.task, self.info.views
         measured = self._measured or (self._planar, self._joints, self._joint_rates, self._wheels)
         ee = self._ee_measured if self.sensing else self._ee_true
+        scratch = ph  # (without sensing, never read)
+        if self.sensing:
+            # forward kinematics of the measured state, on a copy of the model without contacts
+            scratch_model = copy.copy(m)
+            scratch_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+            scratch = self._scratch = make_physics(scratch_model, self.n, "batch" if self.n > 1 else "data",
+                                                   ph.nthread)
         self.task_buffers = kernels.WholeBodyTaskBuffers(
             site_xpos=self._site_xpos, site_xquat=self._site_xquat, cvel=self._cvel, subtree_com=self._subtree_com,
             site=int(self._site), body=self._site_body, root=self._site_root, ee_pos=self._ee_true[0],
@@ -310,47 +319,19 @@ class WholeBodyCore(YoubotCore):
             preview=float(self.reference_preview), preview_at=-1 if self.preview_at is None else int(self.preview_at),
             ahead_pos=self._ahead[0], ahead_quat=self._ahead[1], base_frame=self.include_base_frame_errors,
             sensing=self.sensing, info_ee_pos=v["ee_position"], info_ee_quat=v["ee_quat"], info_ref=v["reference"],
-            info_stage=v["stage"])
-        if self.sensing:
-            # forward kinematics of the measured state, on a copy of the model without contacts
-            scratch_model = copy.copy(m)
-            scratch_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-            self._scratch = make_physics(scratch_model, self.n, "batch" if self.n > 1 else "data", ph.nthread)
-            self._scratch_fields = tuple(self._scratch.output(f) for f in
-                                         ("site_xpos", "site_xquat", "cvel", "subtree_com"))
+            info_stage=v["stage"], s_qpos=scratch.qpos, s_qvel=scratch.qvel, s_site_xpos=scratch.output("site_xpos"),
+            s_site_xquat=scratch.output("site_xquat"), s_cvel=scratch.output("cvel"),
+            s_subtree_com=scratch.output("subtree_com"))
 
     def _reset_task(self, ids: np.ndarray) -> None:
         """The paper's reference is a function of time alone; another draws its instance."""
         if self.reference_rows is not None:
             self.reference_rows.reset(ids, self.rngs)
 
-    def _measured_ee(self, ids: np.ndarray, planar: np.ndarray, joints: np.ndarray, joint_rates: np.ndarray) -> None:
-        """What the robot can know: the end effector by forward kinematics of the measured state of rows
-        ``ids`` (their rows of the (N, ·) buffers), into the measured end-effector buffers."""
-        p, ph = self.plant, self.physics
-        planar = planar[ids]
-        qpos, qvel = ph.qpos[ids].copy(), ph.qvel[ids].copy()
-        a, b = p.base_qpos, p.base_dof
-        if p.ideal:
-            qpos[:, a: a + 3] = planar[:, :3]
-            qvel[:, b: b + 3] = planar[:, 3:6]
-        else:
-            qpos[:, a: a + 2] = planar[:, :2]
-            qpos[:, a + 3: a + 7] = np.stack([np.cos(planar[:, 2] / 2), np.zeros(ids.size), np.zeros(ids.size),
-                                              np.sin(planar[:, 2] / 2)], axis=1)
-            qvel[:, b: b + 2] = planar[:, 3:5]  # (z velocity stays the true one)
-            qvel[:, b + 3: b + 5] = 0.0
-            qvel[:, b + 5] = planar[:, 5]
-        qpos[:, p.arm_qpos] = joints[ids]
-        qvel[:, p.arm_dof] = joint_rates[ids]
-        self._scratch.qpos[ids], self._scratch.qvel[ids] = qpos, qvel
-        self._scratch.forward(ids, kinematics_only=True)
-        kernels.ee_states(ids, *self._scratch_fields, self._site, self._site_body, self._site_root, *self._ee_measured)
-
-    def _observe(self, ids: np.ndarray) -> None:
-        planar, joints, joint_rates, _ = self._sense(ids)
-        if self.sensing:
-            self._measured_ee(ids, planar, joints, joint_rates)
+    def _prepare(self, ids: np.ndarray) -> None:
+        if self.sensing:  # what the robot can know of its end effector: the kinematics of the measured state
+            kernels.measured_configurations(self.buffers, self.task_buffers, ids)
+            self._scratch.forward(ids, kinematics_only=True)  # (its pose and velocity then read in the kernel)
         if self.reference_rows is not None:  # the rows' own references (and h s ahead), stage 0
             time, ref = self.physics.time, self._ref
             r = self.reference_rows.at(ids, time[ids])
@@ -358,7 +339,6 @@ class WholeBodyCore(YoubotCore):
             if self.preview_at is not None:
                 r = self.reference_rows.at(ids, time[ids] + self.reference_preview)
                 self._ahead[0][ids], self._ahead[1][ids] = r[:, :3], r[:, 3:7]
-        kernels.whole_body_observe(self.buffers, self.task_buffers, ids)
 
     def marker_position(self, i: int) -> np.ndarray:
         return self.reference_position[i].copy()
