@@ -41,6 +41,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--slip-every", type=float, default=None,
                    help="seconds between the sessions' slip tests (baselines.record's; 0: none)")
     p.add_argument("--starts", type=int, default=None, help="the refinement's starting points (identify's --starts)")
+    p.add_argument("--excitation", type=float, default=0.1,
+                   help="the sessions' multisine amplitude, share of each torque limit (baselines.record's)")
     p.add_argument("--out", required=True)
     p.add_argument("--summarize", action="store_true", help="only rewrite OUT/study.md from OUT/study.json")
     return p.parse_args(argv)
@@ -66,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
                 ticks = int(round(base.get("encoder_counts", 4000) / level))
                 noise = base.get("obs_noise_std", 0.0) * level
                 record.main(["--env", args.env, "--scenario", args.scenario, "--seconds", str(seconds),
-                             "--seed", str(seed), "--excitation", "0.1", "--ticks-per-rev", str(ticks),
+                             "--seed", str(seed), "--excitation", str(args.excitation), "--ticks-per-rev", str(ticks),
                              "--mocap-noise", str(noise), "--out", str(log_path),
                              *([] if args.slip_every is None else ["--slip-every", str(args.slip_every)])])
                 data, meta = load_log(log_path)
