@@ -53,8 +53,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--cutoff", type=float, default=2.0, help="low-pass cutoff of the rigid-model fit (Hz)")
     p.add_argument("--threads", type=int, default=1, help="physics threads of the re-simulation")
     p.add_argument("--starts", type=int, default=None,
-                   help="points the refinement starts from, the lowest minimum kept (default: 1 on the vehicle, 4 "
-                        "on the whole body; omni_gym.identify.REFINEMENT_STARTS)")
+                   help="points the refinement starts from, the lowest minimum kept (default: 4; "
+                        "omni_gym.identify.REFINEMENT_STARTS)")
     p.add_argument("--spread", type=float, default=0.1,
                    help="identified_randomized.yaml: ± this share around each identified value (default 0.1)")
     p.add_argument("--prior", default="all", help="scenario (name or YAML) the randomized file takes the sensing, "
@@ -137,6 +137,18 @@ def scenario_of(values: dict[str, float], env_id: str, action_delays: list[int],
     return {k: v for k, v in out.items() if v is not None}
 
 
+def combination_error(combination: dict[str, Any], values: dict[str, float], truth: dict[str, float]) -> float:
+    """The error of one of :func:`omni_gym.identify.combinations` at the fitted ``values`` against the
+    ``truth``: Σ wᵢ (p̂ᵢ − pᵢ) / sᵢ, to first order the relative error of Π pᵢ^wᵢ (sᵢ its unit)."""
+    return float(sum(w * (values[n] - truth[n]) / combination["scale"][n] for n, w in combination["weights"].items()))
+
+
+def combination_name(weights: dict[str, float], least: float = 0.15) -> str:
+    """``payload_mass^+0.71 · motor_strength_a4^−0.70``: the weights of at least ``least``, largest first."""
+    big = sorted(((n, w) for n, w in weights.items() if abs(w) >= least), key=lambda nw: -abs(nw[1]))
+    return " · ".join(f"{n}^{w:+.2f}" for n, w in big)
+
+
 def scenario_yaml(scenario: dict[str, Any], description: str) -> str:
     """A scenario file: ``description`` then the arguments, one per line (JSON values, which YAML reads)."""
     import json
@@ -201,11 +213,15 @@ def main(argv: list[str] | None = None) -> int:
         for key in [k for k in ("mass_x", "yaw_inertia", "floor_grip") if k in ef and (et is None or k in et)]:
             combos.append({"name": f"effective_{key}", "value": ef[key], **({} if et is None else
                            {"truth": et[key], "relative_error": ef[key] / et[key] - 1})})
+    pinned = [{"weights": c["weights"], "sensitivity": c["sensitivity"],
+               "identified": bool(c["sensitivity"] >= IDENTIFIABLE),
+               **({} if truth is None else {"error": combination_error(c, fit.values, truth)})}
+              for c in fit.combinations]
     true_delays = [meta.get("total_delay_periods") for _, meta in loaded]
     report = {"env_id": args.env, "logs": args.log, "seconds": round(seconds, 1), "parameters": rows,
               "delay_periods": fit.delay, "true_delay_periods": true_delays, "action_delay": action_delays,
-              "confounded": fit.confounded, "combinations": combos, "rigid_model_rms": {"start": fit.rms_start.tolist(),
-                                                                "fit": fit.rms_fit.tolist()},
+              "confounded": fit.confounded, "combinations": combos, "pinned": pinned,
+              "rigid_model_rms": {"start": fit.rms_start.tolist(), "fit": fit.rms_fit.tolist()},
               "iterations": fit.iterations, "refined": not args.no_refine, "refinement_minima": fit.start_costs,
               "slip_tests": fit.floor,
               "command": "python -m baselines.identify "
@@ -249,6 +265,17 @@ def report_markdown(r: dict[str, Any]) -> str:
         for c in r["combinations"]:
             lines.append(f"- {c['name']}: {c['value']:.4g}" + (f" (truth {c['truth']:.4g}, "
                          f"{100 * c['relative_error']:+.1f} %)" if "truth" in c else ""))
+    if r.get("pinned"):
+        lines += ["", "What the logs pin down (omni_gym.identify.combinations): the fit's curvature in units of each "
+                  "parameter's value, stiffest combination first. A combination Π pᵢ^wᵢ (weights below 0.15 left "
+                  "out of its name) is identified when moving along it by a tenth raises the residual by at least "
+                  f"{100 * IDENTIFIABLE:.0f} %; where it is not, the logs measure only the others.", "",
+                  "| combination | residual rise at ±10 % | identified |" + (" error |" if sim else ""),
+                  "|---|---:|---|" + ("---:|" if sim else "")]
+        for c in r["pinned"]:
+            rise = "–" if not math.isfinite(c["sensitivity"]) else f"{100 * c['sensitivity']:.3g} %"
+            lines.append(f"| {combination_name(c['weights'])} | {rise} | {'yes' if c['identified'] else 'no'} |"
+                         + (f" {100 * c['error']:+.1f} % |" if sim else ""))
     slip = r.get("slip_tests")
     if slip:
         est = ", ".join("–" if v is None else f"{v:.3f}" for v in slip["per_test"])

@@ -11,7 +11,10 @@ halves the ticks and doubles the motion capture's noise. Writes ``OUT/study.json
 per case and parameter the mean and worst error (relative to the truth) and how many draws are within
 5 %, and how often the delay came out exactly; on the vehicle also the combinations its motion pins
 down where payload and motor strength trade off (``effective_mass_x``, ``effective_yaw_inertia``: the
-base's inertia over the wheels' mean strength).
+base's inertia over the wheels' mean strength); and, from each fit's own curvature
+(:func:`omni_gym.identify.combinations`), how many combinations of the parameters the log identifies and
+the worst error among those (``pinned``, ``worst pinned``). ``--summarize`` rewrites the table from
+``study.json``, whose results can be gathered from several runs (seeds split between processes).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 
 from baselines import record
 from baselines.common import write_json
-from baselines.identify import IDENTIFIABLE, truth_of
+from baselines.identify import IDENTIFIABLE, combination_error, truth_of
 from omni_gym.driver import load_log
 from omni_gym.identify import VEHICLE, LogSignals, effective_inertia, identify
 
@@ -77,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
                 truth = truth_of(meta, args.env, data["arm_ticks"].shape[1])
                 results.append({"seconds": seconds, "noise": level, "seed": seed, "fit_s": time.time() - started,
                                 "delay": fit.delay[0], "true_delay": meta["total_delay_periods"],
-                                "values": fit.values, "truth": truth, "sensitivity": fit.sensitivity})
+                                "values": fit.values, "truth": truth, "sensitivity": fit.sensitivity,
+                                "combinations": fit.combinations})
                 write_json(out / "study.json", {"env_id": args.env, "scenario": args.scenario, "results": results})
                 print(f"{seconds:g} s, noise ×{level:g}, seed {seed}: fit in {time.time() - started:.0f} s, "
                       + ", ".join(f"{k} {100 * (fit.values[k] / t - 1):+.1f}%" for k, t in truth.items() if t),
@@ -94,12 +98,17 @@ def summary(results: list[dict], args: argparse.Namespace) -> str:
                 r[key] = {**r[key], **{f"effective_{k}": v for k, v in effective_inertia(args.env, r[key]).items()
                                        if k != "mass_y"}}
     names = list(results[0]["truth"])
+    combos = all(r.get("combinations") for r in results)
     lines = [f"# Identification study: {args.env}, scenario {args.scenario}", "",
              "Error of each parameter relative to the drawn truth: mean |error| / worst |error| / draws "
              "within 5 %. A parameter marked * was not identifiable in some draws (moving it by a tenth of its "
-             f"range raised the residual by less than {100 * IDENTIFIABLE:.0f} %).", "",
-             "| case | draws | delay exact | " + " | ".join(names) + " |",
-             "|---|---:|---:|" + "---:|" * len(names)]
+             f"range raised the residual by less than {100 * IDENTIFIABLE:.0f} %)."
+             + (" *pinned*: of each draw's combinations (omni_gym.identify.combinations, the fit's own "
+                "curvature), how many the log identifies (their least and most over the draws), and the worst "
+                "error among them, over the draws as for a parameter; the floor friction, from the slip "
+                "tests, is not among them." if combos else ""), "",
+             "| case | draws | delay exact | " + " | ".join(names) + (" | pinned | worst pinned |" if combos else " |"),
+             "|---|---:|---:|" + "---:|" * (len(names) + 2 * combos)]
     cases = sorted({(r["seconds"], r["noise"]) for r in results})
     for seconds, level in cases:
         rs = [r for r in results if r["seconds"] == seconds and r["noise"] == level]
@@ -109,6 +118,13 @@ def summary(results: list[dict], args: argparse.Namespace) -> str:
             flag = "*" if any(r["sensitivity"].get(n, 1.0) < IDENTIFIABLE for r in rs) else ""
             cells.append("–" if err.size == 0 else
                          f"{100 * err.mean():.1f} / {100 * err.max():.1f} / {int((err <= 0.05).sum())}{flag}")
+        if combos:
+            pinned = [[c for c in r["combinations"] if c["sensitivity"] >= IDENTIFIABLE] for r in rs]
+            counts = [len(p) for p in pinned]
+            worst = np.array([max((abs(combination_error(c, r["values"], r["truth"])) for c in p), default=0.0)
+                              for p, r in zip(pinned, rs, strict=True)])
+            cells += [f"{min(counts)}–{max(counts)} of {len(rs[0]['combinations'])}",
+                      f"{100 * worst.mean():.1f} / {100 * worst.max():.1f} / {int((worst <= 0.05).sum())}"]
         exact = sum(r["delay"] == r["true_delay"] for r in rs)
         lines.append(f"| {seconds:g} s, noise ×{level:g} | {len(rs)} | {exact}/{len(rs)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

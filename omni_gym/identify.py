@@ -23,8 +23,8 @@ was measured, in three steps (:func:`identify`):
    row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus
    the measured wheel angles, base pose and arm angles, each over its error at the start. The rollers'
    own state (roller spins, the base rocking on its contacts) is not in a log, and its effect grows with
-   the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %. The whole body's
-   windows have local minima, and its refinement starts from several points (:data:`REFINEMENT_STARTS`,
+   the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %. The windows have
+   local minima, and the refinement starts from several points (:data:`REFINEMENT_STARTS`,
    :func:`refinement_starts`), the lowest minimum kept.
 4. **The floor friction from slip tests** (:class:`SlipTest`, :func:`floor_from_slip`), where the log has
    them (:func:`slip_tests`: torques along the wheels' null space, :data:`NULL_SPACE`, raised until the
@@ -43,6 +43,8 @@ What the data can tell apart is read from the fit, not assumed: the correlation 
 shows none). On a
 flat floor a heavier payload and weaker motors slow the base alike; :func:`effective_inertia` gives what
 the motion measures whatever the split: the base's inertia over the wheels' mean strength.
+:func:`combinations` finds such combinations from the fit itself: the eigenvectors of its curvature in
+units of each parameter's value, each with the residual's measured rise along it.
 """
 
 from __future__ import annotations
@@ -59,8 +61,8 @@ from omni_gym.driver import DriverSpec
 from omni_gym.envs.core import COULOMB_SMOOTHING
 from omni_gym.plant import payload_inertia
 
-__all__ = ["FitResult", "InverseDynamics", "LogSignals", "Resimulator", "effective_inertia", "estimate_delay",
-           "identify", "parameter_space", "refinement_starts"]
+__all__ = ["FitResult", "InverseDynamics", "LogSignals", "Resimulator", "combinations", "effective_inertia",
+           "estimate_delay", "identify", "parameter_space", "refinement_starts"]
 
 WHEELS = ("fl", "fr", "rl", "rr")
 VEHICLE, WHOLE_BODY = "omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0"
@@ -614,15 +616,18 @@ class FitResult:
     # by a tenth of its range either way (the others at the fit), over its value at the fit
     floor: dict[str, Any] | None = None  # the floor friction from the slip tests (floor_from_slip), if any
     start_costs: list[float] = field(default_factory=list)  # the refinement's minimum from each start
+    combinations: list[dict[str, Any]] = field(default_factory=list)  # what the logs pin down (combinations())
 
 
-REFINEMENT_STARTS = {VEHICLE: 1, WHOLE_BODY: 4}
+REFINEMENT_STARTS = {VEHICLE: 4, WHOLE_BODY: 4}
 """How many points :func:`identify`'s refinement starts from, keeping the lowest of the minima it reaches
-(:func:`refinement_starts`). The whole body's windows have local minima: on one log (``all``, seed 2, with
+(:func:`refinement_starts`). The windows have local minima. On one whole-body log (``all``, seed 2, with
 slip tests), refined from the rigid fit the payload came out +40 % (residual 9,637), from the search
-range's start values +7 % (9,352), and from the truth within 1.2 % in every parameter (8,843). The
-vehicle's fit showed one minimum: on its study's draw 2 (``all``, seed 2) four starts reached residuals
-of 5,617, 5,617, 5,616 and 5,616, so it keeps one start."""
+range's start values +7 % (9,352), and from the truth within 1.2 % in every parameter (8,843). On one
+vehicle log (``all``, seed 3 of ``baselines.identify_study``), refined from the rigid fit alone the payload
+came out at 0 kg against 10.8 and the wheel strengths 8–19 % low (residual 8,200); the other three starts
+reached 4,966–4,972, the payload −13 % and the strengths 2–9 % low. (On the vehicle's draw 2 four starts
+had reached one minimum, 5,616–5,617, which is why it once kept one.)"""
 
 
 def refinement_starts(space: dict[str, tuple[float, float, float]], fixed: dict[str, float],
@@ -674,7 +679,62 @@ def _fit(space: dict[str, tuple[float, float, float]], fixed: dict[str, float], 
                   for j in range(i + 1, len(names)) if abs(corr[i, j]) > 0.9]
     return {"values": values_of(z), "interval": {n: float(h * s) for n, h, s in zip(names, half, span, strict=True)},
             "correlation": corr, "names": names, "r0": r0, "r1": r1, "confounded": confounded,
-            "iterations": len(result.extras.get("objective", []))}
+            "iterations": len(result.extras.get("objective", [])), "jac": result.jac / span}
+
+
+COMBINATION_STEP = 0.1
+"""How far :func:`combinations` moves the parameters along each combination: a tenth, in units of their
+values."""
+
+
+def combinations(space: dict[str, tuple[float, float, float]], values: dict[str, float], names: list[str],
+                 jac: np.ndarray, evaluate: Any, width: int) -> list[dict[str, Any]]:
+    """The combinations of the parameters ``names`` that the logs pin down, and those they do not, from the
+    fit's own curvature: the eigenvectors of JᵀJ at the fit (``jac``: the residuals' Jacobian, per unit of
+    each parameter), in units of each parameter's value (floored at a twentieth of its search range, for
+    the values near zero). A combination with weights w is, for small changes, the relative change of
+    Π pᵢ^wᵢ: weights (0.7, −0.7) on payload and strength mean their ratio. For each, stiffest first, the
+    residual's measured rise (``evaluate``, ``width`` value sets a call, as for ``FitResult.sensitivity``)
+    with the parameters moved along it by :data:`COMBINATION_STEP` either way (each by the factor
+    exp(± step · wᵢ), so that a ratio the logs cannot tell stays exactly the same; a floored one linearly),
+    over its sum of squares at the fit; where one way leaves the search box, the move is shortened to stay
+    inside and its rise scaled to the full step (quadratically), and a way shortened below a fifth of it is
+    not counted. A rise below
+    the identification threshold (``baselines.identify.IDENTIFIABLE``) means the logs do not tell that
+    combination: what they measure is its complement. Returns dicts with ``weights`` (name → weight, unit
+    norm, the largest positive), ``curvature`` (the eigenvalue) and ``sensitivity`` (the rise; NaN where
+    neither way could move a fifth of the step), and ``scale`` (name → the unit of each weight)."""
+    lo = np.array([space[n][1] for n in names])
+    hi = np.array([space[n][2] for n in names])
+    value = np.array([values[n] for n in names])
+    scale = np.maximum(np.abs(value), 0.05 * (hi - lo))
+    jr = np.asarray(jac) * scale  # the residuals per relative change of each parameter
+    curvature, vectors = np.linalg.eigh(jr.T @ jr)
+    curvature, vectors = curvature[::-1], vectors[:, ::-1].T  # rows, stiffest first
+    vectors = vectors * np.sign(vectors[np.arange(len(names)), np.argmax(np.abs(vectors), axis=1)])[:, None]
+    ratio = (value > 0) & (scale == value)  # moved by factors (a pure ratio of two stays exact), the rest linearly
+    with np.errstate(divide="ignore"):  # a factor never takes a positive value to a bound at or below zero
+        log_room = np.log(np.where(ratio, np.maximum(np.stack([lo, hi]), 0.0) / np.where(ratio, value, 1.0), 1.0))
+    points, shares = [], []
+    for v in vectors:
+        for way in (-1.0, 1.0):
+            step = way * COMBINATION_STEP * v  # in units of scale
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(ratio, np.where(step > 0, log_room[1] / step, log_room[0] / step),
+                                np.where(step > 0, (hi - value) / (step * scale), (lo - value) / (step * scale)))
+            share = float(min(1.0, np.nanmin(np.where(step == 0, np.inf, room))))
+            moved = np.where(ratio, value * np.exp(share * step), value + share * step * scale)
+            points.append({**values, **dict(zip(names, np.clip(moved, lo, hi).tolist(), strict=True))})
+            shares.append(share)
+    cost = float(np.sum(evaluate([values]) ** 2))
+    costs = np.concatenate([np.sum(evaluate(points[i: i + width]) ** 2, axis=1)
+                            for i in range(0, len(points), width)])
+    shares_ = np.array(shares)
+    rise = np.where(shares_ >= 0.2, (costs / cost - 1.0) / np.maximum(shares_, 0.2) ** 2, np.inf).reshape(-1, 2)
+    rise = np.where(np.isinf(rise).all(axis=1), np.nan, rise.min(axis=1))
+    scales = dict(zip(names, scale.tolist(), strict=True))
+    return [{"weights": dict(zip(names, v.tolist(), strict=True)), "curvature": float(c), "sensitivity": float(r),
+             "scale": scales} for v, c, r in zip(vectors, curvature, rise, strict=True)]
 
 
 def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed: dict[str, float] | None = None,
@@ -752,6 +812,7 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     moved = np.array([e[n] != out["values"][n] for e, n in zip(ends, np.repeat(out["names"], 2), strict=True)])
     costs = np.where(moved, costs, np.inf)  # at a bound, only the move away from it counts
     sensitivity = {n: float(min(costs[2 * i], costs[2 * i + 1]) / cost - 1.0) for i, n in enumerate(out["names"])}
+    combos = combinations(space, out["values"], out["names"], out["jac"], evaluate, width)
     values, interval, names = dict(out["values"]), dict(out["interval"]), list(out["names"])
     if floor is not None and floor["value"] is not None and refine:  # again, at the refined payload and strengths
         floor = floor_from_slip(slip, values)
@@ -765,5 +826,5 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
                     rms_start=np.sqrt((first["r0"].reshape(-1, nv) ** 2).mean(axis=0)),
                     rms_fit=np.sqrt((first["r1"].reshape(-1, nv) ** 2).mean(axis=0)), iterations=out["iterations"],
                     confounded=out["confounded"], sensitivity=sensitivity, floor=floor,
-                    start_costs=out.get("starts", []))
+                    start_costs=out.get("starts", []), combinations=combos)
     return fit, rigid, sims

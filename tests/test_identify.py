@@ -19,6 +19,7 @@ from omni_gym.identify import (
     InverseDynamics,
     LogSignals,
     SlipTest,
+    combinations,
     estimate_delay,
     floor_from_slip,
     identify,
@@ -150,6 +151,7 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
     """baselines.identify: identified.yaml is a scenario file (gym.make(scenario=...) takes it), the report
     names truth and errors of a simulated log; bad input is refused by name."""
     from baselines import identify as cli
+    from baselines.identify import IDENTIFIABLE
 
     _, _, path = _record(tmp_path, "cli", "payload_mass: 6.0\npayload_offset: [0.1, 0.05, 0.0]\naction_delay: 1\n",
                          seconds=8.0)
@@ -171,6 +173,12 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
     gym.make(BASE, scenario=str(out / "identified_randomized.yaml")).reset(seed=0)
     report = (out / "report.md").read_text()
     assert "truth" in report and "payload_mass" in report
+    assert "What the logs pin down" in report
+    pinned = json.loads((out / "fit.json").read_text())["pinned"]
+    assert len(pinned) == len(parameter_space(BASE, "ideal", 0))  # one per fitted parameter (the rigid fit's)
+    for c in pinned:
+        assert np.linalg.norm(list(c["weights"].values())) == pytest.approx(1.0)
+        assert math.isfinite(c["error"]) and c["identified"] == (c["sensitivity"] >= IDENTIFIABLE)
     refined = tmp_path / "refined"
     assert cli.main(["--env", BASE, "--log", str(path), "--out", str(refined), "--window", "0.3", "--max-windows",
                      "3", "--starts", "2"]) == 0
@@ -375,3 +383,29 @@ def test_the_floors_sensitivity_is_the_rise_of_the_tests_disagreement():
     assert IDENTIFIABLE < loose["sensitivity"] < tight["sensitivity"] / 100
     none = floor_from_slip([_Tests([np.nan, np.nan])], {})
     assert none["value"] is None and none["sensitivity"] == 0.0
+
+
+def test_combinations_find_what_the_residual_cannot_tell():
+    """combinations: on a residual that sees only the product a·b and c (so a heavier payload and a weaker
+    motor would look alike), the two stiff combinations are log(a·b) and log(c), measured to rise, and the
+    ratio a/b shows no rise at all; the weights are in units of each parameter's value."""
+    space = {"a": (1.0, 0.5, 2.0), "b": (1.0, 0.5, 2.0), "c": (0.1, 0.0, 0.3)}
+    truth = {"a": 1.2, "b": 0.8, "c": 0.12}
+
+    def residual(p: dict[str, float]) -> np.ndarray:
+        return np.array([100 * math.log(p["a"] * p["b"] / 0.96), 30 * math.log(p["c"] / 0.12), 1.0])
+
+    names = list(space)
+    jac = np.stack([(residual({**truth, n: truth[n] + 1e-6}) - residual({**truth, n: truth[n] - 1e-6})) / 2e-6
+                    for n in names], axis=1)
+    combos = combinations(space, truth, names, jac, lambda vs: np.stack([residual(v) for v in vs]), width=2)
+    assert [c["curvature"] for c in combos] == sorted((c["curvature"] for c in combos), reverse=True)
+    ab, c_, ratio = (np.array([c["weights"][n] for n in names]) for c in combos)
+    np.testing.assert_allclose(ab, [0.5**0.5, 0.5**0.5, 0.0], atol=1e-6)
+    np.testing.assert_allclose(c_, [0.0, 0.0, 1.0], atol=1e-6)
+    np.testing.assert_allclose(np.abs(ratio), [0.5**0.5, 0.5**0.5, 0.0], atol=1e-6)
+    assert ratio[0] * ratio[1] < 0
+    # moved a tenth along a·b: log(a·b) changes by about 0.1·√2, the cost from 1 to 1 + (100·0.14)²
+    assert combos[0]["sensitivity"] > 100 and combos[1]["sensitivity"] > 5
+    assert abs(combos[2]["sensitivity"]) < 0.01
+    assert combos[0]["scale"] == {"a": 1.2, "b": 0.8, "c": 0.12}
