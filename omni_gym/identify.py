@@ -518,10 +518,13 @@ class SlipTest:
     def __init__(self, log: LogSignals, env_id: str, delay: int, *, nthread: int = 1, grid: int = 27) -> None:
         tests = slip_tests(log)
         length = max((b - a for a, b in tests), default=0) + int(round(0.3 / log.period))
-        self.tests = [(a, b) for a, b in tests if a - 1 + length < len(log) - _HALF_SPAN]  # whole windows only
+        first = max(_HALF_SPAN, int(delay) + 1)  # where a window's state and its commands can be read
+        # whole windows only: not one at the log's start (a controller's first commands can run along the null
+        # space for a while), nor one that ends after it
+        self.tests = [(a, b) for a, b in tests if a - 1 >= first and a - 1 + length < len(log) - _HALF_SPAN]
         if not self.tests:
-            raise ValueError("the log has no slip tests (commands along the wheels' null space) that end "
-                             "0.3 s before it does")
+            raise ValueError(f"the log has no slip tests (commands along the wheels' null space) that start "
+                             f"{first} periods after it and end 0.3 s before it does")
         self.lo, self.hi = parameter_space(env_id, "rollers", log.n_arm)["floor_friction"][1:]
         self.grid = grid
         starts = [a - 1 for a, _ in self.tests]  # the window's first command is the test's first

@@ -3,6 +3,7 @@ the currents, the rigid model against the simulated robot, and fits of injected 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -348,6 +349,12 @@ def test_slip_tests_measure_the_floor_friction(tmp_path):
         assert floor["sensitivity"] > 10 * IDENTIFIABLE
         onsets[mu] = np.mean(floor["onset_s"])
         if mu == 0.6:
+            # a controller's first commands along the null space (as on one study's log) are no test
+            command = log.command.copy()
+            command[1:25, :4] += 0.5 * NULL_SPACE
+            start = dataclasses.replace(log, command=command)
+            assert slip_tests(start)[0] == (1, 24) and len(slip_tests(start)) == 4
+            assert SlipTest(start, BASE, estimate_delay(log)[0]).tests == test.tests
             fit, _, _ = identify([log], BASE, refine=False)
             assert "floor_friction" in fit.names and fit.floor["tests"] == 3
             assert abs(fit.values["floor_friction"] / mu - 1) < 0.05, fit.values
