@@ -701,8 +701,9 @@ def combinations(space: dict[str, tuple[float, float, float]], values: dict[str,
     with the parameters moved along it by :data:`COMBINATION_STEP` either way (each by the factor
     exp(± step · wᵢ), so that a ratio the logs cannot tell stays exactly the same; a floored one linearly),
     over its sum of squares at the fit; where one way leaves the search box, the move is shortened to stay
-    inside and its rise scaled to the full step (quadratically), and a way shortened below a fifth of it is
-    not counted. A rise below
+    inside and its rise scaled to the full step (quadratically; a fall is not scaled), and a way shortened
+    below a fifth of it is not counted. A negative rise means the fit stopped short of a minimum along that
+    combination. A rise below
     the identification threshold (``baselines.identify.IDENTIFIABLE``) means the logs do not tell that
     combination: what they measure is its complement. Returns dicts with ``weights`` (name → weight, unit
     norm, the largest positive), ``curvature`` (the eigenvalue) and ``sensitivity`` (the rise; NaN where
@@ -733,7 +734,9 @@ def combinations(space: dict[str, tuple[float, float, float]], values: dict[str,
     costs = np.concatenate([np.sum(evaluate(points[i: i + width]) ** 2, axis=1)
                             for i in range(0, len(points), width)])
     shares_ = np.array(shares)
-    rise = np.where(shares_ >= 0.2, (costs / cost - 1.0) / np.maximum(shares_, 0.2) ** 2, np.inf).reshape(-1, 2)
+    change = costs / cost - 1.0  # a fall is kept as measured: scaled up it would claim more than was seen
+    rise = np.where(shares_ >= 0.2, np.where(change > 0, change / np.maximum(shares_, 0.2) ** 2, change),
+                    np.inf).reshape(-1, 2)
     rise = np.where(np.isinf(rise).all(axis=1), np.nan, rise.min(axis=1))
     scales = dict(zip(names, scale.tolist(), strict=True))
     return [{"weights": dict(zip(names, v.tolist(), strict=True)), "curvature": float(c), "sensitivity": float(r),

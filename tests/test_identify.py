@@ -416,3 +416,10 @@ def test_combinations_find_what_the_residual_cannot_tell():
     assert combos[0]["sensitivity"] > 100 and combos[1]["sensitivity"] > 5
     assert abs(combos[2]["sensitivity"]) < 0.01
     assert combos[0]["scale"] == {"a": 1.2, "b": 0.8, "c": 0.12}
+    # off the minimum along c, moving c down by the factor exp(-0.1) lowers the residual: a fall, as measured
+    off = {**truth, "c": 0.13}
+    down = next(c for c in combinations(space, off, names, jac, lambda vs: np.stack([residual(v) for v in vs]), 3)
+                if abs(c["weights"]["c"]) > 0.99)
+    cost = np.sum(residual(off) ** 2)
+    assert down["sensitivity"] == pytest.approx(np.sum(residual({**off, "c": 0.13 * math.exp(-0.1)}) ** 2) / cost - 1)
+    assert down["sensitivity"] < 0
