@@ -215,13 +215,17 @@ def sense(c, rows: np.ndarray) -> None:
     """The true state of rows ``rows`` into their rows of :class:`CoreBuffers`' ``planar`` (N, 6),
     ``twist`` (N, 3, the body twist), ``wheels`` (N, 4, the wheel speeds), ``joints`` and ``joint_rates``
     (N, n_arm)."""
+    qpos, qvel, planar, twist, wheels, joints, joint_rates = c.qpos, c.qvel, c.planar, c.twist, c.wheels, c.joints, \
+        c.joint_rates
+    a, b, ideal, jb, wheel_dof, arm_qpos, arm_dof = c.base_qpos, c.base_dof, c.ideal, c.jb, c.wheel_dof, c.arm_qpos, \
+        c.arm_dof
     for i in rows:
-        _planar_state(c.qpos, c.qvel, i, c.base_qpos, c.base_dof, c.ideal, c.planar, i)
-        _body_twist(c.planar, i, c.twist)
-        _wheel_speeds(c.qvel, c.twist, i, c.ideal, c.jb, c.wheel_dof, c.wheels)
-        for k in range(c.arm_qpos.shape[0]):
-            c.joints[i, k] = c.qpos[i, c.arm_qpos[k]]
-            c.joint_rates[i, k] = c.qvel[i, c.arm_dof[k]]
+        _planar_state(qpos, qvel, i, a, b, ideal, planar, i)
+        _body_twist(planar, i, twist)
+        _wheel_speeds(qvel, twist, i, ideal, jb, wheel_dof, wheels)
+        for k in range(arm_qpos.shape[0]):
+            joints[i, k] = qpos[i, arm_qpos[k]]
+            joint_rates[i, k] = qvel[i, arm_dof[k]]
 
 
 @njit(cache=True)
@@ -239,42 +243,46 @@ def measure(s, rows: np.ndarray) -> None:
     (N, 6 + 2 n_arm + 4: planar state, joints, joint rates, wheel speeds), standard normal draws that the
     caller made from the row's own generator (``Generator.standard_normal``: ``Generator.normal(0, σ)`` is
     σ times the same draws)."""
-    n_arm = s.joints.shape[1]
+    joints, joint_rates, planar, wheels, elapsed = s.joints, s.joint_rates, s.planar, s.wheels, s.elapsed
+    m_planar, m_wheels, m_joints, m_joint_rates = s.m_planar, s.m_wheels, s.m_joints, s.m_joint_rates
+    encoders, ideal, ideal_angles, qpos, wheel_qpos, prev = (s.encoders, s.ideal, s.ideal_angles, s.qpos,
+                                                             s.wheel_qpos, s.prev)
+    n_arm = joints.shape[1]
     res, dt, std, noise = s.resolution, s.dt, s.noise_std, s.noise
     for i in rows:
-        start = s.elapsed[i] == 0
+        start = elapsed[i] == 0
         for k in range(6):
-            s.m_planar[i, k] = s.planar[i, k]
+            m_planar[i, k] = planar[i, k]
         for k in range(4):
-            s.m_wheels[i, k] = s.wheels[i, k]
+            m_wheels[i, k] = wheels[i, k]
         for k in range(n_arm):
-            s.m_joints[i, k] = s.joints[i, k]
-            s.m_joint_rates[i, k] = s.joint_rates[i, k]
-        if s.encoders:
+            m_joints[i, k] = joints[i, k]
+            m_joint_rates[i, k] = joint_rates[i, k]
+        if encoders:
             for k in range(4 + n_arm):
                 if k >= 4:
-                    angle = s.joints[i, k - 4]
-                elif s.ideal:
-                    angle = 0.0 if start else s.ideal_angles[i, k] + s.wheels[i, k] * dt
-                    s.ideal_angles[i, k] = angle
+                    angle = joints[i, k - 4]
+                elif ideal:
+                    angle = 0.0 if start else ideal_angles[i, k] + wheels[i, k] * dt
+                    ideal_angles[i, k] = angle
                 else:
-                    angle = s.qpos[i, s.wheel_qpos[k]]
+                    angle = qpos[i, wheel_qpos[k]]
                 count = np.floor(angle / res[k]) * res[k]
-                rate = (count - (count if start else s.prev[i, k])) / dt
-                s.prev[i, k] = count
+                rate = (count - (count if start else prev[i, k])) / dt
+                prev[i, k] = count
                 if k < 4:
-                    s.m_wheels[i, k] = rate * 0.0 if start else rate
+                    m_wheels[i, k] = rate * 0.0 if start else rate
                 else:
-                    s.m_joints[i, k - 4] = count
-                    s.m_joint_rates[i, k - 4] = s.joint_rates[i, k - 4] * 0.0 if start else rate
+                    m_joints[i, k - 4] = count
+                    m_joint_rates[i, k - 4] = joint_rates[i, k - 4] * 0.0 if start else rate
         if std > 0:
             for k in range(6):
-                s.m_planar[i, k] += std * noise[i, k]
+                m_planar[i, k] += std * noise[i, k]
             for k in range(n_arm):
-                s.m_joints[i, k] += std * noise[i, 6 + k]
-                s.m_joint_rates[i, k] += std * noise[i, 6 + n_arm + k]
+                m_joints[i, k] += std * noise[i, 6 + k]
+                m_joint_rates[i, k] += std * noise[i, 6 + n_arm + k]
             for k in range(4):
-                s.m_wheels[i, k] += std * noise[i, 6 + 2 * n_arm + k]
+                m_wheels[i, k] += std * noise[i, 6 + 2 * n_arm + k]
 
 
 # ----------------------------------------------------------------------------- the action path
@@ -317,23 +325,28 @@ def act(c, action: np.ndarray, rows: np.ndarray) -> None:
             acting[i, k] = action[i, k]
     length = buf.shape[1]
     if length > 1:
+        steps, delay = c.steps, c.delay
         for i in rows:
-            slot = c.steps[i] % length
+            slot = steps[i] % length
             for k in range(n_act):
                 buf[i, slot, k] = action[i, k]
-            back = (c.steps[i] - c.delay[i]) % length
-            late = c.steps[i] >= c.delay[i]
+            back = (steps[i] - delay[i]) % length
+            late = steps[i] >= delay[i]
             for k in range(n_act):
                 acting[i, k] = buf[i, back, k] if late else 0.0
-    for i in range(c.time.shape[0]):
-        c.t_before[i] = c.time[i]
-        for k in range(c.warnings.shape[1]):
-            c.bad_before[i, k] = c.warnings[i, k]
+    time, t_before, warnings, bad_before = c.time, c.t_before, c.warnings, c.bad_before
+    for i in range(time.shape[0]):
+        t_before[i] = time[i]
+        for k in range(warnings.shape[1]):
+            bad_before[i, k] = warnings[i, k]
 
     scale, jb, jb_pinv, ctrl = c.scale, c.jb, c.jb_pinv, c.ctrl
     limit, inv_no_load, wrench, ideal = c.limit, c.inv_no_load, c.wrench, c.ideal
-    a_out, tau_out = c.a_out, c.tau_out
-    n_arm = c.arm_limits.shape[0]
+    a_out, tau_out, arm_out, torque_scale, clipped = c.a_out, c.tau_out, c.arm_out, c.torque_scale, c.clipped
+    qvel, twist, wheel_dof, strength, damping, coulomb = c.qvel, c.twist, c.wheel_dof, c.strength, c.damping, c.coulomb
+    smoothing, wrench_act, wheel_act, arm_act = c.smoothing, c.wrench_act, c.wheel_act, c.arm_act
+    arm_limits, arm_strength = c.arm_limits, c.arm_strength
+    n_arm = arm_limits.shape[0]
     first_arm = 3 if wrench else 4
     tau = np.empty(4)
     speeds = np.empty((n, 4))
@@ -341,7 +354,7 @@ def act(c, action: np.ndarray, rows: np.ndarray) -> None:
     hi = np.empty(4)
     drive = np.empty(4)
     for i in range(n):
-        _wheel_speeds(c.qvel, c.twist, i, ideal, jb, c.wheel_dof, speeds)
+        _wheel_speeds(qvel, twist, i, ideal, jb, wheel_dof, speeds)
         cut = False
         for k in range(n_act):
             v = acting[i, k]
@@ -368,29 +381,29 @@ def act(c, action: np.ndarray, rows: np.ndarray) -> None:
         else:
             for k in range(4):
                 tau[k] = a_out[i, k] * scale[k]
-        c.torque_scale[i] = s
+        torque_scale[i] = s
         for k in range(4):
-            d = tau[k] * c.strength[i, k]  # a weak motor (strength < 1) delivers s·τ
+            d = tau[k] * strength[i, k]  # a weak motor (strength < 1) delivers s·τ
             t = min(max(d, lo[k]), hi[k])
             cut |= t != d
             tau_out[i, k] = t
-        c.clipped[i] = cut
+        clipped[i] = cut
         if ideal:  # the wrench J_b τ on the planar joints, less the gearbox friction
             for k in range(4):
-                drive[k] = tau_out[i, k] - c.damping[i] * speeds[i, k]
-                if c.coulomb[i] != 0.0:
-                    drive[k] -= c.coulomb[i] * math.tanh(speeds[i, k] / c.smoothing)
+                drive[k] = tau_out[i, k] - damping[i] * speeds[i, k]
+                if coulomb[i] != 0.0:
+                    drive[k] -= coulomb[i] * math.tanh(speeds[i, k] / smoothing)
             for j in range(3):
-                ctrl[i, c.wrench_act[j]] = (drive[0] * jb[j, 0] + drive[1] * jb[j, 1] + drive[2] * jb[j, 2]
-                                            + drive[3] * jb[j, 3])
+                ctrl[i, wrench_act[j]] = (drive[0] * jb[j, 0] + drive[1] * jb[j, 1] + drive[2] * jb[j, 2]
+                                          + drive[3] * jb[j, 3])
         else:
             for k in range(4):
-                ctrl[i, c.wheel_act[k]] = tau_out[i, k]
+                ctrl[i, wheel_act[k]] = tau_out[i, k]
         for j in range(n_arm):
             v = a_out[i, first_arm + j] * scale[first_arm + j]
-            c.arm_out[i, j] = v
-            lim = c.arm_limits[j]
-            ctrl[i, c.arm_act[j]] = min(max(v * c.arm_strength[i, j], -lim), lim)
+            arm_out[i, j] = v
+            lim = arm_limits[j]
+            ctrl[i, arm_act[j]] = min(max(v * arm_strength[i, j], -lim), lim)
 
 
 # ----------------------------------------------------------------------------- after the physics
@@ -402,17 +415,19 @@ def outcome(c, rows: np.ndarray) -> bool:
     truncated (the episode's time, or ``max_steps`` > 0 steps, is up). Returns whether every row is
     healthy."""
     dt, t, t_before, bad_after, bad_before = c.dt, c.time, c.t_before, c.warnings, c.bad_before
+    steps, elapsed, healthy, truncated = c.steps, c.elapsed, c.healthy, c.truncated
+    tolerance, end, max_steps = c.tolerance, c.duration - 1e-9, c.max_steps
     for i in rows:
-        c.steps[i] += 1
-        c.elapsed[i] += dt
+        steps[i] += 1
+        elapsed[i] += dt
     every = True
     for i in range(t.shape[0]):
         same = True
         for k in range(bad_after.shape[1]):
             same &= bad_after[i, k] == bad_before[i, k]
-        c.healthy[i] = same and abs(t[i] - (t_before[i] + dt)) < c.tolerance
-        every &= c.healthy[i]
-        c.truncated[i] = c.elapsed[i] >= c.duration - 1e-9 or (c.max_steps > 0 and c.steps[i] >= c.max_steps)
+        healthy[i] = same and abs(t[i] - (t_before[i] + dt)) < tolerance
+        every &= healthy[i]
+        truncated[i] = elapsed[i] >= end or (max_steps > 0 and steps[i] >= max_steps)
     return every
 
 
@@ -428,36 +443,40 @@ def terms(c, rows: np.ndarray) -> bool:
     n_act = action.shape[1]
     n_arm = arm.shape[1]
     k_eff = -c.w_eff / n_act
-    w_pos, w_ori, start, bound = c.w_pos, c.w_ori, c.start, c.bound
+    w_pos, w_ori, start, bound, half_width = c.w_pos, c.w_ori, c.start, c.bound, c.half_width
+    time, pos_err, ori_err, twist = c.time, c.pos_err, c.ori_err, c.twist
+    r_pos, r_ori, r_eff, r_div, diverged, reward = c.r_pos, c.r_ori, c.r_eff, c.r_div, c.diverged, c.reward
+    force, base_pose, base_twist, time_out, in_bound, truncated = (c.force, c.base_pose, c.base_twist, c.time_out,
+                                                                   c.in_bound, c.truncated)
     every = True
     for i in rows:
-        gate = 1.0 if (start <= 0.0 or c.time[i] >= start) else 0.0
-        c.r_pos[i] = (-w_pos * gate) * c.pos_err[i]
-        c.r_ori[i] = (-w_ori * gate) * c.ori_err[i]
+        gate = 1.0 if (start <= 0.0 or time[i] >= start) else 0.0
+        r_pos[i] = (-w_pos * gate) * pos_err[i]
+        r_ori[i] = (-w_ori * gate) * ori_err[i]
         s = 0.0
         for k in range(n_act):
             s += action[i, k] * action[i, k]
-        c.r_eff[i] = s * k_eff
-        c.r_div[i] = 0.0
-        c.diverged[i] = False
-        c.reward[i] = (c.r_pos[i] + c.r_ori[i]) + c.r_eff[i]
+        r_eff[i] = s * k_eff
+        r_div[i] = 0.0
+        diverged[i] = False
+        reward[i] = (r_pos[i] + r_ori[i]) + r_eff[i]
         for j in range(3):
-            c.force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
+            force[i, j] = tau[i, 0] * jb[j, 0] + tau[i, 1] * jb[j, 1] + tau[i, 2] * jb[j, 2] + tau[i, 3] * jb[j, 3]
         for j in range(n_arm):
-            c.force[i, 3 + j] = arm[i, j]
+            force[i, 3 + j] = arm[i, j]
         for k in range(3):
-            c.base_pose[i, k] = planar[i, k]
-            c.base_twist[i, k] = c.twist[i, k]
-        c.time_out[i] = c.time[i]
+            base_pose[i, k] = planar[i, k]
+            base_twist[i, k] = twist[i, k]
+        time_out[i] = time[i]
         ok = True
         for k in range(obs.shape[1]):
             if not abs(obs[i, k]) <= bound:
                 ok = False
                 break
-        c.in_bound[i] = ok
+        in_bound[i] = ok
         every &= ok
-        if max(abs(planar[i, 0]), abs(planar[i, 1])) > c.half_width:
-            c.truncated[i] = True
+        if max(abs(planar[i, 0]), abs(planar[i, 1])) > half_width:
+            truncated[i] = True
     return every
 
 
@@ -550,9 +569,10 @@ def base_observe(c, t, rows: np.ndarray) -> None:
     """
     planar, wheels, true_planar, ref, stage, time, obs = t.m_planar, t.m_wheels, c.planar, t.ref, t.stage, c.time, c.obs
     pos_err, ori_err, info_ref, info_stage = c.pos_err, c.ori_err, t.info_ref, t.info_stage
+    paper, tracking_end, tolerance, base_frame, sensing = t.paper, t.tracking_end, t.tolerance, t.base_frame, t.sensing
     for i in rows:
-        if t.paper:
-            stage[i] = _base_reference(time[i], stage[i], planar[i, 0], planar[i, 1], t.tracking_end, t.tolerance,
+        if paper:
+            stage[i] = _base_reference(time[i], stage[i], planar[i, 0], planar[i, 1], tracking_end, tolerance,
                                        ref, i)
         cy, sy = math.cos(planar[i, 2]), math.sin(planar[i, 2])
         for k in range(6):
@@ -568,9 +588,9 @@ def base_observe(c, t, rows: np.ndarray) -> None:
         obs[i, 24] = _remainder(planar[i, 2] - ref[i, 2], _TWO_PI)
         for k in range(3):
             obs[i, 25 + k] = planar[i, 3 + k] - ref[i, 3 + k]
-        if t.base_frame:  # R_z(ψ)ᵀ of the world-frame errors (ψ error and rate kept)
+        if base_frame:  # R_z(ψ)ᵀ of the world-frame errors (ψ error and rate kept)
             _heading(obs, i, 22, 28, 2, cy, sy)
-        if t.sensing:
+        if sensing:
             ex, ey = true_planar[i, 0] - ref[i, 0], true_planar[i, 1] - ref[i, 1]
             eyaw = _remainder(true_planar[i, 2] - ref[i, 2], _TWO_PI)
         else:
@@ -727,13 +747,14 @@ def measured_configurations(c, t, rows: np.ndarray) -> None:
     and twist (``m_planar``; with rollers the base level at its true height, turned by ψ about z, its roll
     and pitch rates zero) and arm joints and rates (``m_joints``, ``m_joint_rates``)."""
     qpos, qvel, sq, sv, planar = c.qpos, c.qvel, t.s_qpos, t.s_qvel, t.m_planar
-    a, b = c.base_qpos, c.base_dof
+    a, b, ideal, arm_qpos, arm_dof, m_joints, m_joint_rates = (c.base_qpos, c.base_dof, c.ideal, c.arm_qpos, c.arm_dof,
+                                                               t.m_joints, t.m_joint_rates)
     for i in rows:
         for k in range(qpos.shape[1]):
             sq[i, k] = qpos[i, k]
         for k in range(qvel.shape[1]):
             sv[i, k] = qvel[i, k]
-        if c.ideal:
+        if ideal:
             for k in range(3):
                 sq[i, a + k] = planar[i, k]
                 sv[i, b + k] = planar[i, 3 + k]
@@ -743,9 +764,9 @@ def measured_configurations(c, t, rows: np.ndarray) -> None:
             sq[i, a + 3], sq[i, a + 4], sq[i, a + 5], sq[i, a + 6] = math.cos(half), 0.0, 0.0, math.sin(half)
             sv[i, b], sv[i, b + 1] = planar[i, 3], planar[i, 4]  # (the z velocity stays the true one)
             sv[i, b + 3], sv[i, b + 4], sv[i, b + 5] = 0.0, 0.0, planar[i, 5]
-        for k in range(c.arm_qpos.shape[0]):
-            sq[i, c.arm_qpos[k]] = t.m_joints[i, k]
-            sv[i, c.arm_dof[k]] = t.m_joint_rates[i, k]
+        for k in range(arm_qpos.shape[0]):
+            sq[i, arm_qpos[k]] = m_joints[i, k]
+            sv[i, arm_dof[k]] = m_joint_rates[i, k]
 
 
 @njit(cache=True)
@@ -767,20 +788,27 @@ def whole_body_observe(c, t, rows: np.ndarray) -> None:
     ahead_pos, ahead_quat, preview_at, time, obs = t.ahead_pos, t.ahead_quat, t.preview_at, c.time, c.obs
     pos_err, ori_err = c.pos_err, c.ori_err
     info_ee_pos, info_ee_quat, info_ref, info_stage = t.info_ee_pos, t.info_ee_quat, t.info_ref, t.info_stage
+    site_xpos, site_xquat, cvel, subtree_com, site, body, root, true_vel = (t.site_xpos, t.site_xquat, t.cvel,
+                                                                             t.subtree_com, t.site, t.body, t.root,
+                                                                             t.ee_vel)
+    s_site_xpos, s_site_xquat, s_cvel, s_subtree_com = t.s_site_xpos, t.s_site_xquat, t.s_cvel, t.s_subtree_com
+    sensing, paper, base_frame, preview = t.sensing, t.paper, t.base_frame, t.preview
+    regulation_end, setpoint, setpoint_quat, height, tracking_quat = (t.regulation_end, t.setpoint, t.setpoint_quat,
+                                                                      t.height, t.tracking_quat)
     e = np.empty((1, 3))
     unused = np.empty((obs.shape[0], 6))  # the previewed velocity and acceleration
     for i in rows:
-        _ee_state(t.site_xpos, t.site_xquat, t.cvel, t.subtree_com, t.site, t.body, t.root, true_pos, true_quat,
-                  t.ee_vel, i)  # the true end effector, from the physics' outputs
-        if t.sensing:  # and the measured one, from the scratch simulations' (measured_configurations)
-            _ee_state(t.s_site_xpos, t.s_site_xquat, t.s_cvel, t.s_subtree_com, t.site, t.body, t.root, ee_pos,
+        _ee_state(site_xpos, site_xquat, cvel, subtree_com, site, body, root, true_pos, true_quat,
+                  true_vel, i)  # the true end effector, from the physics' outputs
+        if sensing:  # and the measured one, from the scratch simulations' (measured_configurations)
+            _ee_state(s_site_xpos, s_site_xquat, s_cvel, s_subtree_com, site, body, root, ee_pos,
                       ee_quat, ee_vel, i)
-        if t.paper:
-            stage[i] = _whole_body_reference(time[i], t.regulation_end, t.setpoint, t.setpoint_quat, t.height,
-                                             t.tracking_quat, ref_pos, ref_quat, ref_vel, ref_acc, i)
+        if paper:
+            stage[i] = _whole_body_reference(time[i], regulation_end, setpoint, setpoint_quat, height,
+                                             tracking_quat, ref_pos, ref_quat, ref_vel, ref_acc, i)
             if preview_at >= 0:
-                _whole_body_reference(time[i] + t.preview, t.regulation_end, t.setpoint, t.setpoint_quat, t.height,
-                                      t.tracking_quat, ahead_pos, ahead_quat, unused, unused, i)
+                _whole_body_reference(time[i] + preview, regulation_end, setpoint, setpoint_quat, height,
+                                      tracking_quat, ahead_pos, ahead_quat, unused, unused, i)
         cy, sy = math.cos(planar[i, 2]), math.sin(planar[i, 2])
         vx, vy = planar[i, 3], planar[i, 4]
         o = obs
@@ -806,7 +834,7 @@ def whole_body_observe(c, t, rows: np.ndarray) -> None:
             o[i, 43 + k] = ref_vel[i, k]
             o[i, 49 + k] = ref_acc[i, k]
             o[i, 61 + k] = ee_vel[i, k] - ref_vel[i, k]
-        if t.base_frame:
+        if base_frame:
             _heading(o, i, 55, 67, 4, cy, sy)
         if preview_at >= 0:
             k = preview_at
@@ -814,10 +842,10 @@ def whole_body_observe(c, t, rows: np.ndarray) -> None:
             for j in range(3):
                 o[i, k + j] = ee_pos[i, j] - ahead_pos[i, j]
                 o[i, k + 3 + j] = e[0, j]
-            if t.base_frame:
+            if base_frame:
                 _heading(o, i, k, k + 6, 2, cy, sy)
         # the reward's errors, of the true end effector
-        if t.sensing:
+        if sensing:
             x, y, z = true_pos[i, 0] - ref_pos[i, 0], true_pos[i, 1] - ref_pos[i, 1], true_pos[i, 2] - ref_pos[i, 2]
             _quat_error(true_quat, i, ref_quat, i, e, 0)
         else:
