@@ -88,7 +88,7 @@ class YoubotVectorEnv(VectorEnv):
         self.single_action_space = core.action_space
         self.observation_space = batch_space(core.observation_space, n)
         self.action_space = batch_space(core.action_space, n)
-        self._mask_names: dict[str, str] = {}
+        self._mask_names: dict[tuple[str, ...], list[str]] = {}  # the info's keys → their masks' names
         self._autoreset = np.zeros(n, dtype=bool)
         self._needs_reset = True
         self._renderer = None
@@ -219,20 +219,19 @@ class YoubotVectorEnv(VectorEnv):
         infos["_scenario"][ids] = True
 
     def _masked(self, info: dict[str, np.ndarray], ids: np.ndarray) -> dict[str, Any]:
-        """Info as (N, ...) arrays with ``_key`` masks, true in rows ``ids``; ``info`` holds either every
-        row (the core's step) or only rows ``ids`` (its reset)."""
+        """Info as (N, ...) arrays with ``_key`` masks, true in rows ``ids``; ``info`` (a fresh dict of fresh
+        arrays) holds either every row (the core's step), and then gets the masks itself, or only rows
+        ``ids`` (its reset)."""
         n = self.num_envs
         out: dict[str, Any] = {}
-        if ids.size == n:  # every row: the arrays as they are (fresh, owned by this step)
-            masks = np.ones((len(info), n), dtype=bool)  # one allocation; each mask is a row of it
-            names = self._mask_names
-            for row, (key, val) in enumerate(info.items()):
-                out[key] = val
-                mask_key = names.get(key)
-                if mask_key is None:
-                    mask_key = names[key] = f"_{key}"
-                out[mask_key] = masks[row]
-            return out
+        if ids.size == n:  # every row: the dict and its arrays as they are (fresh, owned by this step)
+            keys = tuple(info)
+            names = self._mask_names.get(keys)
+            if names is None:
+                names = self._mask_names[keys] = [f"_{key}" for key in keys]
+            masks = np.ones((len(keys), n), dtype=bool)  # one allocation; each mask is a row of it
+            info.update(zip(names, masks, strict=True))
+            return info
         mask = np.zeros(n, dtype=bool)
         mask[ids] = True
         for key, val in info.items():
