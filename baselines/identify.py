@@ -224,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
               "rigid_model_rms": {"start": fit.rms_start.tolist(), "fit": fit.rms_fit.tolist()},
               "iterations": fit.iterations, "refined": not args.no_refine, "refinement_minima": fit.start_costs,
               "slip_tests": fit.floor,
+              "slipping_windows": [{"starts_s": [round(float(t), 3) for t in sim.slip_starts * sim.log.period],
+                                    "windows": int(sim.n_windows), "handling": sim.slipping} for sim in sims],
               "command": "python -m baselines.identify "
               + " ".join(argv or sys.argv[1:])}
     write_json(out / "fit.json", report)
@@ -234,6 +236,20 @@ def main(argv: list[str] | None = None) -> int:
     plots = "" if args.no_plots else ", forces.png, windows.png"
     print(f"wrote {out / 'identified.yaml'}, report.md, fit.json{plots}")
     return 0
+
+
+def _slipping_lines(logs: list[dict[str, Any]]) -> list[str]:
+    """The report's lines on the windows that would start where the wheels slip, per log that has any."""
+    handling = {"drop": "those are left out", "mocap": "those start from the motion capture's twist",
+                "keep": "those start from the wheels' twist all the same"}
+    lines = []
+    for k, w in enumerate(logs):
+        if w["starts_s"]:
+            lines += ["", f"Log {k + 1}: the wheels slip (their twist and the motion capture's disagree: "
+                      f"omni_gym.identify.SLIP_TWIST) where windows would start at "
+                      f"{', '.join(f'{t:g}' for t in w['starts_s'])} s; {handling[w.get('handling', 'drop')]} "
+                      f"({w['windows']} windows fitted)."]
+    return lines
 
 
 def report_markdown(r: dict[str, Any]) -> str:
@@ -247,6 +263,7 @@ def report_markdown(r: dict[str, Any]) -> str:
                 if len(r.get("refinement_minima", [])) > 1 else ""), "",
              f"Delay (control periods, from the currents): {r['delay_periods']}"
              + (f"; truth {r['true_delay_periods']}" if any(d is not None for d in r['true_delay_periods']) else ""),
+             *_slipping_lines(r.get("slipping_windows", [])),
              "", head, "|---|---:|---:|---:|" + ("---:|---:|---:|" if sim else "")]
     for row in r["parameters"]:
         ci = "fixed" if row["fixed"] else ("∞" if row["interval"] is None or not math.isfinite(row["interval"])

@@ -17,8 +17,9 @@ was measured, in three steps (:func:`identify`):
    weaker motors.
 3. **The rollers plant** (:class:`Resimulator`, multiple shooting), from step 2's values: short windows of
    the log (default 48 of 0.25 s), each from the state estimated at its start (base pose from motion
-   capture, the base twist from the wheel encoders through J_bᵀ, eq. 33, arm angles and rates from the
-   arm encoders; local quadratic fits) and driven by the commands sent ``d`` periods earlier through the
+   capture, the base twist from the wheel encoders through J_bᵀ, eq. 33, arm angles and rates from the arm
+   encoders; local quadratic fits; a window that would start where the wheels slip is left out,
+   :data:`SLIP_TWIST`) and driven by the commands sent ``d`` periods earlier through the
    env's own motor model, are re-simulated on the env core (:class:`omni_gym.envs.core.YoubotCore`, one
    row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus
    the measured wheel angles, base pose and arm angles, each over its error at the start. The rollers'
@@ -59,7 +60,7 @@ import numpy as np
 
 from omni_gym.driver import DriverSpec
 from omni_gym.envs.core import COULOMB_SMOOTHING
-from omni_gym.plant import payload_inertia
+from omni_gym.plant import payload_inertia, youbot_force_mapping
 
 __all__ = ["FitResult", "InverseDynamics", "LogSignals", "Resimulator", "combinations", "effective_inertia",
            "estimate_delay", "identify", "parameter_space", "refinement_starts"]
@@ -67,6 +68,7 @@ __all__ = ["FitResult", "InverseDynamics", "LogSignals", "Resimulator", "combina
 WHEELS = ("fl", "fr", "rl", "rr")
 VEHICLE, WHOLE_BODY = "omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0"
 _HALF_SPAN = 5  # periods each side of a window's start in the local fit of its base pose
+_TWIST_OF_SPEEDS = np.linalg.pinv(youbot_force_mapping().J_b.T)  # wheel speeds ω = J_bᵀ ν (eq. 33): ν = (J_bᵀ)⁺ ω
 _RATE_SPAN = 2  # and of the encoders (the wheels can reverse within a few periods)
 
 
@@ -215,22 +217,41 @@ class Resimulator:
         max_windows: use at most this many windows, spread over the log.
         columns: candidates evaluated at once (the finite-difference Jacobian needs one per parameter).
         nthread: physics threads.
+        slipping: what becomes of the windows that would start where the wheels slip (their twist, J_bᵀ⁺ of
+            the encoders' rates, eq. 33, and the motion capture's disagree: :data:`SLIP_TWIST`): ``"drop"``
+            (default) leaves them out, as the slip tests are; ``"mocap"`` starts them from the motion
+            capture's twist; ``"keep"`` from the wheels', as every other window. Windows given as ``starts``
+            are kept whatever their start.
+
+    Every window starts from the base twist the wheels give; :attr:`slip_starts` lists the periods at
+    which windows would have started where the wheels slip (dropped, or started from the motion capture's
+    twist).
     """
 
     def __init__(self, log: LogSignals, env_id: str, delay: int, *, wheel_model: str = "rollers", window: float = 1.0,
                  skip: float = 0.5, max_windows: int | None = None, columns: int = 1, nthread: int = 1,
-                 starts: list[int] | None = None, exclude: list[tuple[int, int]] = ()) -> None:
+                 starts: list[int] | None = None, exclude: list[tuple[int, int]] = (),
+                 slipping: str = "drop") -> None:
         if env_id not in (VEHICLE, WHOLE_BODY):
             raise ValueError(f"unknown env {env_id!r}; logs come from {VEHICLE} or {WHOLE_BODY}")
+        if slipping not in ("drop", "mocap", "keep"):
+            raise ValueError(f"unknown slipping {slipping!r}; valid: drop, mocap, keep")
         if log.pose is None:
             raise ValueError("the log has no base_pose: the fit needs motion capture of the base")
-        self.log, self.env_id, self.delay = log, env_id, int(delay)
+        self.log, self.env_id, self.delay, self.slipping = log, env_id, int(delay), slipping
         self.W = w = int(round(window / log.period))
         first = max(_HALF_SPAN, self.delay + 1, int(round(skip / log.period)))
+        self._poses = log.pose.copy()
+        self._poses[:, 2] = np.unwrap(self._poses[:, 2])
+        self.slip_starts = np.zeros(0, dtype=int)
         if starts is None:
             starts = np.arange(first, len(log) - w - _HALF_SPAN, w)
             for a, b in exclude:  # windows that overlap an excluded span
                 starts = starts[(starts + w < a) | (starts > b)]
+            slips = np.array([self._slips(k) for k in starts], dtype=bool)
+            self.slip_starts = starts[slips]
+            if slipping == "drop":
+                starts = starts[~slips]
         else:
             starts = np.asarray(starts, dtype=int)
             if starts.size and (starts.min() < first or starts.max() >= len(log) - w - _HALF_SPAN):
@@ -265,23 +286,21 @@ class Resimulator:
 
     def _initial_states(self) -> tuple[np.ndarray, np.ndarray]:
         log, p, dt = self.log, self.plant, self.log.period
-        jb = p.mapping.J_b  # wheel speeds ω = J_bᵀ ν (eq. 33): ν = (J_bᵀ)⁺ ω
-        twist_of_speeds = np.linalg.pinv(jb.T)
         qpos = np.empty((self.n_windows, p.model.nq))
         qvel = np.zeros((self.n_windows, p.model.nv))
         self._wheel0 = np.empty((self.n_windows, 4))
-        poses = log.pose.copy()
-        poses[:, 2] = np.unwrap(poses[:, 2])
+        slip_starts = set(self.slip_starts.tolist())
         for w, k in enumerate(self.starts):
-            pose, _ = _local_fit(poses, k, dt)
-            wheel, speeds = _local_fit(log.wheel_angle, k, dt, _RATE_SPAN)
+            pose, wheels, rate, speeds = self._twists(k)
+            wheel, _ = _local_fit(log.wheel_angle, k, dt, _RATE_SPAN)
             self._wheel0[w] = wheel
             arm_q, arm_rate = (_local_fit(log.arm_angle, k, dt, _RATE_SPAN) if log.n_arm else (None, None))
             qpos[w] = p.initial_qpos(pose, arm_q)
-            vx, vy, wz = twist_of_speeds @ speeds
-            c, s = math.cos(pose[2]), math.sin(pose[2])
             base = p.base_dof
-            qvel[w, base: base + 2] = (c * vx - s * vy, s * vx + c * vy)
+            if self.slipping == "mocap" and int(k) in slip_starts:
+                wheels = rate
+            qvel[w, base: base + 2] = wheels[:2]
+            wz = wheels[2]
             if p.ideal:
                 qvel[w, base + 2] = wz
             else:
@@ -290,6 +309,26 @@ class Resimulator:
             if log.n_arm:
                 qvel[w, p.arm_dof] = arm_rate
         return qpos, qvel
+
+    def _twists(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """At reading k: the base pose (motion capture, local fit), the base twist (ẋ, ẏ world frame, ψ̇) from
+        the wheels' encoders (J_bᵀ⁺ ω, eq. 33) and from the motion capture (its local fit's rate), and the
+        wheel speeds."""
+        dt = self.log.period
+        pose, rate = _local_fit(self._poses, k, dt)
+        _, speeds = _local_fit(self.log.wheel_angle, k, dt, _RATE_SPAN)
+        vx, vy, wz = _TWIST_OF_SPEEDS @ speeds
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return pose, np.array([c * vx - s * vy, s * vx + c * vy, wz]), rate, speeds
+
+    def _slips(self, k: int) -> bool:
+        """Whether the wheels slip at reading k: their twist and the motion capture's differ by more than
+        :data:`SLIP_TWIST` times the latter's noise (the pose's noise over √(Σ t²) of its local fit), and more
+        than ``SLIP_TWIST_FLOOR``, in ẋ, ẏ or ψ̇."""
+        ts = np.arange(-_HALF_SPAN, _HALF_SPAN + 1) * self.log.period
+        noise = max(float(self.log.meta.get("mocap_noise", 0.0)), 1e-4) / math.sqrt(float(ts @ ts))
+        _, wheels, rate, _ = self._twists(k)
+        return bool(np.any(np.abs(wheels - rate) > max(SLIP_TWIST * noise, SLIP_TWIST_FLOOR)))
 
     def _signals(self, qpos: np.ndarray, qvel: np.ndarray, wheel_angle: np.ndarray) -> np.ndarray:
         """(rows, 4 + 3 + n_arm): wheel angles, base pose, arm angles."""
@@ -478,6 +517,17 @@ a known floor (within 1.8 % with the angle, on seven logs)."""
 
 SLIP_SETTLE = 0.5
 """s after a slip test during which the wheels spin down: left out of the other fits with the test."""
+
+SLIP_TWIST, SLIP_TWIST_FLOOR = 4.0, 0.02
+"""Where the base twist from the wheels (J_bᵀ⁺ of the encoders' rates, eq. 33) and the motion capture's (the
+rate of its pose's local fit) differ by more than 4 times the latter's noise, and by more than 0.02 m/s or
+rad/s in ẋ, ẏ or ψ̇, the wheels slip, and a window starting there is left out of the fit
+(:class:`Resimulator`'s ``slipping``). Elsewhere the wheels' twist is the better by far: on a whole-body log
+(60 s, ``all``, 2 mm motion capture, seed 7) its error against the simulation's true base velocity was about
+0.001 m/s where the wheels rolled, against 0.02 m/s for the motion capture's. But in the first 1.5 s, where
+the base set off towards the reference at up to 1.8 m/s and the wheels spun, it was off by up to 1 m/s, and
+the two windows that started there biased the whole fit: payload −12.8 %, a wheel's strength −14.9 %; with
+those windows left out +0.3 % and 3.3 % at worst."""
 
 
 def slip_tests(log: LogSignals, min_length: float = 0.2) -> list[tuple[int, int]]:
@@ -745,7 +795,7 @@ def combinations(space: dict[str, tuple[float, float, float]], values: dict[str,
 
 def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed: dict[str, float] | None = None,
              cutoff: float = 2.0, refine: bool = True, window: float = 0.25, max_windows: int = 48,
-             nthread: int = 1, starts: int | None = None
+             nthread: int = 1, starts: int | None = None, slipping: str = "drop"
              ) -> tuple[FitResult, list[InverseDynamics], list[Resimulator]]:
     """Fit the parameters of :func:`parameter_space` (those in ``fixed`` held at the value given) to one or
     more logs of one robot: each log's delay from its currents, then the filtered inverse dynamics of the
@@ -786,7 +836,8 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     if refine:
         names = [n for n in space if n not in fixed]
         sims = [Resimulator(log, env_id, d, window=window, max_windows=max_windows, columns=len(names),
-                            nthread=nthread, exclude=sp) for log, (d, _), sp in zip(logs, delays, spans, strict=True)]
+                            nthread=nthread, exclude=sp, slipping=slipping)
+                for log, (d, _), sp in zip(logs, delays, spans, strict=True)]
         start = {**{k: v[0] for k, v in space.items()}, **first["values"]}
         # each signal over its error at the start: what the windows miss of it (the rollers' unmeasured
         # state, the encoders' steps) is far above the sensors' noise and differs between signals

@@ -187,6 +187,8 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
     assert "re-simulated windows" in (refined / "report.md").read_text()
     assert "started from 2 points" in (refined / "report.md").read_text()
     assert len(json.loads((refined / "fit.json").read_text())["refinement_minima"]) == 2
+    slipping = json.loads((refined / "fit.json").read_text())["slipping_windows"]
+    assert len(slipping) == 1 and slipping[0]["windows"] >= 1 and isinstance(slipping[0]["starts_s"], list)
     assert cli.main(["--env", WB, "--log", str(path), "--out", str(out)]) == 2  # recorded on the vehicle
     assert cli.main(["--env", BASE, "--log", str(tmp_path / "none.npz"), "--out", str(out)]) == 2
     with pytest.raises(SystemExit):
@@ -423,3 +425,51 @@ def test_combinations_find_what_the_residual_cannot_tell():
     cost = np.sum(residual(off) ** 2)
     assert down["sensitivity"] == pytest.approx(np.sum(residual({**off, "c": 0.13 * math.exp(-0.1)}) ** 2) / cost - 1)
     assert down["sensitivity"] < 0
+
+
+def test_windows_that_would_start_where_the_wheels_slip_are_left_out(tmp_path, monkeypatch):
+    """Physics against physics: where the wheels roll, J_bᵀ⁺ of their encoders' rates (eq. 33) gives the base's
+    twist far better than the rate of the motion capture's local fit; where they slip (the base setting off
+    towards the reference, on a floor of friction 0.6), it is far off. The largest error of a window's
+    starting base velocity (ẋ or ẏ) against the simulation's true one, on a whole-body log of 10 s with 2 mm
+    motion capture, measured: the wheels' at most 0.012 m/s in the 36 windows where they roll, 0.059 and
+    1.5 m/s in the two where they slip; the motion capture's up to 0.065 m/s. Those two windows are left
+    out by default (``slipping="drop"``), or start from the motion capture's twist (``"mocap"``)."""
+    from omni_gym.identify import Resimulator
+
+    states = []
+    read = SimulatedRobot.read
+
+    def recording_read(self):
+        reading = read(self)
+        states.append(self.env.plant.planar_states(self.env.data.qpos[None], self.env.data.qvel[None])[0])
+        return reading
+
+    monkeypatch.setattr(SimulatedRobot, "read", recording_read)
+    log, _, _ = _record(tmp_path, "twist", "payload_mass: 0.5\nfloor_friction: 0.6\nencoder_counts: 400\n"
+                        "obs_noise_std: 0.002\n", seconds=10.0, seed=7, env=WB, extra=("--slip-every", "0"))
+    truth = np.array([np.zeros(6)] + states)  # the planar state at each reading (the first at rest)
+    delay = estimate_delay(log)[0]
+    sims = {mode: Resimulator(log, WB, delay, window=0.25, skip=0.3, slipping=mode)
+            for mode in ("keep", "mocap", "drop")}
+    keep = sims["keep"]
+    for sim in sims.values():  # found from the log alone, whatever becomes of those windows
+        np.testing.assert_array_equal(sim.slip_starts, keep.slip_starts)
+    slips = np.isin(keep.starts, keep.slip_starts)
+    assert 0 < slips.sum() <= 4, keep.slip_starts
+
+    def error(sim):  # the largest error of each window's starting ẋ, ẏ
+        est = sim.plant.planar_states(sim._qpos, sim._qvel)
+        return np.abs(est[:, 3:5] - truth[sim.starts, 3:5]).max(axis=1)
+
+    wheels, mocap = error(keep), error(sims["mocap"])
+    assert wheels[~slips].max() < 0.02 < 0.05 < wheels[slips].min(), wheels
+    np.testing.assert_array_equal(mocap[~slips], wheels[~slips])
+    assert mocap[slips].max() < 0.05, mocap
+    motion_capture = np.array([np.abs(keep._twists(k)[2][:2] - truth[k, 3:5]).max() for k in keep.starts])
+    assert 0.03 < motion_capture.max() < 0.1, motion_capture  # the motion capture's own twist: noisier
+    drop = sims["drop"]
+    np.testing.assert_array_equal(drop.starts, keep.starts[~slips])
+    np.testing.assert_array_equal(error(drop), wheels[~slips])
+    with pytest.raises(ValueError, match="unknown slipping"):
+        Resimulator(log, WB, 1, window=0.25, slipping="mocap capture")
