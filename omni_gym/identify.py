@@ -223,9 +223,8 @@ class Resimulator:
             capture's twist; ``"keep"`` from the wheels', as every other window. Windows given as ``starts``
             are kept whatever their start.
 
-    Every window starts from the base twist the wheels give; :attr:`slip_starts` lists the periods at
-    which windows would have started where the wheels slip (dropped, or started from the motion capture's
-    twist).
+    :attr:`slip_starts` lists the periods at which windows would have started where the wheels slip
+    (dropped, or started from the twist ``slipping`` says).
     """
 
     def __init__(self, log: LogSignals, env_id: str, delay: int, *, wheel_model: str = "rollers", window: float = 1.0,
@@ -243,6 +242,9 @@ class Resimulator:
         first = max(_HALF_SPAN, self.delay + 1, int(round(skip / log.period)))
         self._poses = log.pose.copy()
         self._poses[:, 2] = np.unwrap(self._poses[:, 2])
+        ts = np.arange(-_HALF_SPAN, _HALF_SPAN + 1) * log.period  # the motion capture's rate: noise / √(Σ t²)
+        noise = max(float(log.meta.get("mocap_noise", 0.0)), 1e-4) / math.sqrt(float(ts @ ts))
+        self._slip_tolerance = max(SLIP_TWIST * noise, SLIP_TWIST_FLOOR)
         self.slip_starts = np.zeros(0, dtype=int)
         if starts is None:
             starts = np.arange(first, len(log) - w - _HALF_SPAN, w)
@@ -291,8 +293,7 @@ class Resimulator:
         self._wheel0 = np.empty((self.n_windows, 4))
         slip_starts = set(self.slip_starts.tolist())
         for w, k in enumerate(self.starts):
-            pose, wheels, rate, speeds = self._twists(k)
-            wheel, _ = _local_fit(log.wheel_angle, k, dt, _RATE_SPAN)
+            pose, wheels, rate, wheel, speeds = self._twists(k)
             self._wheel0[w] = wheel
             arm_q, arm_rate = (_local_fit(log.arm_angle, k, dt, _RATE_SPAN) if log.n_arm else (None, None))
             qpos[w] = p.initial_qpos(pose, arm_q)
@@ -310,25 +311,22 @@ class Resimulator:
                 qvel[w, p.arm_dof] = arm_rate
         return qpos, qvel
 
-    def _twists(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """At reading k: the base pose (motion capture, local fit), the base twist (ẋ, ẏ world frame, ψ̇) from
-        the wheels' encoders (J_bᵀ⁺ ω, eq. 33) and from the motion capture (its local fit's rate), and the
-        wheel speeds."""
+    def _twists(self, k: int) -> tuple[np.ndarray, ...]:
+        """At reading k (local fits): the base pose (motion capture); the base twist (ẋ, ẏ world frame, ψ̇)
+        from the wheels' encoders (J_bᵀ⁺ ω, eq. 33) and from the motion capture (its pose's rate); the wheel
+        angles and speeds."""
         dt = self.log.period
         pose, rate = _local_fit(self._poses, k, dt)
-        _, speeds = _local_fit(self.log.wheel_angle, k, dt, _RATE_SPAN)
+        wheel, speeds = _local_fit(self.log.wheel_angle, k, dt, _RATE_SPAN)
         vx, vy, wz = _TWIST_OF_SPEEDS @ speeds
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        return pose, np.array([c * vx - s * vy, s * vx + c * vy, wz]), rate, speeds
+        return pose, np.array([c * vx - s * vy, s * vx + c * vy, wz]), rate, wheel, speeds
 
     def _slips(self, k: int) -> bool:
         """Whether the wheels slip at reading k: their twist and the motion capture's differ by more than
-        :data:`SLIP_TWIST` times the latter's noise (the pose's noise over √(Σ t²) of its local fit), and more
-        than ``SLIP_TWIST_FLOOR``, in ẋ, ẏ or ψ̇."""
-        ts = np.arange(-_HALF_SPAN, _HALF_SPAN + 1) * self.log.period
-        noise = max(float(self.log.meta.get("mocap_noise", 0.0)), 1e-4) / math.sqrt(float(ts @ ts))
-        _, wheels, rate, _ = self._twists(k)
-        return bool(np.any(np.abs(wheels - rate) > max(SLIP_TWIST * noise, SLIP_TWIST_FLOOR)))
+        :data:`SLIP_TWIST` times the latter's noise, and more than ``SLIP_TWIST_FLOOR``, in ẋ, ẏ or ψ̇."""
+        _, wheels, rate, _, _ = self._twists(k)
+        return bool(np.any(np.abs(wheels - rate) > self._slip_tolerance))
 
     def _signals(self, qpos: np.ndarray, qvel: np.ndarray, wheel_angle: np.ndarray) -> np.ndarray:
         """(rows, 4 + 3 + n_arm): wheel angles, base pose, arm angles."""
@@ -527,7 +525,7 @@ rad/s in ẋ, ẏ or ψ̇, the wheels slip, and a window starting there is left 
 0.001 m/s where the wheels rolled, against 0.02 m/s for the motion capture's. But in the first 1.5 s, where
 the base set off towards the reference at up to 1.8 m/s and the wheels spun, it was off by up to 1 m/s, and
 the two windows that started there biased the whole fit: payload −12.8 %, a wheel's strength −14.9 %; with
-those windows left out +0.3 % and 3.3 % at worst."""
+those windows left out −0.8 % and 3.5 % at worst."""
 
 
 def slip_tests(log: LogSignals, min_length: float = 0.2) -> list[tuple[int, int]]:
