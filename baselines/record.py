@@ -49,6 +49,16 @@ one period of loop delay the rollers chatter (wheel speeds jumping by 30 rad/s f
 slip, and a log of slip is not the rigid-body dynamics an identification fits; with these, the motion is
 (the force it needs and the force the motors gave correlate at 0.996 in x and y)."""
 
+WHOLE_BODY_GAINS = {"kp_position": 10.0, "kp_orientation": 10.0}
+"""The whole-body controller's task-space stiffness in a session (its defaults are 25 and 25, damping 10):
+with the defaults, in some sessions the arm's and the base's tracking ask the wheels for more than the floor
+holds (3.5 N·m a wheel on a floor of 0.53, where about 2 N·m holds), and they slip in bursts (up to 55 rad/s
+for 0.2–0.4 s) all through the session. Counted over ``baselines.identify_study``'s logs (``all``, seeds
+0–9, excitation 0.1; quarter-second windows that would start where the wheels slip,
+:data:`omni_gym.identify.SLIP_TWIST`): with the defaults 0, 9, 115, 88, 4, 5, 1, 4, 1 and 14 of about 200,
+with these 0, 8, 0, 10, 7, 5, 0, 6, 8 and 3. A window that starts in a burst is left out of the fit, and
+every window that runs into one re-simulates slip rather than the rigid-body dynamics the fit is after."""
+
 
 SLIP_TEST = (10.0, 3.0, 1.0)
 """The slip tests: one every 10 s (from 1 s on), the torque along the wheels' null space
@@ -81,8 +91,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "excitation (0: it does not wait; default 0 on the vehicle, 5 on the whole body: see "
                         "SLIP_STILL)")
     p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
-                   help="a gain of the paper's controller during the session (repeatable; vehicle default: kp=50 "
-                        "kd=30, see the module docstring)")
+                   help="a gain of the paper's controller during the session (repeatable; defaults: kp=50 kd=30 on "
+                        "the vehicle, kp_position=10 kp_orientation=10 on the whole body; see VEHICLE_GAINS and "
+                        "WHOLE_BODY_GAINS)")
     p.add_argument("--reference", default=None,
                    help="the env's reference family (default: lissajous on the vehicle, which turns and drives "
                         "sideways; paths on the whole body)")
@@ -101,7 +112,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--slip-still must be a number ≥ 0")
     if not 0 <= args.excitation <= 1:
         p.error("--excitation must be between 0 and 1")
-    gains = dict(VEHICLE_GAINS) if args.env.endswith("BaseTracking-v0") else {}
+    gains = dict(VEHICLE_GAINS if args.env.endswith("BaseTracking-v0") else WHOLE_BODY_GAINS)
     for item in args.gain:
         key, sep, value = item.partition("=")
         try:

@@ -169,7 +169,7 @@ def test_record_writes_a_log_whose_excitation_turns_the_base(tmp_path):
     data, meta = load_log(out)
     assert data["arm_current"].shape == (101, 5) and meta["scenario"]["payload_mass"] > 0
     assert meta["mocap_noise"] == 0.002 and meta["driver"]["wheel_ticks_per_rev"] == 400  # the scenario's sensing
-    assert meta["gains"] == {} and meta["reference"] == "paths"
+    assert meta["gains"] == record.WHOLE_BODY_GAINS and meta["reference"] == "paths"
     slip = meta["excitation"]["slip_tests"]
     assert slip["every_s"] == 10.0 and slip["still_below_rad_s"] == 5.0  # the whole body's wait for a still base
     with pytest.raises(SystemExit):

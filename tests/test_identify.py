@@ -434,7 +434,9 @@ def test_windows_that_would_start_where_the_wheels_slip_are_left_out(tmp_path, m
     starting base velocity (ẋ or ẏ) against the simulation's true one, on a whole-body log of 10 s with 2 mm
     motion capture, measured: the wheels' at most 0.012 m/s in the 36 windows where they roll, 0.059 and
     1.5 m/s in the two where they slip; the motion capture's up to 0.065 m/s. Those two windows are left
-    out by default (``slipping="drop"``), or start from the motion capture's twist (``"mocap"``)."""
+    out by default (``slipping="drop"``), or start from the motion capture's twist (``"mocap"``). The session
+    runs at the controller's own stiffness (25), not the sessions' gentler default
+    (``baselines.record.WHOLE_BODY_GAINS``), so that its wheels slip as the base sets off."""
     from omni_gym.identify import Resimulator
 
     states = []
@@ -447,7 +449,8 @@ def test_windows_that_would_start_where_the_wheels_slip_are_left_out(tmp_path, m
 
     monkeypatch.setattr(SimulatedRobot, "read", recording_read)
     log, _, _ = _record(tmp_path, "twist", "payload_mass: 0.5\nfloor_friction: 0.6\nencoder_counts: 400\n"
-                        "obs_noise_std: 0.002\n", seconds=10.0, seed=7, env=WB, extra=("--slip-every", "0"))
+                        "obs_noise_std: 0.002\n", seconds=10.0, seed=7, env=WB,
+                        extra=("--slip-every", "0", "--gain", "kp_position=25", "--gain", "kp_orientation=25"))
     truth = np.array([np.zeros(6)] + states)  # the planar state at each reading (the first at rest)
     delay = estimate_delay(log)[0]
     sims = {mode: Resimulator(log, WB, delay, window=0.25, skip=0.3, slipping=mode)
