@@ -476,3 +476,30 @@ def test_windows_that_would_start_where_the_wheels_slip_are_left_out(tmp_path, m
     np.testing.assert_array_equal(error(drop), wheels[~slips])
     with pytest.raises(ValueError, match="unknown slipping"):
         Resimulator(log, WB, 1, window=0.25, slipping="mocap capture")
+
+
+def test_the_whole_bodys_sessions_keep_its_wheels_rolling(tmp_path):
+    """baselines.record.WHOLE_BODY_GAINS: at the controller's own task-space stiffness (25), the tracking of
+    two of the identification study's draws (``all``, seeds 2 and 3) asks the wheels for more than the
+    floor holds, and they slip in bursts; at the sessions' default (10) they roll. Counted as the fit counts
+    them: quarter-second windows, outside the slip tests, that would start where the wheels' twist and the
+    motion capture's disagree. Measured over 20 s: 24 and 39 of about 65 at 25, 0 and 4 at 10."""
+    from baselines import record
+    from omni_gym.identify import SLIP_SETTLE, Resimulator
+
+    for seed in (2, 3):
+        slipping = {}
+        for stiffness in (10, 25):
+            out = tmp_path / f"s{seed}_{stiffness}.npz"
+            assert record.main(["--env", WB, "--scenario", "all", "--seconds", "20", "--seed", str(seed),
+                                "--excitation", "0.1", "--out", str(out)]
+                               + ([] if stiffness == 10 else ["--gain", "kp_position=25", "--gain",
+                                                             "kp_orientation=25"])) == 0
+            data, meta = load_log(out)
+            assert meta["gains"] == ({"kp_position": 25.0, "kp_orientation": 25.0} if stiffness == 25
+                                     else record.WHOLE_BODY_GAINS)
+            log = LogSignals.from_log(data, meta)
+            spans = [(a, b + int(round(SLIP_SETTLE / log.period))) for a, b in slip_tests(log)]
+            sim = Resimulator(log, WB, estimate_delay(log)[0], window=0.25, exclude=spans, slipping="keep")
+            slipping[stiffness] = sim.slip_starts.size / sim.n_windows
+        assert slipping[25] > 0.3 and slipping[10] < 0.1, (seed, slipping)
