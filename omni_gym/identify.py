@@ -538,6 +538,13 @@ def slip_tests(log: LogSignals, min_length: float = 0.2) -> list[tuple[int, int]
             if b - a >= min_length / log.period]
 
 
+def slip_spans(log: LogSignals) -> list[tuple[int, int]]:
+    """What the fits other than the slip tests leave out of a log: each slip test (:func:`slip_tests`) and
+    :data:`SLIP_SETTLE` after it, as (first, last) indices."""
+    settle = int(round(SLIP_SETTLE / log.period))
+    return [(a, b + settle) for a, b in slip_tests(log)]
+
+
 def slip_onset(wheel_angle: np.ndarray) -> float:
     """Periods from the first row of ``wheel_angle`` (rows, 4) to where the wheels have turned by
     :data:`SLIP_ANGLE` along :data:`NULL_SPACE` (linear between periods), or NaN if they do not."""
@@ -811,7 +818,7 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     if starts is not None and starts < 1:
         raise ValueError(f"starts must be at least 1, got {starts}")
     delays = [estimate_delay(log) for log in logs]
-    spans = [[(a, b + int(round(SLIP_SETTLE / log.period))) for a, b in slip_tests(log)] for log in logs]
+    spans = [slip_spans(log) for log in logs]
     rigid = [InverseDynamics(log, env_id, d, cutoff=cutoff, exclude=sp)
              for log, (d, _), sp in zip(logs, delays, spans, strict=True)]
     space = parameter_space(env_id, "rollers", logs[0].n_arm)

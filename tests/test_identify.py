@@ -485,7 +485,7 @@ def test_the_whole_bodys_sessions_keep_its_wheels_rolling(tmp_path):
     them: quarter-second windows, outside the slip tests, that would start where the wheels' twist and the
     motion capture's disagree. Measured over 20 s: 24 and 39 of about 65 at 25, 0 and 4 at 10."""
     from baselines import record
-    from omni_gym.identify import SLIP_SETTLE, Resimulator
+    from omni_gym.identify import Resimulator, slip_spans
 
     for seed in (2, 3):
         slipping = {}
@@ -499,7 +499,7 @@ def test_the_whole_bodys_sessions_keep_its_wheels_rolling(tmp_path):
             assert meta["gains"] == ({"kp_position": 25.0, "kp_orientation": 25.0} if stiffness == 25
                                      else record.WHOLE_BODY_GAINS)
             log = LogSignals.from_log(data, meta)
-            spans = [(a, b + int(round(SLIP_SETTLE / log.period))) for a, b in slip_tests(log)]
-            sim = Resimulator(log, WB, estimate_delay(log)[0], window=0.25, exclude=spans, slipping="keep")
+            sim = Resimulator(log, WB, estimate_delay(log)[0], window=0.25, exclude=slip_spans(log),
+                              slipping="keep")
             slipping[stiffness] = sim.slip_starts.size / sim.n_windows
         assert slipping[25] > 0.3 and slipping[10] < 0.1, (seed, slipping)
