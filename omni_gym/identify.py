@@ -207,6 +207,15 @@ def _local_fit(y: np.ndarray, k: int, dt: float, h: int = _HALF_SPAN) -> tuple[n
 class Resimulator:
     """Windows of a log re-simulated on the nominal model with candidate parameters, in one batch.
 
+    Each window starts from the state the log gives at its first reading: the base pose from the motion
+    capture, its twist from the wheels' encoders (eq. 33), the arm's angles and rates from its encoders, and
+    on the rollers plant each wheel's hinge at its encoder's angle. The hinge angle says which rollers touch
+    the floor, and so where the contacts are and how much grip they give; the rollers' own spin does not
+    matter (they are round). Started with every hinge at its home angle instead, the six slip tests of a
+    whole-body log (``all``, seed 2 of ``baselines.identify_study``, floor 0.697) read 0.541–0.695, mean
+    0.645, with every other parameter at its truth; from the hinges' true angles 0.666–0.697, mean 0.683,
+    and from the simulation's whole true state 0.664–0.697, mean 0.684.
+
     Args:
         log: the log's signals.
         env_id: the env the log was recorded on (vehicle: the arm welded).
@@ -306,7 +315,8 @@ class Resimulator:
                 qvel[w, base + 2] = wz
             else:
                 qvel[w, base + 5] = wz  # the free joint's angular velocity (body frame; the base is level)
-                qvel[w, p.wheel_dof] = speeds  # the hinge angles stay at home: the rollers settled there
+                qpos[w, p.wheel_qpos] = wheel  # the encoders' angles: which rollers touch the floor
+                qvel[w, p.wheel_dof] = speeds
             if log.n_arm:
                 qvel[w, p.arm_dof] = arm_rate
         return qpos, qvel
@@ -360,7 +370,6 @@ class Resimulator:
         out = np.empty((k * nw, self.W, self.measured.shape[2]))
         action = np.zeros((core.n, self.limits.size))
         wheel = np.tile(self._wheel0, (k, 1))  # the wheel angles at the windows' starts, estimated
-        home = self._qpos[0, p.wheel_qpos] if not p.ideal else 0.0
         jb = p.mapping.J_b
         for j in range(self.W):
             drive = self.log.command[self.starts + j + 1 - self.delay]  # (nw, 4 + n_arm), in effect then
@@ -370,7 +379,7 @@ class Resimulator:
             if p.ideal:
                 wheel = wheel + info["base_twist"][rows] @ jb * core.dt
             else:
-                wheel = qpos[:, p.wheel_qpos] - home + np.tile(self._wheel0, (k, 1))
+                wheel = qpos[:, p.wheel_qpos]  # the hinges started at the encoders' angles
             out[:, j] = self._signals(qpos, qvel, wheel)
         return out.reshape(k, nw, self.W, -1)
 
