@@ -79,13 +79,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def truth_of(meta: dict[str, Any], env_id: str, n_arm: int) -> dict[str, float] | None:
-    """The parameters a simulated log was recorded with (its ``meta["scenario"]``), or None."""
+    """The parameters a simulated log was recorded with (its ``meta["scenario"]``), or None. Raises where
+    the log's payload sits elsewhere than the fit puts it (on the vehicle's base plate; in the whole body's
+    gripper): the fit would come out wrong without saying so."""
     sc = meta.get("scenario")
     if not sc:
         return None
     from omni_gym.config import load_scenario
 
-    offset = load_scenario(meta["scenario_name"], env_id).get("payload_offset", (0.0, 0.0, 0.0))
+    recorded = load_scenario(meta["scenario_name"], env_id)
+    where, there = "base" if env_id == VEHICLE else "ee", recorded.get("payload_location", "base")
+    if sc.get("payload_mass") and there != where:
+        raise ValueError(f"the log was simulated with its payload at payload_location={there!r} "
+                         f"({meta['scenario_name']}); the fit of {env_id} puts it at {where!r}: record with "
+                         f"payload_location: {where}")
+    offset = recorded.get("payload_offset", (0.0, 0.0, 0.0))
     strength = sc["motor_strength"]
     out = {"payload_mass": sc["payload_mass"], "payload_offset_x": offset[0], "payload_offset_y": offset[1],
            "floor_friction": 1.0 if sc["floor_friction"] is None else sc["floor_friction"],

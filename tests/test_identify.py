@@ -91,25 +91,37 @@ def test_the_delay_comes_out_exactly_from_the_currents(tmp_path):
 def test_the_whole_bodys_slip_tests_wait_for_a_still_base_and_measure_the_floor(tmp_path):
     """On the whole body a due slip test waits until every wheel has been slower than 5 rad/s for 0.2 s, and
     runs without the excitation; re-simulated with the robot's true values the tests give back the floor
-    within 5 % (0.6: −1.6 %, measured; the three tests −12 %, +1 % and +6 %)."""
+    within 5 % (0.6: +2.4 %, measured; the three tests +1.6 %, +6.9 % and −1.3 %). The payload is in the
+    gripper, where the whole body's fit puts it; a simulated log with it elsewhere is refused by name. (This
+    test had it on the base plate, by default, and re-simulated it in the gripper: the runs parted from the
+    first period, and on a floor of 0.8 the tests read +15 %, +5 % and +22 %.)"""
     from baselines.identify import truth_of
     from baselines.record import SLIP_STILL, SLIP_TEST
 
     mu = 0.6
-    log, meta, path = _record(tmp_path, "wb_floor", f"floor_friction: {mu}\npayload_mass: 0.5\n"
-                              "encoder_counts: 400\nobs_noise_std: 0.002\n", seconds=23.0, env=WB)
+    log, meta, path = _record(tmp_path, "wb_floor", f"floor_friction: {mu}\npayload_mass: 0.5\npayload_location: ee\n"
+                              "encoder_counts: 400\nobs_noise_std: 0.002\n", seconds=24.0, env=WB)
     assert meta["excitation"]["slip_tests"]["still_below_rad_s"] == SLIP_STILL[0]
     data, _ = load_log(path)
     tests = slip_tests(log)
     assert len(tests) >= 2, tests
     wait = int(round(SLIP_STILL[1] / log.period))
+    null = log.command[:, :4] @ NULL_SPACE
     for k, (a, _) in enumerate(tests):
         assert a >= int(round((SLIP_TEST[2] + k * SLIP_TEST[0]) / log.period)), tests  # not before it was due
-        # the readings the test's first command was chosen on: every wheel still for 0.2 s
-        assert np.all(np.abs(data["wheel_velocity"][a - wait: a]) < SLIP_STILL[0]), a
+        # the ramp's first command, zero along the null space (slip_tests finds the first above 0.05 N·m, two
+        # periods on), was chosen on the reading before it, after every wheel had been still for 0.2 s
+        first = a - 1
+        while abs(null[first]) > 1e-6:
+            first -= 1
+        assert a - 3 <= first < a and np.all(np.abs(data["wheel_velocity"][first - wait: first]) < SLIP_STILL[0]), a
     test = SlipTest(log, WB, estimate_delay(log)[0])
     floor = floor_from_slip([test], truth_of(meta, WB, 5))
     assert floor["slipped"] == len(tests) and abs(floor["value"] / mu - 1) < 0.05, floor
+    on_base = tmp_path / "on_base.yaml"
+    on_base.write_text("payload_mass: 0.5\n")
+    with pytest.raises(ValueError, match="payload_location='base'.*puts it at 'ee'"):
+        truth_of({**meta, "scenario_name": str(on_base)}, WB, 5)
 
 
 def test_the_rigid_model_explains_the_simulated_robot(tmp_path):
