@@ -213,8 +213,9 @@ class Resimulator:
     the floor, and so where the contacts are and how much grip they give; the rollers' own spin does not
     matter (they are round). Started with every hinge at its home angle instead, the six slip tests of a
     whole-body log (``all``, seed 2 of ``baselines.identify_study``, floor 0.697) read 0.541–0.695, mean
-    0.645, with every other parameter at its truth; from the hinges' true angles 0.666–0.697, mean 0.683,
-    and from the simulation's whole true state 0.664–0.697, mean 0.684.
+    0.645, with every other parameter at its truth; from the hinges' true angles 0.666–0.697, mean 0.683;
+    from the simulation's whole true state 0.664–0.697, mean 0.684; from the encoders' angles, as now,
+    0.663–0.703, mean 0.686.
 
     Args:
         log: the log's signals.
