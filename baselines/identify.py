@@ -177,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"{path} was recorded on {meta['env_id']}, not {args.env}")
         if len({log.n_arm for log in logs}) != 1:
             raise ValueError("the logs have different numbers of arm joints")
+        n_arm = logs[0].n_arm
+        truths = [truth_of(meta, args.env, n_arm) for _, meta in loaded]  # before the fit: refuses a misplaced payload
         from omni_gym.config import load_scenario
 
         prior = load_scenario(args.prior, args.env)
@@ -189,8 +191,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     seconds = time.time() - started
     out.mkdir(parents=True, exist_ok=True)
-    n_arm = logs[0].n_arm
-    truths = [truth_of(meta, args.env, n_arm) for _, meta in loaded]
     truth = truths[0] if truths[0] is not None and all(t == truths[0] for t in truths) else None
     action_delays = [max(0, d - int(meta.get("latency", 0))) for d, (_, meta) in zip(fit.delay, loaded, strict=True)]
     names = ", ".join(Path(p).name for p in args.log)

@@ -75,9 +75,9 @@ def main(argv: list[str] | None = None) -> int:
                              "--mocap-noise", str(noise), "--out", str(log_path),
                              *([] if args.slip_every is None else ["--slip-every", str(args.slip_every)])])
                 data, meta = load_log(log_path)
+                truth = truth_of(meta, args.env, data["arm_ticks"].shape[1])  # before the fit: it can refuse the log
                 started = time.time()
                 fit, _, _ = identify([LogSignals.from_log(data, meta)], args.env, starts=args.starts)
-                truth = truth_of(meta, args.env, data["arm_ticks"].shape[1])
                 results.append({"seconds": seconds, "noise": level, "seed": seed, "fit_s": time.time() - started,
                                 "delay": fit.delay[0], "true_delay": meta["total_delay_periods"],
                                 "values": fit.values, "truth": truth, "sensitivity": fit.sensitivity,

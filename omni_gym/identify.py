@@ -17,8 +17,9 @@ was measured, in three steps (:func:`identify`):
    weaker motors.
 3. **The rollers plant** (:class:`Resimulator`, multiple shooting), from step 2's values: short windows of
    the log (default 48 of 0.25 s), each from the state estimated at its start (base pose from motion
-   capture, the base twist from the wheel encoders through J_bᵀ, eq. 33, arm angles and rates from the arm
-   encoders; local quadratic fits; a window that would start where the wheels slip is left out,
+   capture, the base twist from the wheel encoders through J_bᵀ, eq. 33, the wheel hinges at the encoders'
+   angles, arm angles and rates from the arm encoders; local quadratic fits; a window that would start
+   where the wheels slip is left out,
    :data:`SLIP_TWIST`) and driven by the commands sent ``d`` periods earlier through the
    env's own motor model, are re-simulated on the env core (:class:`omni_gym.envs.core.YoubotCore`, one
    row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus

@@ -88,13 +88,13 @@ def test_the_delay_comes_out_exactly_from_the_currents(tmp_path):
         assert estimate_delay(log)[0] == latency + delay == meta["total_delay_periods"]
 
 
-def test_the_whole_bodys_slip_tests_wait_for_a_still_base_and_measure_the_floor(tmp_path):
+def test_the_whole_bodys_slip_tests_wait_for_a_still_base_and_measure_the_floor(tmp_path, capsys):
     """On the whole body a due slip test waits until every wheel has been slower than 5 rad/s for 0.2 s, and
     runs without the excitation; re-simulated with the robot's true values the tests give back the floor
     within 5 % (0.6: +2.4 %, measured; the three tests +1.6 %, +6.9 % and −1.3 %). The payload is in the
     gripper, where the whole body's fit puts it; a simulated log with it elsewhere is refused by name. (This
     test had it on the base plate, by default, and re-simulated it in the gripper: the runs parted from the
-    first period, and on a floor of 0.8 the tests read +15 %, +5 % and +22 %.)"""
+    first period; a scratch run of the same session on a floor of 0.8 read +15 %, +5 % and +22 %.)"""
     from baselines.identify import truth_of
     from baselines.record import SLIP_STILL, SLIP_TEST
 
@@ -122,6 +122,15 @@ def test_the_whole_bodys_slip_tests_wait_for_a_still_base_and_measure_the_floor(
     on_base.write_text("payload_mass: 0.5\n")
     with pytest.raises(ValueError, match="payload_location='base'.*puts it at 'ee'"):
         truth_of({**meta, "scenario_name": str(on_base)}, WB, 5)
+    # the command line refuses such a log before it fits anything
+    from baselines import identify as cli
+
+    with np.load(path) as f:
+        arrays = {k: f[k] for k in f.files}
+    moved = tmp_path / "on_base.npz"
+    np.savez(moved, **{**arrays, "meta": np.array(json.dumps({**meta, "scenario_name": str(on_base)}))})
+    assert cli.main(["--env", WB, "--log", str(moved), "--out", str(tmp_path / "refused")]) == 2
+    assert "payload_location='base'" in capsys.readouterr().err and not (tmp_path / "refused").exists()
 
 
 def test_the_rigid_model_explains_the_simulated_robot(tmp_path):
@@ -344,9 +353,9 @@ def test_close_loop_from_scratch_trains_the_config_on_each_randomization(tmp_pat
 def test_slip_tests_measure_the_floor_friction(tmp_path):
     """Physics against physics: torques along the wheels' null space (no wrench under J_b) raised until the
     wheels slip. On a grippier floor they slip later (0.84 s against 1.18 s, measured); re-simulating the
-    tests on the rollers plant with the robot's true values gives back each floor within 3 % (0.6: +0.7 %,
-    0.9: +0.03 %, measured), and identify() takes the floor from them (the rigid model has none) within 5 %
-    (+0.5 % with the rigid fit's payload and strengths) and calls it identifiable."""
+    tests on the rollers plant with the robot's true values gives back each floor within 3 % (0.6: −2.4 %,
+    0.9: −1.3 %, measured), and identify() takes the floor from them (the rigid model has none) within 5 %
+    (−0.5 % with the rigid fit's payload and strengths) and calls it identifiable."""
     from baselines.identify import IDENTIFIABLE, truth_of
 
     jb = gym.make(BASE).unwrapped.plant.mapping.J_b
