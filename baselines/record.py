@@ -73,7 +73,9 @@ encoders' speed) for 0.2 s, and the excitation pauses while a test runs. Run whi
 at up to 30 rad/s, 2.2 of the 5.8 N·m limit spent on tracking), some tests slipped after 0.04–0.3 s, and
 their floors, re-simulated with the true values of everything else, were up to 20 % low; the floor of a log
 (``all``, seeds 0–3) came out +0.3, −4.0, −3.5 and −5.8 %. Waiting, on seeds 0–7: −1.7, −2.1, −1.1, −0.6,
-+8.8, −0.5, −0.7 and +3.1 %. The vehicle's Lissajous session never stills, and its tests need no wait."""
++8.8, −0.5, −0.7 and +3.1 % (these figures from before the fit started the wheel hinges at the
+encoders' angles, at the controller's own stiffness; in the whole body's study since, at 62cf94b, the
+floor is within 3.7 % in all 10 draws). The vehicle's Lissajous session never stills, and its tests need no wait."""
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

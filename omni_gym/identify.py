@@ -690,7 +690,8 @@ class FitResult:
 
 REFINEMENT_STARTS = {VEHICLE: 4, WHOLE_BODY: 4}
 """How many points :func:`identify`'s refinement starts from, keeping the lowest of the minima it reaches
-(:func:`refinement_starts`). The windows have local minima. On one whole-body log (``all``, seed 2, with
+(:func:`refinement_starts`). The windows have local minima (measured before the windows started with the
+wheel hinges at the encoders' angles, 62cf94b). On one whole-body log (``all``, seed 2, with
 slip tests), refined from the rigid fit the payload came out +40 % (residual 9,637), from the search
 range's start values +7 % (9,352), and from the truth within 1.2 % in every parameter (8,843). On one
 vehicle log (``all``, seed 3 of ``baselines.identify_study``), refined from the rigid fit alone the payload
