@@ -33,7 +33,15 @@ import numpy as np
 
 from baselines.common import write_json
 from omni_gym.driver import load_log
-from omni_gym.identify import VEHICLE, WHEELS, LogSignals, effective_inertia, identify, parameter_space
+from omni_gym.identify import (
+    PAYLOAD_LOCATION,
+    VEHICLE,
+    WHEELS,
+    LogSignals,
+    effective_inertia,
+    identify,
+    parameter_space,
+)
 
 IDENTIFIABLE = 0.01
 """The least rise of the residual (sum of squares) with a parameter moved by a tenth of its range for it to
@@ -88,7 +96,7 @@ def truth_of(meta: dict[str, Any], env_id: str, n_arm: int) -> dict[str, float] 
     from omni_gym.config import load_scenario
 
     recorded = load_scenario(meta["scenario_name"], env_id)
-    where, there = "base" if env_id == VEHICLE else "ee", recorded.get("payload_location", "base")
+    where, there = PAYLOAD_LOCATION[env_id], recorded.get("payload_location", "base")
     if sc.get("payload_mass") and there != where:
         raise ValueError(f"the log was simulated with its payload at payload_location={there!r} "
                          f"({meta['scenario_name']}); the fit of {env_id} puts it at {where!r}: record with "
@@ -120,10 +128,9 @@ def scenario_of(values: dict[str, float], env_id: str, action_delays: list[int],
     def value(v: float) -> float | list[float]:
         return round(v, 5) if spread == 0 else [round(max(0.0, v * (1 - spread)), 5), round(v * (1 + spread), 5)]
 
-    vehicle = env_id.endswith("BaseTracking-v0")
     out: dict[str, Any] = {"payload_mass": prior.get("payload_mass", 0.0) if unknown("payload_mass")
                            else value(values["payload_mass"]),
-                           "payload_location": "base" if vehicle else "ee"}
+                           "payload_location": PAYLOAD_LOCATION[env_id]}
     if unknown("payload_offset_x", "payload_offset_y"):
         out["payload_offset"] = list(prior.get("payload_offset", (0.0, 0.0, 0.0)))
     else:

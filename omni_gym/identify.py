@@ -63,11 +63,14 @@ from omni_gym.driver import DriverSpec
 from omni_gym.envs.core import COULOMB_SMOOTHING
 from omni_gym.plant import payload_inertia, youbot_force_mapping
 
-__all__ = ["FitResult", "InverseDynamics", "LogSignals", "Resimulator", "combinations", "effective_inertia",
-           "estimate_delay", "identify", "parameter_space", "refinement_starts"]
+__all__ = ["PAYLOAD_LOCATION", "FitResult", "InverseDynamics", "LogSignals", "Resimulator", "combinations",
+           "effective_inertia", "estimate_delay", "identify", "parameter_space", "refinement_starts"]
 
 WHEELS = ("fl", "fr", "rl", "rr")
 VEHICLE, WHOLE_BODY = "omni_gym/YoubotBaseTracking-v0", "omni_gym/YoubotWholeBodyTracking-v0"
+PAYLOAD_LOCATION = {VEHICLE: "base", WHOLE_BODY: "ee"}
+"""Where the fit puts the payload (the envs' ``payload_location``): on the vehicle's base plate, at its fitted
+offset; in the whole body's gripper. It is the user's to know, not the fit's to find."""
 _HALF_SPAN = 5  # periods each side of a window's start in the local fit of its base pose
 _TWIST_OF_SPEEDS = np.linalg.pinv(youbot_force_mapping().J_b.T)  # wheel speeds ω = J_bᵀ ν (eq. 33): ν = (J_bᵀ)⁺ ω
 _RATE_SPAN = 2  # and of the encoders (the wheels can reverse within a few periods)
@@ -130,7 +133,7 @@ def effective_inertia(env_id: str, values: dict[str, float]) -> dict[str, float]
 
     plant = YoubotPlant(wheel_model="ideal", arm="fixed" if env_id == VEHICLE else "joints")
     m, d = plant.model, mujoco.MjData(plant.model)
-    b = m.body("payload_base" if env_id == VEHICLE else "payload_ee").id
+    b = m.body(f"payload_{PAYLOAD_LOCATION[env_id]}").id
     m.body_sameframe[b] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
     mass = max(float(values["payload_mass"]), 1e-9)
     m.body_mass[b], m.body_inertia[b] = mass, payload_inertia(mass)
@@ -281,11 +284,10 @@ class Resimulator:
         ranges = {k: [lo, hi] for k, (_, lo, hi) in self.space.items()
                   if k in ("payload_mass", "floor_friction", "wheel_friction", "wheel_viscous_friction")}
         kwargs = dict(wheel_model=wheel_model, action_mode="wheel_torque", episode_duration=math.inf,
-                      reset_noise_scale=0.0, motor_strength=[0.5, 1.2], **ranges)
+                      reset_noise_scale=0.0, motor_strength=[0.5, 1.2], payload_location=PAYLOAD_LOCATION[env_id],
+                      **ranges)
         if env_id == VEHICLE:
             kwargs["payload_offset"] = (0.1, 0.0, 0.0)  # any non-zero offset: per-row offsets then
-        else:
-            kwargs["payload_location"] = "ee"
         self.env = gym.make_vec(env_id, num_envs=self.n_windows * columns, vectorization_mode="vector_entry_point",
                                 nthread=nthread, **kwargs)
         self.core = core = self.env.unwrapped.core
@@ -422,7 +424,7 @@ class InverseDynamics:
         self.model = m = p.model
         self.data = mujoco.MjData(m)
         self.space = parameter_space(env_id, "ideal", log.n_arm)
-        self._payload = m.body("payload_base" if env_id == VEHICLE else "payload_ee").id
+        self._payload = m.body(f"payload_{PAYLOAD_LOCATION[env_id]}").id
         # the payload's centre of mass moves with the candidate: its inertial frame is not the body's (MuJoCo
         # skips body_ipos for a body compiled with the two frames the same; mj_setConst would reset this)
         m.body_sameframe[self._payload] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
