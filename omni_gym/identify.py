@@ -75,6 +75,23 @@ _HALF_SPAN = 5  # periods each side of a window's start in the local fit of its 
 _TWIST_OF_SPEEDS = np.linalg.pinv(youbot_force_mapping().J_b.T)  # wheel speeds ω = J_bᵀ ν (eq. 33): ν = (J_bᵀ)⁺ ω
 _RATE_SPAN = 2  # and of the encoders (the wheels can reverse within a few periods)
 
+START_TWIST_STEP = 1e-3
+"""m/s and rad/s by which :meth:`Resimulator.start_errors` moves each window's start twist (central
+differences).
+
+A window's start twist comes from local fits of the wheels' encoders (eq. 33), and its error carries
+through the whole window: the parameters would absorb it. On a vehicle log (60 s, ``all``, seed 3 of
+``baselines.identify_study``) that start twist was off the simulation's true base velocity by 3 mm/s and
+5 mrad/s rms, and with every other part of the start state from the log the truth was not the windows'
+minimum: refined from the truth, the fit went to the payload −14 %, the wheels' strengths 3–8 % and the
+gearbox Coulomb friction 5 % low, the viscous 34 % high, much as every vehicle draw of the study had come
+out. With the true start twist the residual at the truth fell from 5,860 to 3,364 (with the whole true
+state 2,597, and from there the fit stayed within 0.6 % of the truth). With the residual taken off the
+three directions in which the start twist moves each window (:func:`identify`), the fit from the truth
+stays within 1.7 %, and from the rigid fit it reached the payload −4 %, the strengths within 0.3 % and the
+Coulomb friction −1 %. (Taking it off the arm's start rates too, on the whole body's seed 8, put the
+Coulomb friction +5.7 % and the payload −4 % off where the twist alone gave −1.3 % and −0.3 %.)"""
+
 
 def parameter_space(env_id: str, wheel_model: str, n_arm: int) -> dict[str, tuple[float, float, float]]:
     """The fitted parameters: name → (start, low, high). Scalars of the mismatch arguments, the payload
@@ -361,6 +378,35 @@ class Resimulator:
         mocap = max(float(self.log.meta.get("mocap_noise", 0.0)), 1e-4)
         tick = self.log.tick / math.sqrt(12)
         return np.concatenate([tick[:4], [mocap] * 3, tick[4:]])
+
+    def start_errors(self, values: dict[str, float], scale: np.ndarray) -> np.ndarray:
+        """(n_windows, W · n_signals, 3): per window, an orthonormal basis of how its signals, each over
+        ``scale``, move with an error in its start twist (ẋ, ẏ, ψ̇: the wheels' estimate, eq. 33), linearised
+        at ``values`` by central differences (:data:`START_TWIST_STEP`). :meth:`residuals` takes the windows'
+        misfit off these directions."""
+        p, b, h = self.plant, self.plant.base_dof, START_TWIST_STEP
+        qvel, columns = self._qvel, []
+        try:
+            for dof in (b, b + 1, b + 2 if p.ideal else b + 5):  # ẋ, ẏ (world frame), ψ̇
+                moved = []
+                for way in (1.0, -1.0):
+                    self._qvel = qvel.copy()
+                    self._qvel[:, dof] += way * h
+                    moved.append(self.simulate([values])[0] / scale)
+                columns.append(((moved[0] - moved[1]) / (2 * h)).reshape(self.n_windows, -1))
+        finally:
+            self._qvel = qvel
+        basis, _ = np.linalg.qr(np.stack(columns, axis=2))
+        return basis
+
+    def residuals(self, values: list[dict[str, float]], scale: np.ndarray, basis: np.ndarray | None = None
+                  ) -> np.ndarray:
+        """(len(values), n_windows · W · n_signals): each window's re-simulated minus measured signals over
+        ``scale``, taken off the directions ``basis`` spans (:meth:`start_errors`), if given."""
+        e = ((self.simulate(values) - self.measured[None]) / scale).reshape(len(values), self.n_windows, -1)
+        if basis is not None:
+            e = e - np.einsum("wmc,kwc->kwm", basis, np.einsum("wmc,kwm->kwc", basis, e))
+        return e.reshape(len(values), -1)
 
     def simulate(self, values: list[dict[str, float]]) -> np.ndarray:
         """Re-simulate every window under each candidate (≤ ``columns``) → (len(values), n_windows, W,
@@ -863,9 +909,12 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
         sigmas = [np.maximum(np.sqrt(((s.simulate([start])[0] - s.measured) ** 2).mean(axis=(0, 1))), s.noise())
                   for s in sims]
 
+        # each window's misfit off what an error in its estimated start twist would do to it (START_TWIST_STEP)
+        bases = [s.start_errors(start, g) for s, g in zip(sims, sigmas, strict=True)]
+
         def windows(vs: list[dict[str, float]]) -> np.ndarray:
-            return np.concatenate([((s.simulate(vs) - s.measured[None]) / g).reshape(len(vs), -1)
-                                   for s, g in zip(sims, sigmas, strict=True)], axis=1)
+            return np.concatenate([s.residuals(vs, g, q) for s, g, q in zip(sims, sigmas, bases, strict=True)],
+                                  axis=1)
 
         fits = [_fit(space, fixed, begin, windows, max_iters, 2e-3)
                 for begin in refinement_starts(space, fixed, start,
