@@ -23,7 +23,9 @@ was measured, in three steps (:func:`identify`):
    :data:`SLIP_TWIST`) and driven by the commands sent ``d`` periods earlier through the
    env's own motor model, are re-simulated on the env core (:class:`omni_gym.envs.core.YoubotCore`, one
    row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus
-   the measured wheel angles, base pose and arm angles, each over its error at the start. The rollers'
+   the measured wheel angles, base pose and arm angles, each over its error at the start, and each
+   window's taken off the directions in which an error in its start twist would move it
+   (:meth:`Resimulator.start_errors`, :data:`START_TWIST_STEP`). The rollers'
    own state (roller spins, the base rocking on its contacts) is not in a log, and its effect grows with
    the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %. The windows have
    local minima, and the refinement starts from several points (:data:`REFINEMENT_STARTS`,

@@ -524,3 +524,49 @@ def test_the_whole_bodys_sessions_keep_its_wheels_rolling(tmp_path):
                               slipping="keep")
             slipping[stiffness] = sim.slip_starts.size / sim.n_windows
         assert slipping[25] > 0.3 and slipping[10] < 0.1, (seed, slipping)
+
+
+def test_the_fit_takes_each_window_off_its_estimated_start_twist(tmp_path, monkeypatch):
+    """Physics against physics: a window's start twist comes from the wheels' encoders (eq. 33), a few mm/s
+    off the simulation's true base velocity, and that error carries through the window. Re-simulated at the
+    truth, on a vehicle log of 8 s (400 ticks, 2 mm motion capture), the windows started from the estimate
+    and from the true twist differ by 3.5 times what a 20 % heavier payload changes (measured: 38.3 against
+    10.9). Taken off the directions :meth:`Resimulator.start_errors` finds (linearised at the truth), 4.4 %
+    of that difference is left, and 24 % of the payload's: over a quarter second an acceleration's t² looks
+    much like a start velocity's t, and what is kept is the part unlike it (for a constant acceleration,
+    √(1 − 15/16) = 25 %)."""
+    from omni_gym.identify import Resimulator
+
+    states = []
+    read = SimulatedRobot.read
+
+    def recording_read(self):
+        reading = read(self)
+        states.append(self.env.data.qvel.copy())
+        return reading
+
+    monkeypatch.setattr(SimulatedRobot, "read", recording_read)
+    log, _, _ = _record(tmp_path, "twist0", "payload_mass: 5.0\nfloor_friction: 0.9\nwheel_friction: 0.05\n"
+                        "wheel_viscous_friction: 0.002\nmotor_strength: 0.95\nencoder_counts: 400\n"
+                        "obs_noise_std: 0.002\n", seconds=8.0, seed=3)
+    sim = Resimulator(log, BASE, estimate_delay(log)[0], window=0.25, max_windows=12)
+    values = {k: v[0] for k, v in sim.space.items()}  # the recorded scenario, as written above
+    scale = np.maximum(np.sqrt(((sim.simulate([values])[0] - sim.measured) ** 2).mean(axis=(0, 1))), sim.noise())
+    basis = sim.start_errors(values, scale)
+    assert basis.shape == (sim.n_windows, sim.W * sim.measured.shape[2], 3)
+    np.testing.assert_allclose(np.einsum("wmi,wmj->wij", basis, basis),
+                               np.broadcast_to(np.eye(3), (sim.n_windows, 3, 3)), atol=1e-9)
+    estimated, estimated_off = sim.residuals([values], scale), sim.residuals([values], scale, basis)
+    heavier = {**values, "payload_mass": 6.0}
+    payload = sim.residuals([heavier], scale) - estimated
+    payload_off = sim.residuals([heavier], scale, basis) - estimated_off
+    b = sim.plant.base_dof
+    qvel = sim._qvel.copy()
+    twist = [b, b + 1, b + 5]  # ẋ, ẏ (world frame), ψ̇ (body frame; the base is level)
+    qvel[:, twist] = np.array(states)[sim.starts - 1][:, twist]  # reading k is the (k − 1)-th read
+    monkeypatch.setattr(sim, "_qvel", qvel)
+    true, true_off = sim.residuals([values], scale), sim.residuals([values], scale, basis)
+    kept_error = np.linalg.norm(estimated_off - true_off) / np.linalg.norm(estimated - true)
+    kept_payload = np.linalg.norm(payload_off) / np.linalg.norm(payload)
+    assert np.linalg.norm(estimated - true) > 0.3 * np.linalg.norm(payload)  # the start twist's error matters
+    assert kept_error < 0.15 and kept_payload > 0.15
