@@ -329,15 +329,10 @@ class Resimulator:
             self._wheel0[w] = wheel
             arm_q, arm_rate = (_local_fit(log.arm_angle, k, dt, _RATE_SPAN) if log.n_arm else (None, None))
             qpos[w] = p.initial_qpos(pose, arm_q)
-            base = p.base_dof
             if self.slipping == "mocap" and int(k) in slip_starts:
                 wheels = rate
-            qvel[w, base: base + 2] = wheels[:2]
-            wz = wheels[2]
-            if p.ideal:
-                qvel[w, base + 2] = wz
-            else:
-                qvel[w, base + 5] = wz  # the free joint's angular velocity (body frame; the base is level)
+            qvel[w, self.twist_dofs] = wheels
+            if not p.ideal:
                 qpos[w, p.wheel_qpos] = wheel  # the encoders' angles: which rollers touch the floor
                 qvel[w, p.wheel_dof] = speeds
             if log.n_arm:
@@ -381,15 +376,22 @@ class Resimulator:
         tick = self.log.tick / math.sqrt(12)
         return np.concatenate([tick[:4], [mocap] * 3, tick[4:]])
 
+    @property
+    def twist_dofs(self) -> list[int]:
+        """The velocity indices of the base's planar twist (ẋ, ẏ world frame, ψ̇): on the rollers plant the
+        free joint's, its angular velocity in the body frame (the base is level)."""
+        b = self.plant.base_dof
+        return [b, b + 1, b + 2 if self.plant.ideal else b + 5]
+
     def start_errors(self, values: dict[str, float], scale: np.ndarray) -> np.ndarray:
         """(n_windows, W · n_signals, 3): per window, an orthonormal basis of how its signals, each over
         ``scale``, move with an error in its start twist (ẋ, ẏ, ψ̇: the wheels' estimate, eq. 33), linearised
         at ``values`` by central differences (:data:`START_TWIST_STEP`). :meth:`residuals` takes the windows'
         misfit off these directions."""
-        p, b, h = self.plant, self.plant.base_dof, START_TWIST_STEP
+        h = START_TWIST_STEP
         qvel, columns = self._qvel, []
         try:
-            for dof in (b, b + 1, b + 2 if p.ideal else b + 5):  # ẋ, ẏ (world frame), ψ̇
+            for dof in self.twist_dofs:
                 moved = []
                 for way in (1.0, -1.0):
                     self._qvel = qvel.copy()

@@ -560,9 +560,8 @@ def test_the_fit_takes_each_window_off_its_estimated_start_twist(tmp_path, monke
     heavier = {**values, "payload_mass": 6.0}
     payload = sim.residuals([heavier], scale) - estimated
     payload_off = sim.residuals([heavier], scale, basis) - estimated_off
-    b = sim.plant.base_dof
     qvel = sim._qvel.copy()
-    twist = [b, b + 1, b + 5]  # ẋ, ẏ (world frame), ψ̇ (body frame; the base is level)
+    twist = sim.twist_dofs
     qvel[:, twist] = np.array(states)[sim.starts - 1][:, twist]  # reading k is the (k − 1)-th read
     monkeypatch.setattr(sim, "_qvel", qvel)
     true, true_off = sim.residuals([values], scale), sim.residuals([values], scale, basis)
