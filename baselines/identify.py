@@ -63,6 +63,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--starts", type=int, default=None,
                    help="points the refinement starts from, the lowest minimum kept (default: 4; "
                         "omni_gym.identify.REFINEMENT_STARTS)")
+    p.add_argument("--start-fits", type=int, default=0,
+                   help="times each window's start velocities (twist, arm rates) are fitted to its signals at the "
+                        "refined values, each followed by the refinement again (default 0: never; docs/robot.md)")
     p.add_argument("--spread", type=float, default=0.1,
                    help="identified_randomized.yaml: ± this share around each identified value (default 0.1)")
     p.add_argument("--prior", default="all", help="scenario (name or YAML) the randomized file takes the sensing, "
@@ -83,6 +86,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if not (args.window > 0 and args.max_windows >= 1 and args.cutoff > 0 and args.threads >= 1
             and (args.starts is None or args.starts >= 1)):
         p.error("--window, --cutoff must be positive; --max-windows, --threads, --starts at least 1")
+    if args.start_fits < 0:
+        p.error(f"--start-fits must be at least 0, got {args.start_fits}")
     return args
 
 
@@ -192,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         started = time.time()
         fit, rigid, sims = identify(logs, args.env, fixed=args.fixed, cutoff=args.cutoff, refine=not args.no_refine,
                                     window=args.window, max_windows=args.max_windows, nthread=args.threads,
-                                    starts=args.starts)
+                                    starts=args.starts, start_fits=args.start_fits)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -238,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
               "confounded": fit.confounded, "combinations": combos, "pinned": pinned,
               "rigid_model_rms": {"start": fit.rms_start.tolist(), "fit": fit.rms_fit.tolist()},
               "iterations": fit.iterations, "refined": not args.no_refine, "refinement_minima": fit.start_costs,
+              "start_fits": [{"before": b, "after": a} for b, a in fit.start_fits],
               "slip_tests": fit.floor,
               "slipping_windows": [{"starts_s": [round(float(t), 3) for t in sim.slip_starts * sim.log.period],
                                     "windows": int(sim.n_windows), "handling": sim.slipping} for sim in sims],
@@ -275,7 +281,10 @@ def report_markdown(r: dict[str, Any]) -> str:
              f"({'rigid model, then re-simulated windows' if r['refined'] else 'rigid model only'})."
              + (f" The refinement started from {len(r['refinement_minima'])} points and reached residuals of "
                 + ", ".join(f"{c:,.0f}" for c in r["refinement_minima"]) + "; the lowest is kept."
-                if len(r.get("refinement_minima", [])) > 1 else ""), "",
+                if len(r.get("refinement_minima", [])) > 1 else "")
+             + (" Each window's start velocities were fitted to its signals "
+                + ", then ".join(f"(its misfit {f['before']:,.0f} → {f['after']:,.0f})" for f in r["start_fits"]) + "."
+                if r.get("start_fits") else ""), "",
              f"Delay (control periods, from the currents): {r['delay_periods']}"
              + (f"; truth {r['true_delay_periods']}" if any(d is not None for d in r['true_delay_periods']) else ""),
              *_slipping_lines(r.get("slipping_windows", [])),

@@ -44,6 +44,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--slip-every", type=float, default=None,
                    help="seconds between the sessions' slip tests (baselines.record's; 0: none)")
     p.add_argument("--starts", type=int, default=None, help="the refinement's starting points (identify's --starts)")
+    p.add_argument("--start-fits", type=int, default=0,
+                   help="times each window's start velocities are fitted (identify's --start-fits; default 0)")
     p.add_argument("--excitation", type=float, default=0.1,
                    help="the sessions' multisine amplitude, share of each torque limit (baselines.record's)")
     p.add_argument("--out", required=True)
@@ -77,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
                 data, meta = load_log(log_path)
                 truth = truth_of(meta, args.env, data["arm_ticks"].shape[1])  # before the fit: it can refuse the log
                 started = time.time()
-                fit, _, _ = identify([LogSignals.from_log(data, meta)], args.env, starts=args.starts)
+                fit, _, _ = identify([LogSignals.from_log(data, meta)], args.env, starts=args.starts,
+                                     start_fits=args.start_fits)
                 results.append({"seconds": seconds, "noise": level, "seed": seed, "fit_s": time.time() - started,
                                 "delay": fit.delay[0], "true_delay": meta["total_delay_periods"],
                                 "values": fit.values, "truth": truth, "sensitivity": fit.sensitivity,

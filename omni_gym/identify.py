@@ -25,7 +25,10 @@ was measured, in three steps (:func:`identify`):
    row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus
    the measured wheel angles, base pose and arm angles, each over its error at the start, and each
    window's taken off the directions in which an error in its start twist would move it
-   (:meth:`Resimulator.start_errors`, :data:`START_TWIST_STEP`). The rollers'
+   (:meth:`Resimulator.start_errors`, :data:`START_TWIST_STEP`). Asked to (``start_fits``), the fit then
+   fits each window's start velocities (the twist and the arm's rates) to its signals at the refined
+   values, takes the misfit off all of their directions and refines again from there
+   (:meth:`Resimulator.fit_start_velocities`). The rollers'
    own state (roller spins, the base rocking on its contacts) is not in a log, and its effect grows with
    the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %. The windows have
    local minima, and the refinement starts from several points (:data:`REFINEMENT_STARTS`,
@@ -383,15 +386,19 @@ class Resimulator:
         b = self.plant.base_dof
         return [b, b + 1, b + 2 if self.plant.ideal else b + 5]
 
-    def start_errors(self, values: dict[str, float], scale: np.ndarray) -> np.ndarray:
-        """(n_windows, W · n_signals, 3): per window, an orthonormal basis of how its signals, each over
-        ``scale``, move with an error in its start twist (ẋ, ẏ, ψ̇: the wheels' estimate, eq. 33), linearised
-        at ``values`` by central differences (:data:`START_TWIST_STEP`). :meth:`residuals` takes the windows'
-        misfit off these directions."""
+    @property
+    def start_dofs(self) -> list[int]:
+        """The velocity indices of what each window's start takes from local fits of the encoders and may get
+        wrong: the base twist (:attr:`twist_dofs`) and, with an arm, its joint rates."""
+        return self.twist_dofs + (np.atleast_1d(self.plant.arm_dof).astype(int).tolist() if self.log.n_arm else [])
+
+    def _start_jacobian(self, values: dict[str, float], scale: np.ndarray, dofs: list[int]) -> np.ndarray:
+        """(n_windows, W · n_signals, len(dofs)): how each window's signals, each over ``scale``, move with its
+        start velocities ``dofs`` at ``values``, by central differences (:data:`START_TWIST_STEP`)."""
         h = START_TWIST_STEP
         qvel, columns = self._qvel, []
         try:
-            for dof in self.twist_dofs:
+            for dof in dofs:
                 moved = []
                 for way in (1.0, -1.0):
                     self._qvel = qvel.copy()
@@ -400,8 +407,50 @@ class Resimulator:
                 columns.append(((moved[0] - moved[1]) / (2 * h)).reshape(self.n_windows, -1))
         finally:
             self._qvel = qvel
-        basis, _ = np.linalg.qr(np.stack(columns, axis=2))
+        return np.stack(columns, axis=2)
+
+    def start_errors(self, values: dict[str, float], scale: np.ndarray, dofs: list[int] | None = None
+                     ) -> np.ndarray:
+        """(n_windows, W · n_signals, len(dofs)): per window, an orthonormal basis of how its signals, each
+        over ``scale``, move with an error in its start velocities ``dofs`` (default :attr:`twist_dofs`, the
+        start twist from the wheels' encoders, eq. 33; :attr:`start_dofs` adds the arm's rates), linearised
+        at ``values``. :meth:`residuals` takes the windows' misfit off these directions."""
+        basis, _ = np.linalg.qr(self._start_jacobian(values, scale, self.twist_dofs if dofs is None else dofs))
         return basis
+
+    def fit_start_velocities(self, values: dict[str, float], scale: np.ndarray, steps: int = 2
+                             ) -> tuple[float, float]:
+        """Each window's start velocities (:attr:`start_dofs`) fitted to its own signals at ``values``:
+        ``steps`` Gauss-Newton steps, each kept only in the windows whose misfit it lowers (else half of
+        it, else none). The windows then start there. Returns the misfit (sum of squares over ``scale``)
+        before and after.
+
+        The local fits cannot give the arm's rates: at 100 Hz the encoders of joints 4 and 5 step by
+        0.022 rad/s a period, and the excitation's 5-10 Hz content bends the rate within the fit's span;
+        on one whole-body log their start rates were off the simulation's by 0.03 and 0.07 rad/s rms, and
+        with the true ones the truth was the windows' minimum again (``docs/robot.md``)."""
+        def misfit() -> np.ndarray:
+            e = (self.simulate([values])[0] - self.measured) / scale
+            return e.reshape(self.n_windows, -1)
+
+        dofs = self.start_dofs
+        e = misfit()
+        before = float(np.sum(e ** 2))
+        for _ in range(steps):
+            S = self._start_jacobian(values, scale, dofs)
+            step = np.stack([np.linalg.lstsq(S[w], -e[w], rcond=None)[0] for w in range(self.n_windows)])
+            kept, costs = self._qvel.copy(), np.sum(e ** 2, axis=1)
+            done = np.zeros(self.n_windows, dtype=bool)
+            for share in (1.0, 0.5):
+                trial = kept.copy()
+                trial[:, dofs] += share * step
+                self._qvel = np.where(done[:, None], self._qvel, trial)
+                e_new = misfit()
+                better = ~done & (np.sum(e_new ** 2, axis=1) < costs)
+                e[better] = e_new[better]
+                done |= better
+                self._qvel = np.where(done[:, None], self._qvel, kept)
+        return before, float(np.sum(e ** 2))
 
     def residuals(self, values: list[dict[str, float]], scale: np.ndarray, basis: np.ndarray | None = None
                   ) -> np.ndarray:
@@ -738,6 +787,8 @@ class FitResult:
     floor: dict[str, Any] | None = None  # the floor friction from the slip tests (floor_from_slip), if any
     start_costs: list[float] = field(default_factory=list)  # the refinement's minimum from each start
     combinations: list[dict[str, Any]] = field(default_factory=list)  # what the logs pin down (combinations())
+    start_fits: list[tuple[float, float]] = field(default_factory=list)  # the windows' misfit before and after
+    # each fit of their start velocities (Resimulator.fit_start_velocities), summed over the logs
 
 
 REFINEMENT_STARTS = {VEHICLE: 4, WHOLE_BODY: 4}
@@ -864,7 +915,7 @@ def combinations(space: dict[str, tuple[float, float, float]], values: dict[str,
 
 def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed: dict[str, float] | None = None,
              cutoff: float = 2.0, refine: bool = True, window: float = 0.25, max_windows: int = 48,
-             nthread: int = 1, starts: int | None = None, slipping: str = "drop"
+             nthread: int = 1, starts: int | None = None, slipping: str = "drop", start_fits: int = 0
              ) -> tuple[FitResult, list[InverseDynamics], list[Resimulator]]:
     """Fit the parameters of :func:`parameter_space` (those in ``fixed`` held at the value given) to one or
     more logs of one robot: each log's delay from its currents, then the filtered inverse dynamics of the
@@ -876,11 +927,16 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     the rollers' own). Without slip tests the floor friction is one of the refinement's parameters. Returns
     the fit, the rigid models and the re-simulators (none without ``refine``). The refinement starts from
     ``starts`` points (:func:`refinement_starts`; default :data:`REFINEMENT_STARTS` of the env) and keeps the
-    lowest minimum."""
+    lowest minimum. ``start_fits`` is how many times each window's start velocities are then fitted to its
+    signals at the refined values (:meth:`Resimulator.fit_start_velocities`), the misfit taken off all of
+    their directions (:attr:`Resimulator.start_dofs`) and the refinement run again from there (0: never,
+    and only the start twist is taken off; ``docs/robot.md``, "the arm's start rates")."""
     if not logs:
         raise ValueError("no logs to fit")
     if starts is not None and starts < 1:
         raise ValueError(f"starts must be at least 1, got {starts}")
+    if isinstance(start_fits, bool) or not isinstance(start_fits, int) or start_fits < 0:
+        raise ValueError(f"start_fits must be a whole number ≥ 0, got {start_fits!r}")
     delays = [estimate_delay(log) for log in logs]
     spans = [slip_spans(log) for log in logs]
     rigid = [InverseDynamics(log, env_id, d, cutoff=cutoff, exclude=sp)
@@ -897,7 +953,7 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
                  max_iters, 1e-4)
     if not refine:
         space = rigid[0].space
-    out, sims, floor = first, [], None
+    out, sims, floor, misfits = first, [], None, []
     if slip:
         floor = floor_from_slip(slip, {**{k: v[0] for k, v in space.items()}, **first["values"]})
         if floor["value"] is not None:
@@ -925,6 +981,12 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
                                                REFINEMENT_STARTS[env_id] if starts is None else starts)]
         minima = [float(np.sum(f["r1"] ** 2)) for f in fits]
         out = {**fits[int(np.argmin(minima))], "starts": minima}  # the lowest of the local minima found
+        for _ in range(start_fits):  # each window's start velocities fitted at the refined values, the misfit
+            # taken off all of theirs, and the refinement again from there
+            pairs = [s.fit_start_velocities(out["values"], g) for s, g in zip(sims, sigmas, strict=True)]
+            misfits.append((sum(b for b, _ in pairs), sum(a for _, a in pairs)))
+            bases = [s.start_errors(out["values"], g, s.start_dofs) for s, g in zip(sims, sigmas, strict=True)]
+            out = {**_fit(space, fixed, out["values"], windows, max_iters, 2e-3), "starts": minima}
         evaluate, width = windows, len(names)
     else:
         def evaluate(vs: list[dict[str, float]]) -> np.ndarray:
@@ -955,5 +1017,5 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
                     rms_start=np.sqrt((first["r0"].reshape(-1, nv) ** 2).mean(axis=0)),
                     rms_fit=np.sqrt((first["r1"].reshape(-1, nv) ** 2).mean(axis=0)), iterations=out["iterations"],
                     confounded=out["confounded"], sensitivity=sensitivity, floor=floor,
-                    start_costs=out.get("starts", []), combinations=combos)
+                    start_costs=out.get("starts", []), combinations=combos, start_fits=misfits)
     return fit, rigid, sims

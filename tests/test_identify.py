@@ -203,11 +203,14 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
         assert math.isfinite(c["error"]) and c["identified"] == (c["sensitivity"] >= IDENTIFIABLE)
     refined = tmp_path / "refined"
     assert cli.main(["--env", BASE, "--log", str(path), "--out", str(refined), "--window", "0.3", "--max-windows",
-                     "3", "--starts", "2"]) == 0
+                     "3", "--starts", "2", "--start-fits", "2"]) == 0
     assert (refined / "windows.png").stat().st_size > 0 and (refined / "forces.png").stat().st_size > 0
     assert "re-simulated windows" in (refined / "report.md").read_text()
     assert "started from 2 points" in (refined / "report.md").read_text()
+    assert "start velocities were fitted to its signals" in (refined / "report.md").read_text()
     assert len(json.loads((refined / "fit.json").read_text())["refinement_minima"]) == 2
+    start_fits = json.loads((refined / "fit.json").read_text())["start_fits"]
+    assert len(start_fits) == 2 and all(f["after"] <= f["before"] for f in start_fits)  # each only ever lowers it
     slipping = json.loads((refined / "fit.json").read_text())["slipping_windows"]
     assert len(slipping) == 1 and slipping[0]["windows"] >= 1 and isinstance(slipping[0]["starts_s"], list)
     assert cli.main(["--env", WB, "--log", str(path), "--out", str(out)]) == 2  # recorded on the vehicle
@@ -218,8 +221,12 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
         cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--spread", "1.5"])
     with pytest.raises(SystemExit):
         cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--starts", "0"])
+    with pytest.raises(SystemExit):
+        cli.parse_args(["--env", BASE, "--log", "x", "--out", "y", "--start-fits", "-1"])
     with pytest.raises(ValueError, match="starts must be at least 1"):
         identify([LogSignals.from_log(*load_log(path))], BASE, starts=0)
+    with pytest.raises(ValueError, match="start_fits must be a whole number"):
+        identify([LogSignals.from_log(*load_log(path))], BASE, start_fits=-1)
 
 
 def test_the_refinement_starts_from_the_rigid_fit_the_prior_and_a_fixed_sobol_sequence():
@@ -569,3 +576,54 @@ def test_the_fit_takes_each_window_off_its_estimated_start_twist(tmp_path, monke
     kept_payload = np.linalg.norm(payload_off) / np.linalg.norm(payload)
     assert np.linalg.norm(estimated - true) > 0.3 * np.linalg.norm(payload)  # the start twist's error matters
     assert kept_error < 0.15 and kept_payload > 0.15
+
+
+def test_the_whole_bodys_windows_fit_their_start_velocities(tmp_path, monkeypatch):
+    """Physics against physics: a whole-body window's start velocities (the base twist and the arm's rates,
+    :attr:`Resimulator.start_dofs`) come from local fits of the encoders, and the arm's are far off (at
+    100 Hz joint 5's encoder steps by 0.022 rad/s a period). On an 8 s log (400 ticks, 2 mm motion capture)
+    re-simulated at the truth, the windows started from the estimate miss the log by 3.1 times what they
+    miss started from the simulation's true velocities (measured: 3,600 against 1,177); with the start
+    velocities fitted (:meth:`Resimulator.fit_start_velocities`) by 0.89 times (1,045), each of the eight
+    velocities nearer the simulation's (joint 5's 0.108 → 0.069 rad/s rms, the twist's 2-7 → 0.3-3 mm/s,
+    mrad/s). The fit does not explain the payload away: fitted at a 20 % heavier payload, the windows miss
+    by 23 times what they miss fitted at the truth (23,727 against 1,045)."""
+    from omni_gym.identify import Resimulator
+
+    states = []
+    read = SimulatedRobot.read
+
+    def recording_read(self):
+        reading = read(self)
+        states.append(self.env.data.qvel.copy())
+        return reading
+
+    monkeypatch.setattr(SimulatedRobot, "read", recording_read)
+    log, _, _ = _record(tmp_path, "starts", "payload_mass: 0.5\npayload_location: ee\nfloor_friction: 0.9\n"
+                        "wheel_friction: 0.05\nwheel_viscous_friction: 0.002\nmotor_strength: 0.95\n"
+                        "encoder_counts: 400\nobs_noise_std: 0.002\n", seconds=8.0, seed=3, env=WB)
+    sim = Resimulator(log, WB, estimate_delay(log)[0], window=0.25, max_windows=12)
+    values = {k: v[0] for k, v in sim.space.items()}  # the recorded scenario, as written above
+    heavier = {**values, "payload_mass": 0.6}
+    scale = np.maximum(np.sqrt(((sim.simulate([values])[0] - sim.measured) ** 2).mean(axis=(0, 1))), sim.noise())
+    dofs = sim.start_dofs
+    assert len(dofs) == 3 + 5 and dofs[:3] == sim.twist_dofs
+    estimated = sim._qvel.copy()
+    true = estimated.copy()
+    true[:, dofs] = np.array(states)[sim.starts - 1][:, dofs]  # reading k is the (k − 1)-th read
+
+    def misfit(start, at):
+        monkeypatch.setattr(sim, "_qvel", start.copy())
+        return float(np.sum(sim.residuals([at], scale) ** 2))
+
+    from_truth, from_estimate = misfit(true, values), misfit(estimated, values)  # the windows start estimated
+    before, after = sim.fit_start_velocities(values, scale)
+    fitted = sim._qvel.copy()
+    assert before == pytest.approx(from_estimate) and after == pytest.approx(misfit(fitted, values))
+    assert from_estimate > 2 * from_truth  # the estimated start velocities' error matters
+    assert after < 1.1 * from_truth
+    off = lambda start: np.sqrt(np.mean((start[:, dofs] - true[:, dofs]) ** 2, axis=0))  # noqa: E731
+    assert np.all(off(fitted) < off(estimated)), (off(estimated), off(fitted))
+    monkeypatch.setattr(sim, "_qvel", estimated.copy())
+    sim.fit_start_velocities(heavier, scale)
+    assert float(np.sum(sim.residuals([heavier], scale) ** 2)) > 10 * after
