@@ -63,9 +63,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--starts", type=int, default=None,
                    help="points the refinement starts from, the lowest minimum kept (default: 4; "
                         "omni_gym.identify.REFINEMENT_STARTS)")
-    p.add_argument("--start-fits", type=int, default=0,
+    p.add_argument("--start-fits", type=int, default=None,
                    help="times each window's start velocities (twist, arm rates) are fitted to its signals at the "
-                        "refined values, each followed by the refinement again (default 0: never; docs/robot.md)")
+                        "refined values, each followed by the refinement again (default: the whole body 1, the "
+                        "vehicle 0; omni_gym.identify.START_FITS)")
     p.add_argument("--spread", type=float, default=0.1,
                    help="identified_randomized.yaml: ± this share around each identified value (default 0.1)")
     p.add_argument("--prior", default="all", help="scenario (name or YAML) the randomized file takes the sensing, "
@@ -86,7 +87,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if not (args.window > 0 and args.max_windows >= 1 and args.cutoff > 0 and args.threads >= 1
             and (args.starts is None or args.starts >= 1)):
         p.error("--window, --cutoff must be positive; --max-windows, --threads, --starts at least 1")
-    if args.start_fits < 0:
+    if args.start_fits is not None and args.start_fits < 0:
         p.error(f"--start-fits must be at least 0, got {args.start_fits}")
     return args
 

@@ -44,8 +44,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--slip-every", type=float, default=None,
                    help="seconds between the sessions' slip tests (baselines.record's; 0: none)")
     p.add_argument("--starts", type=int, default=None, help="the refinement's starting points (identify's --starts)")
-    p.add_argument("--start-fits", type=int, default=0,
-                   help="times each window's start velocities are fitted (identify's --start-fits; default 0)")
+    p.add_argument("--start-fits", type=int, default=None,
+                   help="times each window's start velocities are fitted (identify's --start-fits)")
     p.add_argument("--excitation", type=float, default=0.1,
                    help="the sessions' multisine amplitude, share of each torque limit (baselines.record's)")
     p.add_argument("--out", required=True)

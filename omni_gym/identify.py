@@ -25,10 +25,10 @@ was measured, in three steps (:func:`identify`):
    row per window and candidate, ``set_scenario`` and ``set_state``). The residual is the predicted minus
    the measured wheel angles, base pose and arm angles, each over its error at the start, and each
    window's taken off the directions in which an error in its start twist would move it
-   (:meth:`Resimulator.start_errors`, :data:`START_TWIST_STEP`). Asked to (``start_fits``), the fit then
-   fits each window's start velocities (the twist and the arm's rates) to its signals at the refined
-   values, takes the misfit off all of their directions and refines again from there
-   (:meth:`Resimulator.fit_start_velocities`). The rollers'
+   (:meth:`Resimulator.start_errors`, :data:`START_TWIST_STEP`). On the whole body the fit then fits each
+   window's start velocities (the twist and the arm's rates) to its signals at the refined values, takes
+   the misfit off all of their directions and refines again from there
+   (:meth:`Resimulator.fit_start_velocities`, :data:`START_FITS`). The rollers'
    own state (roller spins, the base rocking on its contacts) is not in a log, and its effect grows with
    the window: 0.25 s windows gave −20 % on one draw's payload where 1 s gave −63 %. The windows have
    local minima, and the refinement starts from several points (:data:`REFINEMENT_STARTS`,
@@ -428,7 +428,7 @@ class Resimulator:
         The local fits cannot give the arm's rates: at 100 Hz the encoders of joints 4 and 5 step by
         0.022 rad/s a period, and the excitation's 5-10 Hz content bends the rate within the fit's span;
         on one whole-body log their start rates were off the simulation's by 0.03 and 0.07 rad/s rms, and
-        with the true ones the truth was the windows' minimum again (``docs/robot.md``)."""
+        with the true ones the truth was the windows' minimum again (:data:`START_FITS`)."""
         def misfit() -> np.ndarray:
             e = (self.simulate([values])[0] - self.measured) / scale
             return e.reshape(self.n_windows, -1)
@@ -791,6 +791,15 @@ class FitResult:
     # each fit of their start velocities (Resimulator.fit_start_velocities), summed over the logs
 
 
+START_FITS = {VEHICLE: 0, WHOLE_BODY: 1}
+"""How many times :func:`identify` fits each window's start velocities to its signals after the refinement
+(:meth:`Resimulator.fit_start_velocities`), each followed by the refinement again: once on the whole body,
+never on the vehicle. On the whole body the start twist taken off was not enough: the arm's start rates,
+from the encoders' local fits, were off the simulation's by 0.005–0.07 rad/s rms (``all``, seed 8 of
+``baselines.identify_study``), and the truth's residual (5,821) was above the fit's (4,683); with the true
+arm rates it was below (2,652 against 3,410). The vehicle's study was not rerun with the fit
+(``docs/robot.md``, "The whole body's remaining bias")."""
+
 REFINEMENT_STARTS = {VEHICLE: 4, WHOLE_BODY: 4}
 """How many points :func:`identify`'s refinement starts from, keeping the lowest of the minima it reaches
 (:func:`refinement_starts`). The windows have local minima (measured before the windows started with the
@@ -915,7 +924,7 @@ def combinations(space: dict[str, tuple[float, float, float]], values: dict[str,
 
 def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed: dict[str, float] | None = None,
              cutoff: float = 2.0, refine: bool = True, window: float = 0.25, max_windows: int = 48,
-             nthread: int = 1, starts: int | None = None, slipping: str = "drop", start_fits: int = 0
+             nthread: int = 1, starts: int | None = None, slipping: str = "drop", start_fits: int | None = None
              ) -> tuple[FitResult, list[InverseDynamics], list[Resimulator]]:
     """Fit the parameters of :func:`parameter_space` (those in ``fixed`` held at the value given) to one or
     more logs of one robot: each log's delay from its currents, then the filtered inverse dynamics of the
@@ -927,14 +936,17 @@ def identify(logs: list[LogSignals], env_id: str, *, max_iters: int = 50, fixed:
     the rollers' own). Without slip tests the floor friction is one of the refinement's parameters. Returns
     the fit, the rigid models and the re-simulators (none without ``refine``). The refinement starts from
     ``starts`` points (:func:`refinement_starts`; default :data:`REFINEMENT_STARTS` of the env) and keeps the
-    lowest minimum. ``start_fits`` is how many times each window's start velocities are then fitted to its
-    signals at the refined values (:meth:`Resimulator.fit_start_velocities`), the misfit taken off all of
-    their directions (:attr:`Resimulator.start_dofs`) and the refinement run again from there (0: never,
-    and only the start twist is taken off; ``docs/robot.md``, "the arm's start rates")."""
+    lowest minimum. ``start_fits`` (default :data:`START_FITS` of the env) is how many times each window's
+    start velocities are then fitted to its signals at the refined values
+    (:meth:`Resimulator.fit_start_velocities`), the misfit taken off all of their directions
+    (:attr:`Resimulator.start_dofs`) and the refinement run again from there (0: never, and only the start
+    twist is taken off)."""
     if not logs:
         raise ValueError("no logs to fit")
     if starts is not None and starts < 1:
         raise ValueError(f"starts must be at least 1, got {starts}")
+    if start_fits is None:
+        start_fits = START_FITS.get(env_id, 0)
     if isinstance(start_fits, bool) or not isinstance(start_fits, int) or start_fits < 0:
         raise ValueError(f"start_fits must be a whole number ≥ 0, got {start_fits!r}")
     delays = [estimate_delay(log) for log in logs]
