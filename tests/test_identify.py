@@ -44,6 +44,20 @@ def _record(tmp_path, name, scenario_yaml, seconds=20.0, seed=0, env=BASE, extra
     return LogSignals.from_log(data, meta), meta, out
 
 
+def _recorded_velocities(monkeypatch) -> list[np.ndarray]:
+    """The simulation's qvel after each ``SimulatedRobot.read`` of the test (reading k is the (k − 1)-th)."""
+    states = []
+    read = SimulatedRobot.read
+
+    def recording_read(self):
+        reading = read(self)
+        states.append(self.env.data.qvel.copy())
+        return reading
+
+    monkeypatch.setattr(SimulatedRobot, "read", recording_read)
+    return states
+
+
 def test_a_stretch_of_a_run_replays_exactly_from_its_state():
     """set_state and set_scenario: a vector-env row put at a recorded state with the recorded mismatch and
     driven by the recorded torques retraces the run to rounding (1e-12 m after 0.4 s), on the rollers plant."""
@@ -544,15 +558,7 @@ def test_the_fit_takes_each_window_off_its_estimated_start_twist(tmp_path, monke
     √(1 − 15/16) = 25 %)."""
     from omni_gym.identify import Resimulator
 
-    states = []
-    read = SimulatedRobot.read
-
-    def recording_read(self):
-        reading = read(self)
-        states.append(self.env.data.qvel.copy())
-        return reading
-
-    monkeypatch.setattr(SimulatedRobot, "read", recording_read)
+    states = _recorded_velocities(monkeypatch)
     log, _, _ = _record(tmp_path, "twist0", "payload_mass: 5.0\nfloor_friction: 0.9\nwheel_friction: 0.05\n"
                         "wheel_viscous_friction: 0.002\nmotor_strength: 0.95\nencoder_counts: 400\n"
                         "obs_noise_std: 0.002\n", seconds=8.0, seed=3)
@@ -590,15 +596,7 @@ def test_the_whole_bodys_windows_fit_their_start_velocities(tmp_path, monkeypatc
     by 23 times what they miss fitted at the truth (23,727 against 1,045)."""
     from omni_gym.identify import Resimulator
 
-    states = []
-    read = SimulatedRobot.read
-
-    def recording_read(self):
-        reading = read(self)
-        states.append(self.env.data.qvel.copy())
-        return reading
-
-    monkeypatch.setattr(SimulatedRobot, "read", recording_read)
+    states = _recorded_velocities(monkeypatch)
     log, _, _ = _record(tmp_path, "starts", "payload_mass: 0.5\npayload_location: ee\nfloor_friction: 0.9\n"
                         "wheel_friction: 0.05\nwheel_viscous_friction: 0.002\nmotor_strength: 0.95\n"
                         "encoder_counts: 400\nobs_noise_std: 0.002\n", seconds=8.0, seed=3, env=WB)
