@@ -276,7 +276,7 @@ def _slipping_lines(logs: list[dict[str, Any]]) -> list[str]:
 
 def report_markdown(r: dict[str, Any]) -> str:
     sim = any("truth" in row for row in r["parameters"])
-    head = "| parameter | identified | ± 95 % | residual rise at ±10 % of its range |" + (
+    head = "| parameter | identified | ± 95 % (of its value) | residual rise at ±10 % of its range |" + (
         " truth | error | error / range |" if sim else "")
     lines = [f"# Identified: {r['env_id']}", "", f"From {', '.join(r['logs'])} in {r['seconds']} s "
              f"({'rigid model, then re-simulated windows' if r['refined'] else 'rigid model only'})."
@@ -292,7 +292,9 @@ def report_markdown(r: dict[str, Any]) -> str:
              "", head, "|---|---:|---:|---:|" + ("---:|---:|---:|" if sim else "")]
     for row in r["parameters"]:
         ci = "fixed" if row["fixed"] else ("∞" if row["interval"] is None or not math.isfinite(row["interval"])
-                                           else f"{row['interval']:.3g}")
+                                           else f"{row['interval']:.3g}" + (
+                                               f" ({100 * row['interval'] / abs(row['value']):.1f} %)"
+                                               if row["value"] else ""))
         rise = "–" if row["sensitivity"] is None else f"{100 * row['sensitivity']:.0f} %" + (
             " (not identifiable)" if row["sensitivity"] < IDENTIFIABLE else "")
         line = f"| {row['name']} | {row['value']:.4g} | {ci} | {rise} |"

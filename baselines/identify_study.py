@@ -13,7 +13,9 @@ per case and parameter the mean and worst error (relative to the truth) and how 
 down where payload and motor strength trade off (``effective_mass_x``, ``effective_yaw_inertia``: the
 base's inertia over the wheels' mean strength); and, from each fit's own curvature
 (:func:`omni_gym.identify.combinations`), how many combinations of the parameters the log identifies and
-the worst error among those (``pinned``, ``worst pinned``). ``--summarize`` rewrites the table from
+the worst error among those (``pinned``, ``worst pinned``); then how well the fits' 95 % intervals
+described their errors (in how many draws each parameter's held the truth, and its error over the
+interval's half-width, median and worst). ``--summarize`` rewrites the tables from
 ``study.json``, whose results can be gathered from several runs (seeds split between processes).
 """
 
@@ -84,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
                 results.append({"seconds": seconds, "noise": level, "seed": seed, "fit_s": time.time() - started,
                                 "delay": fit.delay[0], "true_delay": meta["total_delay_periods"],
                                 "values": fit.values, "truth": truth, "sensitivity": fit.sensitivity,
+                                "interval": fit.interval,
                                 "combinations": fit.combinations})
                 write_json(out / "study.json", {"env_id": args.env, "scenario": args.scenario, "results": results})
                 print(f"{seconds:g} s, noise ×{level:g}, seed {seed}: fit in {time.time() - started:.0f} s, "
@@ -130,7 +133,29 @@ def summary(results: list[dict], args: argparse.Namespace) -> str:
                       f"{100 * worst.mean():.1f} / {100 * worst.max():.1f} / {int((worst <= 0.05).sum())}"]
         exact = sum(r["delay"] == r["true_delay"] for r in rs)
         lines.append(f"| {seconds:g} s, noise ×{level:g} | {len(rs)} | {exact}/{len(rs)} | " + " | ".join(cells) + " |")
+    if all("interval" in r for r in results):
+        lines += coverage(results, names, cases)
     return "\n".join(lines) + "\n"
+
+
+def coverage(results: list[dict], names: list[str], cases: list[tuple[float, float]]) -> list[str]:
+    """The table of how well each parameter's 95 % interval (``FitResult.interval``, which takes the residual
+    for white noise) described its error: in how many draws it held the truth, and the error over the
+    interval's half-width, median and worst over the draws."""
+    names = [n for n in names if not n.startswith("effective_")]
+    lines = ["", "The fits' 95 % intervals against their errors: in how many draws the interval held the truth; "
+             "|error| over the interval's half-width, median and worst over the draws.", "",
+             "| case | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    for seconds, level in cases:
+        rs = [r for r in results if r["seconds"] == seconds and r["noise"] == level]
+        cells = []
+        for n in names:
+            ratio = np.array([abs(r["values"][n] - r["truth"][n]) / r["interval"][n] for r in rs
+                              if r["interval"].get(n)])
+            cells.append("–" if ratio.size == 0 else
+                         f"{int((ratio <= 1).sum())}/{ratio.size}; {np.median(ratio):.1f} / {ratio.max():.1f}")
+        lines.append(f"| {seconds:g} s, noise ×{level:g} | " + " | ".join(cells) + " |")
+    return lines
 
 
 if __name__ == "__main__":

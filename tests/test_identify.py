@@ -209,6 +209,9 @@ def test_identify_writes_a_scenario_the_envs_load(tmp_path):
     gym.make(BASE, scenario=str(out / "identified_randomized.yaml")).reset(seed=0)
     report = (out / "report.md").read_text()
     assert "truth" in report and "payload_mass" in report
+    payload = json.loads((out / "fit.json").read_text())["parameters"][0]
+    assert payload["name"] == "payload_mass"  # its interval, and that over its value
+    assert f"| {payload['interval']:.3g} ({100 * payload['interval'] / payload['value']:.1f} %) |" in report
     assert "What the logs pin down" in report
     pinned = json.loads((out / "fit.json").read_text())["pinned"]
     assert len(pinned) == len(parameter_space(BASE, "ideal", 0))  # one per fitted parameter (the rigid fit's)
@@ -625,3 +628,32 @@ def test_the_whole_bodys_windows_fit_their_start_velocities(tmp_path, monkeypatc
     monkeypatch.setattr(sim, "_qvel", estimated.copy())
     sim.fit_start_velocities(heavier, scale)
     assert float(np.sum(sim.residuals([heavier], scale) ** 2)) > 10 * after
+
+
+def test_the_study_tables_each_parameters_error_and_how_often_its_interval_held_the_truth(tmp_path, capsys):
+    """baselines.identify_study --summarize over a gathered study.json: per parameter the mean and worst
+    error and the draws within 5 %, and, where the draws kept their fits' 95 % intervals, in how many the
+    interval held the truth and the error over the half-width (median / worst). Three made-up draws."""
+    from baselines import identify_study
+
+    draws = [  # payload errors 0.1, 0.4 and 1.0 kg against intervals of 0.5 kg: the third misses, twice over
+        ({"payload_mass": 10.1, "floor_friction": 0.61}, {"payload_mass": 0.5, "floor_friction": 0.02}),
+        ({"payload_mass": 10.4, "floor_friction": 0.59}, {"payload_mass": 0.5, "floor_friction": 0.02}),
+        ({"payload_mass": 9.0, "floor_friction": 0.60}, {"payload_mass": 0.5, "floor_friction": 0.02}),
+    ]
+    results = [{"seconds": 60.0, "noise": 1.0, "seed": k, "fit_s": 1.0, "delay": 2, "true_delay": 2 if k else 3,
+                "values": v, "truth": {"payload_mass": 10.0, "floor_friction": 0.6},
+                "sensitivity": {"payload_mass": 0.5, "floor_friction": 3.0}, "interval": i, "combinations": []}
+               for k, (v, i) in enumerate(draws)]
+    (tmp_path / "study.json").write_text(json.dumps({"env_id": WB, "scenario": "all", "results": results}))
+    assert identify_study.main(["--env", WB, "--summarize", "--out", str(tmp_path)]) == 0
+    table = (tmp_path / "study.md").read_text()
+    assert table == capsys.readouterr().out.rstrip("\n") + "\n"
+    rows = [line for line in table.splitlines() if line.startswith("| 60 s")]
+    assert rows[0] == "| 60 s, noise ×1 | 3 | 2/3 | 5.0 / 10.0 / 2 | 1.1 / 1.7 / 3 |"
+    assert rows[1] == "| 60 s, noise ×1 | 2/3; 0.8 / 2.0 | 3/3; 0.5 / 0.5 |"  # 0.2, 0.8, 2.0; 0.5, 0.5, 0
+    for r in results:  # a study from before the intervals were kept: the first table only
+        del r["interval"]
+    (tmp_path / "study.json").write_text(json.dumps({"env_id": WB, "scenario": "all", "results": results}))
+    assert identify_study.main(["--env", WB, "--summarize", "--out", str(tmp_path)]) == 0
+    assert [line for line in (tmp_path / "study.md").read_text().splitlines() if line.startswith("| 60 s")] == rows[:1]
