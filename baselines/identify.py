@@ -333,7 +333,9 @@ def report_markdown(r: dict[str, Any]) -> str:
               f"less than {100 * IDENTIFIABLE:.0f} % is not identifiable from these logs: its value is a guess.",
               "", "The 95 % intervals assume the residual is white noise; it is not (what the model misses is "
               "correlated in time), so they are lower bounds on the uncertainty: the error column of a simulated "
-              "log is the honest measure.", ""]
+              "log is the honest measure. Over baselines.identify_study's draws (docs/robot.md, \"How far the "
+              "report's intervals go\") they held the truth in 79 of 100 on the vehicle and 84 of 130 on the "
+              "whole body, and errors reached 18 and 129 times the half-width.", ""]
     return "\n".join(lines)
 
 
