@@ -429,9 +429,8 @@ class Resimulator:
         0.022 rad/s a period, and the excitation's 5-10 Hz content bends the rate within the fit's span;
         on one whole-body log their start rates were off the simulation's by 0.03 and 0.07 rad/s rms, and
         with the true ones the truth was the windows' minimum again (:data:`START_FITS`)."""
-        def misfit() -> np.ndarray:
-            e = (self.simulate([values])[0] - self.measured) / scale
-            return e.reshape(self.n_windows, -1)
+        def misfit() -> np.ndarray:  # (n_windows, W · n_signals), nothing taken off
+            return self.residuals([values], scale)[0].reshape(self.n_windows, -1)
 
         dofs = self.start_dofs
         e = misfit()
