@@ -821,7 +821,8 @@ def refinement_starts(space: dict[str, tuple[float, float, float]], fixed: dict[
     names = [k for k in space if k not in fixed]
     out = [rigid, {**rigid, **{k: space[k][0] for k in names}}][: max(n, 1)]
     if n > 2:
-        z = qmc.Sobol(len(names), scramble=True, seed=0).random(n - 2)
+        # the first n − 2 points of the next power of two's (SciPy warns on other counts; the points are the same)
+        z = qmc.Sobol(len(names), scramble=True, seed=0).random_base2(math.ceil(math.log2(n - 2)))[: n - 2]
         out += [{**rigid, **{k: space[k][1] + u * (space[k][2] - space[k][1]) for k, u in zip(names, row, strict=True)}}
                 for row in z]
     return [{**o, **fixed} for o in out]
