@@ -23,7 +23,9 @@ task); the random families draw smooth paths and setpoints the robot can follow:
   also holdable with that mass at the tool: :class:`ReachablePoses`);
 - both: ``mixed``, each episode one of the env's families (:class:`Mixture`), for training on all of them;
   the vehicle's ``smooth`` is ``lissajous`` or ``waypoints`` (no setpoint jumps, whose errors of half a metre
-  would dominate a tracking return).
+  would dominate a tracking return); the whole body's ``paper_mixed`` is, each episode, the paper's
+  reference (:class:`WholeBodyPaper`, half the episodes), ``setpoints`` or ``paths``: a training distribution
+  that keeps the paper's task beside the random ones.
 
 The limits of the vehicle families (``max_speed`` 0.8 m/s, ``max_accel`` 1 m/s², ``max_yaw_rate`` 1 rad/s)
 are well inside what J_b⁺ and the motor envelope give: the paper's lemniscate peaks at 1.41 m/s, and the
@@ -39,8 +41,11 @@ from typing import Any
 
 import numpy as np
 
+from omni_gym.tasks import WholeBodyTask
+
 __all__ = ["VEHICLE_WIDTH", "WHOLE_BODY_WIDTH", "Lissajous", "Mixture", "Paths", "PoseSetpoints", "ReachablePoses",
-           "ReferenceRows", "Waypoints", "WholeBodySetpoints", "make_reference", "reference_families"]
+           "ReferenceRows", "Waypoints", "WholeBodyPaper", "WholeBodySetpoints", "make_reference",
+           "reference_families"]
 
 VEHICLE_WIDTH = 9
 WHOLE_BODY_WIDTH = 19
@@ -313,6 +318,20 @@ class Paths(_PoseSequence):
         return np.concatenate([self.pos[k] + s[:, None] * d, quat, v * d, v * r, a * d, a * r], axis=1)
 
 
+class WholeBodyPaper:
+    """The paper's §5 reference (:class:`omni_gym.tasks.WholeBodyTask`, its defaults unless ``task`` is
+    given) as a reference object, so that it can be a member of a :class:`Mixture`. Its time-only stage
+    switch is the same as the env's own ``reference="paper"``; as an object, the env reports
+    ``info["stage"]`` 0 with it."""
+
+    def __init__(self, task: WholeBodyTask | None = None) -> None:
+        self.task = WholeBodyTask() if task is None else task
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        position, quat, velocity, acceleration, _ = self.task.references(np.asarray(t, dtype=float))
+        return np.concatenate([position, quat, velocity, acceleration], axis=1)
+
+
 class Mixture:
     """Each episode one of ``members`` (reference objects), drawn uniformly, then reset: a task
     distribution over several families (``"mixed"``: every built-in random family of the env)."""
@@ -336,7 +355,9 @@ _FAMILIES: dict[str, dict[str, Any]] = {
                                        "mixed": lambda: Mixture([Lissajous(), Waypoints(), PoseSetpoints()]),
                                        "smooth": lambda: Mixture([Lissajous(), Waypoints()])},
     "omni_gym/YoubotWholeBodyTracking-v0": {"setpoints": WholeBodySetpoints, "paths": Paths,
-                                            "mixed": lambda: Mixture([WholeBodySetpoints(), Paths()])},
+                                            "mixed": lambda: Mixture([WholeBodySetpoints(), Paths()]),
+                                            "paper_mixed": lambda: Mixture([WholeBodyPaper(), WholeBodyPaper(),
+                                                                            WholeBodySetpoints(), Paths()])},
 }
 
 

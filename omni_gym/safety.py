@@ -43,9 +43,20 @@ The rule, per robot and control step (each part optional):
    error reaches ``trip_error`` while the residual acts (g ≥ 0.5) after the robot had tracked closely
    (e ≤ trip_error/2 since the last trip), the episode's ceiling c multiplies by ``trip_factor``: a
    residual that keeps causing excursions loses its authority for the rest of the episode.
-7. **Rise rate** (``rise_time``, s): g rises by at most dt/rise_time per step; it falls at once.
+7. **Engage ramp** (``engage_low`` < ``engage_high``, m): g_n = clip((ê − engage_low)/(engage_high −
+   engage_low), 0, 1), the other way round from the error ramp: the residual acts on large errors only.
+   ê is the position error e, and while the reference is at rest (as for the settling) but the preview
+   sees it leave (it moves ``PREVIEW_REST`` or more over the horizon), the larger of e and the error
+   against the previewed reference. This is for a residual fitted to an expert that differs from the
+   paper's controller only there: a wider clamp of the position error, and aiming at the previewed
+   reference before it leaves a setpoint (``make_baseline(env, anticipate=True,
+   max_position_error=1.0)``). Where the expert is the paper's controller the best residual is zero, and a
+   fitted one adds only its fit's error: on the whole body's smooth random paths, where the paper's
+   controller tracks to a few centimetres, the shipped residual fitted on the paper's reference alone
+   was up to 15× worse than the baseline without this ramp.
+8. **Rise rate** (``rise_time``, s): g rises by at most dt/rise_time per step; it falls at once.
 
-g_t = min(g_e, g_s, g_v, g_slip, c, g_{t−1} + dt/rise_time), the ceiling c lowered by trips.
+g_t = min(g_e, g_s, g_v, g_slip, g_n, c, g_{t−1} + dt/rise_time), the ceiling c lowered by trips.
 ``reset(rows)`` starts rows' episodes at g = 0 with the
 ceiling at 1 (so the residual ramps in over ``rise_time``).
 """
@@ -72,7 +83,7 @@ SETTLE_LATCH = 0.25
 
 AUTHORITY_KEYS = ("error_low", "error_high", "settle_error", "settle_speed", "velocity_error_low",
                   "velocity_error_high", "velocity_filter_time", "slip_low", "slip_high", "slip_filter_time",
-                  "slip_trip",
+                  "slip_trip", "engage_low", "engage_high",
                   "trip_factor", "trip_error", "rise_time")
 """The options of :class:`ResidualAuthority` (a mapping of these is ``wrapper_kwargs.authority``)."""
 
@@ -148,6 +159,7 @@ class ResidualAuthority:
         trip_factor: ceiling factor per trip (needs the error ramp).
         trip_error: the error (m) of a trip (default ``error_high``).
         rise_time: shortest time (s) for g to rise from 0 to 1 (default 0: at once).
+        engage_low, engage_high: the engage ramp (m); both or neither.
     """
 
     def __init__(self, n: int, dt: float, structure: dict[str, int], error_low: float | None = None,
@@ -156,7 +168,8 @@ class ResidualAuthority:
                  velocity_error_high: float | None = None, velocity_filter_time: float = 0.5,
                  slip_low: float | None = None, slip_high: float | None = None, slip_filter_time: float = 0.3,
                  odometry: np.ndarray | None = None, trip_factor: float | None = None, trip_error: float | None = None,
-                 rise_time: float = 0.0, slip_trip: float | None = None) -> None:
+                 rise_time: float = 0.0, slip_trip: float | None = None, engage_low: float | None = None,
+                 engage_high: float | None = None) -> None:
         self.n, self.dt = int(n), float(dt)
         self._err, self._vel, self._verr = authority_signals(structure)
         self._preview = preview_signals(structure)
@@ -193,6 +206,12 @@ class ResidualAuthority:
         self.error_high = None if error_high is None else _positive("error_high", error_high)
         if self.error_low is not None and not self.error_low < self.error_high:
             raise ValueError(f"authority: error_low ({error_low}) must be below error_high ({error_high})")
+        if (engage_low is None) != (engage_high is None):
+            raise ValueError("authority: engage_low and engage_high go together (the engage ramp)")
+        self.engage_low = None if engage_low is None else _positive("engage_low", engage_low, allow_zero=True)
+        self.engage_high = None if engage_high is None else _positive("engage_high", engage_high)
+        if self.engage_low is not None and not self.engage_low < self.engage_high:
+            raise ValueError(f"authority: engage_low ({engage_low}) must be below engage_high ({engage_high})")
         self.settle_error = None if settle_error is None else _positive("settle_error", settle_error)
         self.settle_speed = _positive("settle_speed", settle_speed)
         if trip_factor is not None:
@@ -285,11 +304,20 @@ class ResidualAuthority:
                 tripped = slip >= self.slip_trip
                 self.ceiling[tripped] = 0.0
                 g = np.minimum(g, self.ceiling)
-        if self.settle_error is not None:
+        if self.settle_error is not None or self.engage_high is not None:
             at_rest = np.linalg.norm(obs[:, self._vel], axis=1) < self.settle_speed
+            leaving = np.zeros(self.n, dtype=bool)
             if self._preview is not None:  # p_d(t + h) − p_d(t) = (p − p_d(t)) − (p − p_d(t + h))
                 now, ahead = self._preview
-                at_rest &= np.linalg.norm(obs[:, now] - obs[:, ahead], axis=1) < PREVIEW_REST
+                leaving = at_rest & ~(np.linalg.norm(obs[:, now] - obs[:, ahead], axis=1) < PREVIEW_REST)
+                at_rest &= ~leaving
+        if self.engage_high is not None:
+            ahead_error = np.linalg.norm(np.nan_to_num(obs[:, self._preview[1]], nan=np.inf), axis=1) \
+                if self._preview is not None else e
+            e_hat = np.where(leaving, np.maximum(e, ahead_error), e)
+            engage = np.clip((e_hat - self.engage_low) / (self.engage_high - self.engage_low), 0.0, 1.0)
+            g = np.minimum(g, np.where(np.isfinite(e_hat), engage, 0.0))  # a non-finite error: no residual
+        if self.settle_error is not None:
             self._settled = at_rest & (self._settled | (e <= SETTLE_LATCH * self.settle_error))
             g = np.where(at_rest, np.minimum(g, np.where(self._settled, 0.0, e / self.settle_error)), g)
         self.g = np.nan_to_num(np.clip(g, 0.0, 1.0), nan=0.0)  # a non-finite reading: no residual

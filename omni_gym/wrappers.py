@@ -10,8 +10,9 @@ The baseline always sees the raw observation of the wrapped env, so an observati
 learner sees. With ``append_baseline_action=True`` the baseline's action is appended to the
 observation, so the learner knows what it is correcting. ``info["baseline_action"]`` and
 ``info["residual"]`` report both parts of every step. With ``observation_keys`` (names of the env's
-``observation_structure``, e.g. ``["pose_error", "velocity_error"]``) the learner sees only those
-entries (and the baseline action); the baseline still gets the whole observation.
+``observation_structure``, e.g. ``["pose_error", "velocity_error"]``, or ``name[a:b]`` for entries a to
+b − 1 of one, e.g. ``q[3:]``) the learner sees only those entries (and the baseline action); the baseline
+still gets the whole observation.
 
 With ``expert`` (another policy on the same observation, or the keyword arguments of
 :func:`~omni_gym.control.make_baseline` for one, e.g. ``{"anticipate": True}``),
@@ -27,6 +28,7 @@ residual does harm; ``info["residual_authority"]`` reports g.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import gymnasium as gym
@@ -60,8 +62,14 @@ def _check_residual(action: Any, shape: tuple[int, ...], noun: str = "residual a
     return r
 
 
+_PART = re.compile(r"^(\w+)(?:\[(\d*):(\d*)\])?$")
+"""An observation key: a name of the env's ``observation_structure``, or ``name[a:b]``, entries a to b − 1
+of that part (either bound may be left out, as in Python)."""
+
+
 def _obs_index(structure: dict[str, int] | None, keys: Any) -> np.ndarray | None:
-    """Indices of the named parts of the observation (None: all of it)."""
+    """Indices of the named parts of the observation (None: all of it); ``name[a:b]`` takes entries a … b − 1
+    of a part (e.g. ``q[3:]``, the whole body's arm joints without the base's world pose)."""
     if keys is None:
         return None
     if structure is None:
@@ -72,10 +80,21 @@ def _obs_index(structure: dict[str, int] | None, keys: Any) -> np.ndarray | None
     for name, size in structure.items():
         starts[name] = (start, size)
         start += size
-    unknown = [k for k in keys if k not in starts]
+    parts = [_PART.match(k) for k in keys]
+    unknown = [k for k, m in zip(keys, parts, strict=True) if m is None or m[1] not in starts]
     if unknown:
-        raise ValueError(f"unknown observation_keys {unknown}; valid: {', '.join(structure)}")
-    return np.concatenate([np.arange(starts[k][0], starts[k][0] + starts[k][1]) for k in keys])
+        raise ValueError(f"unknown observation_keys {unknown}; valid: {', '.join(structure)} "
+                         "(or name[a:b], entries a to b − 1 of one)")
+    index = []
+    for key, m in zip(keys, parts, strict=True):
+        first, size = starts[m[1]]
+        a = 0 if not m[2] else int(m[2])
+        b = size if not m[3] else int(m[3])
+        if m[2] is not None and not 0 <= a < b <= size:
+            raise ValueError(f"observation_keys {key!r}: {m[1]} has {size} entries; a slice [a:b] needs "
+                             f"0 ≤ a < b ≤ {size}")
+        index.append(np.arange(first + a, first + b))
+    return np.concatenate(index)
 
 
 def _make_expert(env: Any, expert: Any, alpha: float) -> BaselinePolicy | None:

@@ -42,7 +42,7 @@ class Circle:
 def test_families_are_listed_and_unknown_ones_refused():
     assert omni_gym.reference_families(BASE_ID) == ["paper", "lissajous", "waypoints", "setpoints", "mixed",
                                                      "smooth"]
-    assert omni_gym.reference_families(WB_ID) == ["paper", "setpoints", "paths", "mixed"]
+    assert omni_gym.reference_families(WB_ID) == ["paper", "setpoints", "paths", "mixed", "paper_mixed"]
     with pytest.raises(ValueError, match=r"unknown reference 'circle' .*built-in: paper, lissajous"):
         gym.make(BASE_ID, reference="circle")
     with pytest.raises(TypeError, match=r"reference must be a name .* or an object with an at\(t\) method"):
@@ -231,15 +231,32 @@ def test_evaluate_on_a_family_and_on_a_user_reference(tmp_path, monkeypatch):
     assert rc == 2
 
 
-@pytest.mark.parametrize(("name", "families"), [("mixed", {"Lissajous", "Waypoints", "PoseSetpoints"}),
-                                               ("smooth", {"Lissajous", "Waypoints"})])
-def test_mixtures_draw_each_of_their_families(name, families):
-    env = gym.make(BASE_ID, wheel_model="ideal", reference=name)
-    drawn = set()
-    for seed in range(30):
+@pytest.mark.parametrize(("env_id", "name", "families"), [
+    (BASE_ID, "mixed", {"Lissajous", "Waypoints", "PoseSetpoints"}), (BASE_ID, "smooth", {"Lissajous", "Waypoints"}),
+    (WB_ID, "paper_mixed", {"WholeBodyPaper", "WholeBodySetpoints", "Paths"})])
+def test_mixtures_draw_each_of_their_families(env_id, name, families):
+    env = gym.make(env_id, wheel_model="ideal", reference=name)
+    drawn = []
+    for seed in range(40):
         env.reset(seed=seed)
-        drawn.add(type(env.unwrapped.reference_rows.rows[0].current).__name__)
-    assert drawn == families
+        drawn.append(type(env.unwrapped.reference_rows.rows[0].current).__name__)
+    assert set(drawn) == families
+    if name == "paper_mixed":  # the paper's in half the episodes
+        assert 12 <= drawn.count("WholeBodyPaper") <= 28
+
+
+def test_the_whole_body_paper_reference_as_an_object_is_the_envs_own():
+    """WholeBodyPaper (what paper_mixed draws) gives the env's own paper reference, through its stage switch."""
+    from omni_gym.control import make_baseline
+    from omni_gym.references import WholeBodyPaper
+
+    envs = [gym.make(WB_ID, wheel_model="ideal", reference=r) for r in ("paper", WholeBodyPaper())]
+    obs = [e.reset(seed=5)[0] for e in envs]
+    policy = make_baseline(envs[0])
+    for k in range(1600):  # past the 15 s switch to the lemniscate
+        np.testing.assert_array_equal(obs[0], obs[1])
+        obs = [e.step(policy(o))[0] for e, o in zip(envs, obs, strict=True)]
+    assert envs[1].unwrapped.reference_rows is not None
 
 
 def test_vehicle_base_frame_errors():

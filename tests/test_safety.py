@@ -106,6 +106,8 @@ def test_velocity_ramp_starts_once_the_robot_tracks():
     ({"settle_error": float("nan")}, "settle_error"),
     ({"rise_time": "fast"}, "rise_time must be a number"),
     ({"speed": 1.0}, "unknown authority option"),
+    ({"engage_high": 0.3}, "engage_low and engage_high go together"),
+    ({"engage_low": 0.3, "engage_high": 0.3}, r"engage_low \(0.3\) must be below engage_high"),
 ])
 def test_bad_options_name_the_problem(options, pattern):
     with pytest.raises(ValueError, match=pattern):
@@ -252,6 +254,22 @@ def test_the_shipped_whole_body_policy_hands_a_very_slippery_floor_to_the_baseli
     assert max(ratios) < 1.2, ratios
 
 
+def test_the_shipped_whole_body_policy_keeps_out_of_the_way_on_a_smooth_random_path():
+    """Physics: on a `paths` reference (held-out seed) the paper's controller tracks to a few mm; the network,
+    fitted on the paper's reference alone, is many times worse there as trained, and the shipped engage
+    ramp keeps it out below the baseline's clamp: level with the baseline (7.6 against 6.0 mm measured)."""
+    job = {"scenario": "nominal", "mismatch": "nominal", "seed": 1_000_101, "env_id": WB, "skip": 2.0,
+           "expert": None, "reference": "paths",
+           "env_kwargs": load_run(PRETRAINED / "wholebody_residual_ppo_imitation").config.env_kwargs}
+    base = run_episode({**job, "policy": "baseline", "path": None})["rms_position_error"]
+    raw = run_episode({**job, "policy": "raw", "path": PRETRAINED / "wholebody_residual_ppo_imitation"})
+    safe = run_episode({**job, "policy": "safe", "path": shipped_policies()[WB]})
+    assert base < 0.02
+    assert raw["rms_position_error"] > 5 * base
+    assert safe["rms_position_error"] < 1.5 * base
+    assert 0 < safe["mean_authority"] < 0.2  # it acts in the approach only
+
+
 def test_robustness_cli(tmp_path, capsys):
     out = tmp_path / "r"
     rc = robustness.main(["--env", BASE, "--policies", "baseline", f"safe:{shipped_policies()[BASE]}",
@@ -304,6 +322,30 @@ def test_settling_lets_the_residual_act_once_the_preview_sees_the_reference_leav
     assert a(obs)[0] == 0.0  # settled: latched off
     obs[0, off["preview_position_error"]] = 0.3  # ... and now it is 0.3 m away: the residual may anticipate
     assert a(obs)[0] == 1.0
+
+
+def test_the_engage_ramp_lets_the_residual_act_on_large_errors_and_before_a_departure():
+    """The engage ramp: off on small errors, on past engage_high; at a setpoint whose preview sees the
+    reference leave, it reads the error against the previewed reference."""
+    from omni_gym.envs.whole_body_tracking_v0 import whole_body_observation_structure
+
+    st = whole_body_observation_structure(include_base_frame_errors=True, reference_preview=0.5)
+    off = {k: sum(list(st.values())[:i]) for i, k in enumerate(st)}
+    a = ResidualAuthority(1, 0.01, st, engage_low=0.1, engage_high=0.3, settle_speed=1e-3)
+    obs = np.zeros((1, sum(st.values())))
+    obs[0, off["reference_velocity"]] = 0.4  # a moving reference
+    for e, g in ((0.05, 0.0), (0.2, 0.5), (0.5, 1.0), (0.1, 0.0)):
+        obs[0, off["position_error"]] = obs[0, off["preview_position_error"]] = e
+        assert a(obs)[0] == pytest.approx(g)
+    obs[0, off["preview_position_error"]] = 0.6  # moving: the preview's error does not count
+    assert a(obs)[0] == 0.0
+    obs[0, off["reference_velocity"]] = 0.0  # at rest, and 0.5 s ahead the reference is 0.5 m away
+    assert a(obs)[0] == 1.0
+    obs[0, off["preview_position_error"]] = 0.1 + 5e-4  # at rest, and it stays there (under PREVIEW_REST)
+    assert a(obs)[0] == 0.0
+    ramp_only = ResidualAuthority(1, 0.01, BASE_OBSERVATION_STRUCTURE, engage_low=0.1, engage_high=0.3)
+    assert ramp_only(_obs(0.25, reference_speed=0.0))[0] == pytest.approx(0.75)  # no preview: e alone
+    assert ramp_only(_obs(np.nan))[0] == 0.0
 
 
 def test_a_non_finite_reading_closes_the_authority_and_it_recovers():

@@ -343,8 +343,27 @@ def test_observation_keys_base_frame_errors_batched():
     assert np.abs(o[9:]).max() > 0  # the baseline's action, not zeros
 
 
+def test_observation_keys_slice_of_a_part():
+    """``q[3:]`` is the whole body's arm joints: the learner does not see where in the world the base is."""
+    kw = dict(wheel_model="ideal", include_base_frame_errors=True)
+    env = ResidualWrapper(gym.make("omni_gym/YoubotWholeBodyTracking-v0", **kw), observation_keys=["q[3:]", "qdot[:3]"])
+    full = ResidualWrapper(gym.make("omni_gym/YoubotWholeBodyTracking-v0", **kw))
+    obs, _ = env.reset(seed=2)
+    obs_full, _ = full.reset(seed=2)
+    for _ in range(5):
+        obs, *_ = env.step(np.zeros(8))
+        obs_full, *_ = full.step(np.zeros(8))
+    assert obs.shape == (5 + 3 + 8,) and env.observation_space.contains(obs)
+    np.testing.assert_array_equal(obs[:5], obs_full[3:8])  # q1 … q5
+    np.testing.assert_array_equal(obs[5:8], obs_full[8:11])  # ẋ, ẏ, ψ̇
+    assert np.abs(obs[5:8]).max() > 0
+
+
 @pytest.mark.parametrize("keys, match", [(["pose"], "unknown observation_keys"), ("pose_error", "list of names"),
-                                         ([], "list of names")])
+                                         ([], "list of names"), (["pose_error[1:"], "unknown observation_keys"),
+                                         (["pose_error[2:2]"], r"pose_error has 3 entries; a slice \[a:b\] needs"),
+                                         (["pose_error[:4]"], r"0 ≤ a < b ≤ 3"),
+                                         (["pose[0:1]"], "unknown observation_keys")])
 def test_observation_keys_bad_names(keys, match):
     with pytest.raises(ValueError, match=match):
         ResidualWrapper(gym.make("omni_gym/YoubotBaseTracking-v0", wheel_model="ideal"), observation_keys=keys)

@@ -52,6 +52,8 @@ wrapper_kwargs:
     settle_error: 0.02
     settle_speed: 0.001
     slip_trip: 1.6
+    engage_low: 0.3
+    engage_high: 0.4
 initial_std: 0.1
 fixed_std: true
 seed: 0
