@@ -253,7 +253,7 @@ def test_the_whole_body_paper_reference_as_an_object_is_the_envs_own():
     envs = [gym.make(WB_ID, wheel_model="ideal", reference=r) for r in ("paper", WholeBodyPaper())]
     obs = [e.reset(seed=5)[0] for e in envs]
     policy = make_baseline(envs[0])
-    for k in range(1600):  # past the 15 s switch to the lemniscate
+    for _ in range(1600):  # past the 15 s switch to the lemniscate
         np.testing.assert_array_equal(obs[0], obs[1])
         obs = [e.step(policy(o))[0] for e, o in zip(envs, obs, strict=True)]
     assert envs[1].unwrapped.reference_rows is not None
