@@ -137,6 +137,19 @@ def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
     return v
 
 
+def _ramp(name: str, low: Any, high: Any) -> tuple[float | None, float | None]:
+    """A ramp's ``{name}_low`` ≥ 0 and ``{name}_high`` > it, both or neither (None, None), or ValueError
+    naming the option."""
+    if (low is None) != (high is None):
+        raise ValueError(f"authority: {name}_low and {name}_high go together (the {name.replace('_', ' ')} ramp)")
+    if low is None:
+        return None, None
+    lo, hi = _positive(f"{name}_low", low, allow_zero=True), _positive(f"{name}_high", high)
+    if not lo < hi:
+        raise ValueError(f"authority: {name}_low ({low}) must be below {name}_high ({high})")
+    return lo, hi
+
+
 class ResidualAuthority:
     """The residual's authority g ∈ [0, 1] for N robots (module docstring: the rule and its parts).
 
@@ -173,23 +186,11 @@ class ResidualAuthority:
         self.n, self.dt = int(n), float(dt)
         self._err, self._vel, self._verr = authority_signals(structure)
         self._preview = preview_signals(structure)
-        if (velocity_error_low is None) != (velocity_error_high is None):
-            raise ValueError("authority: velocity_error_low and velocity_error_high go together")
-        self.velocity_error_low = None if velocity_error_low is None else \
-            _positive("velocity_error_low", velocity_error_low, allow_zero=True)
-        self.velocity_error_high = None if velocity_error_high is None else \
-            _positive("velocity_error_high", velocity_error_high)
-        if self.velocity_error_low is not None and not self.velocity_error_low < self.velocity_error_high:
-            raise ValueError(f"authority: velocity_error_low ({velocity_error_low}) must be below "
-                             f"velocity_error_high ({velocity_error_high})")
+        self.velocity_error_low, self.velocity_error_high = _ramp("velocity_error", velocity_error_low,
+                                                                 velocity_error_high)
         self.velocity_filter_time = _positive("velocity_filter_time", velocity_filter_time)
         self.velocity_error = np.zeros(self.n)
-        if (slip_low is None) != (slip_high is None):
-            raise ValueError("authority: slip_low and slip_high go together")
-        self.slip_low = None if slip_low is None else _positive("slip_low", slip_low, allow_zero=True)
-        self.slip_high = None if slip_high is None else _positive("slip_high", slip_high)
-        if self.slip_low is not None and not self.slip_low < self.slip_high:
-            raise ValueError(f"authority: slip_low ({slip_low}) must be below slip_high ({slip_high})")
+        self.slip_low, self.slip_high = _ramp("slip", slip_low, slip_high)
         self.slip_trip = None if slip_trip is None else _positive("slip_trip", slip_trip)
         self._slipping = self.slip_low is not None or self.slip_trip is not None
         if self._slipping:
@@ -200,18 +201,8 @@ class ResidualAuthority:
         self.slip_filter_time = _positive("slip_filter_time", slip_filter_time)
         self._slip = np.zeros((self.n, 2))
         self._filtering = np.zeros(self.n, dtype=bool)
-        if (error_low is None) != (error_high is None):
-            raise ValueError("authority: error_low and error_high go together (the error ramp)")
-        self.error_low = None if error_low is None else _positive("error_low", error_low, allow_zero=True)
-        self.error_high = None if error_high is None else _positive("error_high", error_high)
-        if self.error_low is not None and not self.error_low < self.error_high:
-            raise ValueError(f"authority: error_low ({error_low}) must be below error_high ({error_high})")
-        if (engage_low is None) != (engage_high is None):
-            raise ValueError("authority: engage_low and engage_high go together (the engage ramp)")
-        self.engage_low = None if engage_low is None else _positive("engage_low", engage_low, allow_zero=True)
-        self.engage_high = None if engage_high is None else _positive("engage_high", engage_high)
-        if self.engage_low is not None and not self.engage_low < self.engage_high:
-            raise ValueError(f"authority: engage_low ({engage_low}) must be below engage_high ({engage_high})")
+        self.error_low, self.error_high = _ramp("error", error_low, error_high)
+        self.engage_low, self.engage_high = _ramp("engage", engage_low, engage_high)
         self.settle_error = None if settle_error is None else _positive("settle_error", settle_error)
         self.settle_speed = _positive("settle_speed", settle_speed)
         if trip_factor is not None:

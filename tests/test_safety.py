@@ -107,6 +107,9 @@ def test_velocity_ramp_starts_once_the_robot_tracks():
     ({"rise_time": "fast"}, "rise_time must be a number"),
     ({"speed": 1.0}, "unknown authority option"),
     ({"engage_high": 0.3}, "engage_low and engage_high go together"),
+    ({"slip_low": 0.5}, r"slip_low and slip_high go together \(the slip ramp\)"),
+    ({"velocity_error_low": 0.2, "velocity_error_high": 0.1}, r"velocity_error_low \(0.2\) must be below"),
+    ({"velocity_error_low": -0.1, "velocity_error_high": 0.1}, r"velocity_error_low must be a finite number ≥ 0"),
     ({"engage_low": 0.3, "engage_high": 0.3}, r"engage_low \(0.3\) must be below engage_high"),
 ])
 def test_bad_options_name_the_problem(options, pattern):
